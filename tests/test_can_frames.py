@@ -10,7 +10,7 @@ from pathlib import Path
 import can
 import cantools
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from decoder.can import frames
@@ -206,13 +206,14 @@ def test_dbc_loads_and_has_every_frame_for_nodes_1_to_32() -> None:
     ids = {m.frame_id for m in db.messages}
     expected = {0x000, 0x080}
     for n in range(1, 33):
-        expected |= {0x080 + n, 0x180 + n, 0x200 + n, 0x700 + n}
+        expected |= {0x080 + n, 0x180 + n, 0x200 + n, 0x700 + n, 0x580 + n, 0x600 + n}
     assert ids == expected
     assert db.get_message_by_frame_id(0x181).length == 6
     assert db.get_message_by_frame_id(0x201).length == 6
     assert db.get_message_by_frame_id(0x081).length == 8
 
 
+@settings(deadline=None)  # the first example loads the DBC (~0.5 s on a loaded machine)
 @given(st.integers(1, 32), words, counts)
 def test_dbc_decodes_pdos_as_the_frames_module_encodes_them(
     node: int, word: int, position: int

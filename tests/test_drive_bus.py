@@ -273,6 +273,9 @@ def test_start_reports_every_drive_disabled_at_its_initial_position(
 def test_start_names_the_nodes_that_do_not_answer(channel: str) -> None:
     with SimulatedDriveRack([DriveParams(1)], channel=channel):
         bus = DriveBus([1, 7, 9], channel=channel)
+        with pytest.raises(DriveError, match=r"no SDO answer from nodes \[7, 9\]"):
+            bus.start(timeout=0.3)  # the SDO bring-up finds them missing first
+        bus.bringup = None  # drives configured by other means: the TPDO1 wait names them
         with pytest.raises(DriveError, match=r"no TPDO1 from nodes \[7, 9\]"):
             bus.start(timeout=0.3)
         with pytest.raises(DriveError, match="not started"):

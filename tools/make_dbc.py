@@ -4,7 +4,9 @@ Usage: ``python tools/make_dbc.py [--out PATH] [--check]``. ``--check`` writes n
 and exits 1 if the file on disk differs from what this script generates.
 
 The DBC has one message per frame per node id 1..32 (DBC has no id ranges): TPDO1_n,
-RPDO1_n, EMCY_n, HEARTBEAT_n, plus NMT and SYNC, with the layouts and the position
+RPDO1_n, EMCY_n, HEARTBEAT_n, SDO_RX_n and SDO_TX_n (the bring-up's requests and the
+drive's responses: command byte, index, sub-index and 4 data bytes, as expedited
+transfers carry them), plus NMT and SYNC, with the layouts and the position
 scaling of :mod:`decoder.can.frames` (1 count = 1e-6 rad, or 1e-6 m for prismatic
 joints). The statusword is split into its CiA 402 bits (so a log shows
 ``SW_OperationEnabled``); the controlword, whose values the master always sends whole,
@@ -56,6 +58,7 @@ EMCY_CODE_VALUES = (
     (frames.EMCY_NO_ERROR, "NoError_ErrorReset"),
     (0x1000, "GenericError"),
     (0x8130, "LifeGuardOrHeartbeatError"),
+    (frames.EMCY_PARAMETER_ERROR, "ParameterError"),
     (frames.EMCY_FOLLOWING_ERROR, "FollowingError"),
 )
 
@@ -193,6 +196,26 @@ def render_dbc(node_ids: Iterable[int] = NODE_IDS) -> str:
         )
         comments.append(f'CM_ BO_ {heartbeat} "Heartbeat of node {n}; NmtState 0 is the boot-up.";')
         values.append(_values(heartbeat, "NmtState", NMT_STATE_VALUES))
+
+        for cob, name, sender, receiver, what in (
+            (frames.COB_SDO_RX + n, f"SDO_RX_{n}", MASTER, drive, "SDO request to"),
+            (frames.COB_SDO_TX + n, f"SDO_TX_{n}", drive, MASTER, "SDO response of"),
+        ):
+            messages.append(
+                "\n".join(
+                    [
+                        f"BO_ {cob} {name}: 8 {sender}",
+                        _signal("Command", 0, 8, False, "1", "0", "255", "", receiver),
+                        _signal("Index", 8, 16, False, "1", "0", "65535", "", receiver),
+                        _signal("SubIndex", 24, 8, False, "1", "0", "255", "", receiver),
+                        _signal("Data", 32, 32, False, "1", "0", "4294967295", "", receiver),
+                    ]
+                )
+            )
+            comments.append(
+                f'CM_ BO_ {cob} "{what} node {n} (CiA 301; expedited: Data holds the value, '
+                'an abort its code).";'
+            )
 
     header = "\n".join(
         [

@@ -71,6 +71,12 @@ class Command(enum.Enum):
     FAULT_RESET = "FAULT_RESET"
 
 
+MODE_NONE = 0
+"""Modes of operation (object 0x6060) value "no mode assigned"."""
+MODE_CSP = 8
+"""Modes of operation (object 0x6060) value "cyclic synchronous position", the only mode
+of the drives of this bus."""
+
 # Canonical controlwords the master sends.
 CW_DISABLE_VOLTAGE = 0x0000
 CW_QUICK_STOP = 0x0002
@@ -274,6 +280,11 @@ class PowerStateMachine:
     def __init__(self) -> None:
         self.state = Cia402State.NOT_READY_TO_SWITCH_ON
         self._last_controlword = 0
+
+    @property
+    def last_controlword(self) -> int:
+        """The last controlword applied (object 0x6040 as the drive holds it)."""
+        return self._last_controlword
 
     def init_complete(self) -> None:
         """Transition 1: self-test and initialisation done."""

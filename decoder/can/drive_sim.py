@@ -16,6 +16,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Self
 
 import can
@@ -23,6 +24,9 @@ import can
 from decoder.can import frames
 from decoder.can.cia402 import (
     CW_DISABLE_VOLTAGE,
+    MODE_CSP,
+    MODE_NONE,
+    POWERED_STATES,
     STATE_BITS,
     SW_FOLLOWING_ERROR,
     SW_FOLLOWS_COMMAND,
@@ -32,6 +36,7 @@ from decoder.can.cia402 import (
     Cia402State,
     PowerStateMachine,
 )
+from decoder.can.drive_od import DEFAULT_EDS, DriveNode, RackNetwork, load_eds
 from decoder.can.frames import Emcy, NmtCommand, NmtState
 
 log = logging.getLogger(__name__)
@@ -103,6 +108,12 @@ class SimulatedDrive:
     acts over the interval that SYNC n opens. Entering OPERATION_ENABLED makes the
     current position the demand and discards any latched target, including the one in
     the enabling RPDO itself, so enabling never moves the joint.
+
+    Mode of operation (object 0x6060, :attr:`mode`): the pure model starts in mode 8; the
+    rack sets the EDS power-on value (0, no mode) until the master writes 8 over SDO. A
+    command that would reach OPERATION_ENABLED in any other mode faults the drive instead
+    (EMCY 0x6320 parameter error), as does leaving mode 8 while powered
+    (:meth:`set_mode`): it never runs a mode it was not told to.
     """
 
     def __init__(self, params: DriveParams) -> None:
@@ -117,6 +128,8 @@ class SimulatedDrive:
         """Last RPDO target not yet taken at a SYNC, rad or m."""
         self.following_error = False
         self.error_code = frames.EMCY_NO_ERROR
+        self.mode = MODE_CSP
+        """Modes of operation (0x6060 = display 0x6061): MODE_CSP or MODE_NONE."""
 
     @property
     def node_id(self) -> int:
@@ -154,6 +167,8 @@ class SimulatedDrive:
         after = self.machine.apply_controlword(controlword)
         if after is before:
             return None
+        if after is Cia402State.OPERATION_ENABLED and self.mode != MODE_CSP:
+            return self._fault(frames.EMCY_PARAMETER_ERROR)  # refuse to run without mode 8
         if after is not Cia402State.QUICK_STOP_ACTIVE:
             # Enabled: hold where the joint is; anything else: the brake holds it.
             self.demand = self.position
@@ -202,6 +217,19 @@ class SimulatedDrive:
             self.latched_target = None
         return None
 
+    def set_mode(self, mode: int) -> Emcy | None:
+        """Object 0x6060 written: MODE_CSP or MODE_NONE, else ValueError (nothing changes).
+
+        Leaving mode 8 while the drive is powered faults it (returns the EMCY 0x6320 to send).
+        """
+        if mode not in (MODE_CSP, MODE_NONE):
+            raise ValueError(f"drive {self.node_id}: mode of operation {mode} not supported "
+                             f"(only {MODE_CSP}, cyclic synchronous position)")
+        self.mode = mode
+        if mode != MODE_CSP and self.machine.state in POWERED_STATES:
+            return self._fault(frames.EMCY_PARAMETER_ERROR)
+        return None
+
     def communication_lost(self) -> None:
         """NMT left OPERATIONAL: the drive disables its voltage (abort option "disable
         voltage", object 0x6007 = 2); the brake holds."""
@@ -246,6 +274,13 @@ class SimulatedDriveRack:
       sends its TPDO1 (0x180+n). A TPDO1 is also sent at once whenever a controlword
       changes the statusword, and on entering OPERATIONAL.
     - EMCY (0x080+n) on a fault and on its reset (PRE-OPERATIONAL or OPERATIONAL).
+    - SDO (0x600+n requests, 0x580+n responses) in every NMT state but STOPPED, from the
+      object dictionary of ``eds`` (default the shipped one): a canopen LocalNode per drive
+      linked to the model (:mod:`decoder.can.drive_od`). The power-on mode of operation is
+      the EDS's (0: the master must write 8 before the drive enables); a PDO made invalid
+      over SDO is ignored (RPDO1) or not sent (TPDO1); 0x1017 sets the node's heartbeat
+      period (``heartbeat_period`` is the power-on value; 0 = silent). NMT reset node
+      restores every object, reset communication the 0x1000..0x1FFF ones.
 
     The bus callbacks run in one python-can Notifier thread; heartbeats come from one
     more thread. Usable as a context manager (``start`` / ``close``).
@@ -260,6 +295,7 @@ class SimulatedDriveRack:
         heartbeat_period: float = 0.1,
         max_sync_step: float = 0.05,
         clock: Callable[[], float] = time.monotonic,
+        eds: str | Path | None = None,
         **bus_kwargs: object,
     ) -> None:
         if not drives:
@@ -286,6 +322,9 @@ class SimulatedDriveRack:
         self._heartbeat_thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._send_lock = threading.Lock()
+        self._rpdo_off: set[int] = set()  # nodes whose RPDO1 / TPDO1 was made invalid (SDO)
+        self._tpdo_off: set[int] = set()
+        self._sdo = self._make_sdo_nodes(eds)
 
     # lifecycle -------------------------------------------------------------------------
 
@@ -342,6 +381,8 @@ class SimulatedDriveRack:
     def _send_tpdo(self, drive: SimulatedDrive) -> None:
         # Hot path (every SYNC and every state change): no range checks needed, the
         # position stays between the initial position and i32-range targets.
+        if drive.node_id in self._tpdo_off:
+            return
         statusword = drive.statusword()
         counts = round(drive.position * frames.COUNTS_PER_UNIT)
         self._send(frames.message(frames.COB_TPDO1 + drive.node_id, _PDO1.pack(statusword, counts)))
@@ -355,9 +396,23 @@ class SimulatedDriveRack:
         self._nmt[node] = NmtState.PRE_OPERATIONAL
 
     def _heartbeat_loop(self) -> None:
-        while not self._stop.wait(self.heartbeat_period):
-            for node in self.drives:
-                self._send(frames.encode_heartbeat(node, self._nmt[node]))
+        """Each node's heartbeat every 0x1017 ms (its own period, 0 = none), in real time."""
+        start = time.monotonic()
+        due = {node: start + sdo.heartbeat_ms / 1000.0 for node, sdo in self._sdo.items()}
+        while True:
+            soonest = min(due.values())
+            if self._stop.wait(min(max(soonest - time.monotonic(), 0.0), 0.05)):
+                return
+            now = time.monotonic()
+            for node, sdo in self._sdo.items():
+                period = sdo.heartbeat_ms / 1000.0
+                if period <= 0.0:
+                    due[node] = now + 0.05  # silent; look again soon
+                elif now >= due[node]:
+                    self._send(frames.encode_heartbeat(node, self._nmt[node]))
+                    due[node] = max(due[node] + period, now)
+                else:
+                    due[node] = min(due[node], now + period)  # a shorter period acts now
 
     def _on_message(self, message: can.Message) -> None:
         if message.is_extended_id or message.is_error_frame or message.is_remote_frame:
@@ -370,9 +425,11 @@ class SimulatedDriveRack:
             self._on_rpdo(node, message.data)
         elif cob == frames.COB_NMT:
             self._on_nmt(message)
+        elif function == frames.COB_SDO_RX and node in self._sdo:
+            self._on_sdo(node, message)
 
     def _on_rpdo(self, node: int, data: bytearray) -> None:
-        if self._nmt[node] is not NmtState.OPERATIONAL:
+        if self._nmt[node] is not NmtState.OPERATIONAL or node in self._rpdo_off:
             return
         if len(data) != frames.PDO1_DLC:
             log.warning("drive %d: RPDO1 with %d bytes ignored (expected 6)", node, len(data))
@@ -425,6 +482,43 @@ class SimulatedDriveRack:
                 self._nmt[node] = NmtState.PRE_OPERATIONAL
             elif command is NmtCommand.RESET_NODE:
                 drive.reset()
+                self._sdo[node].reset(application=True)
                 self._boot(node)
             else:  # RESET_COMMUNICATION
+                self._sdo[node].reset(application=False)
                 self._boot(node)
+
+    # SDO (Notifier thread) ----------------------------------------------------------------
+
+    def _make_sdo_nodes(self, eds: str | Path | None) -> dict[int, DriveNode]:
+        """One canopen LocalNode per drive on one send-only canopen network."""
+        od = load_eds(DEFAULT_EDS if eds is None else eds)
+        network = RackNetwork(self._send)
+        heartbeat_ms = round(self.heartbeat_period * 1000)
+        return {
+            node: DriveNode(drive, od, network, heartbeat_ms=heartbeat_ms,
+                            controlword=self._sdo_controlword, emcy=self._send_emcy,
+                            pdo_changed=self._pdo_changed)
+            for node, drive in self.drives.items()
+        }
+
+    def _on_sdo(self, node: int, message: can.Message) -> None:
+        if self._nmt[node] is not NmtState.STOPPED:  # CiA 301: no SDO in STOPPED
+            self._sdo[node].on_request(message.arbitration_id, message.data, message.timestamp)
+
+    def _sdo_controlword(self, node: int, controlword: int) -> None:
+        """A controlword written over SDO (0x6040): acts as the RPDO1's would."""
+        drive = self.drives[node]
+        before = drive.statusword()
+        emcy = drive.apply_controlword(controlword)
+        if emcy is not None:
+            self._send_emcy(emcy)
+        if drive.statusword() != before and self._nmt[node] is NmtState.OPERATIONAL:
+            self._send_tpdo(drive)
+
+    def _pdo_changed(self, node: int, rpdo_valid: bool, tpdo_valid: bool) -> None:
+        for off, valid in ((self._rpdo_off, rpdo_valid), (self._tpdo_off, tpdo_valid)):
+            if valid:
+                off.discard(node)
+            else:
+                off.add(node)

@@ -48,6 +48,10 @@ COB_EMCY = 0x080
 COB_TPDO1 = 0x180
 COB_RPDO1 = 0x200
 COB_HEARTBEAT = 0x700
+COB_SDO_TX = 0x580
+"""SDO response of node n (server to client): 0x580 + n."""
+COB_SDO_RX = 0x600
+"""SDO request to node n (client to server): 0x600 + n."""
 
 FUNCTION_MASK = 0x780
 NODE_MASK = 0x07F
@@ -59,6 +63,22 @@ EMCY_NO_ERROR = 0x0000
 """EMCY error code "error reset or no error", sent when a fault is cleared."""
 EMCY_FOLLOWING_ERROR = 0x8611
 """EMCY error code "control: position following error" (CiA 402)."""
+
+EMCY_PARAMETER_ERROR = 0x6320
+"""EMCY error code "software: parameter error" (CiA 301): the simulated drive was told to
+enable operation (or left mode 8 while enabled) without mode of operation 8."""
+
+RPDO1_MAPPING = (0x60400010, 0x607A0020)
+"""RPDO1 mapping entries (object 0x1600 sub 1, 2; index << 16 | subindex << 8 | bits):
+controlword 0x6040 u16, target position 0x607A i32."""
+TPDO1_MAPPING = (0x60410010, 0x60640020)
+"""TPDO1 mapping entries (object 0x1A00 sub 1, 2): statusword 0x6041 u16, position actual
+value 0x6064 i32."""
+RPDO1_TRANSMISSION_TYPE = 0xFF
+"""RPDO1 is event driven: the controlword acts on receipt (a STOP never waits for a SYNC);
+in cyclic synchronous position the target is taken at the next SYNC anyway."""
+TPDO1_TRANSMISSION_TYPE = 1
+"""TPDO1 is synchronous, sent on every SYNC (and at once on a statusword change)."""
 
 ERROR_REGISTER_GENERIC = 0x01
 ERROR_REGISTER_DEVICE_PROFILE = 0x20

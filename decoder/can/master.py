@@ -23,7 +23,7 @@ import math
 import struct
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Self
 
@@ -31,6 +31,7 @@ import can
 import numpy as np
 
 from decoder.can import frames
+from decoder.can.bringup import BringUp, BringUpError, BringUpSettings, Identity
 from decoder.can.cia402 import (
     CW_DISABLE_VOLTAGE,
     CW_ENABLE_OPERATION,
@@ -83,6 +84,12 @@ class DriveBus:
     "Disabled" means the drive reports NOT_READY_TO_SWITCH_ON, SWITCH_ON_DISABLED or
     FAULT (:data:`decoder.can.cia402.DISABLED_STATES`): voltage off, brake holding.
     """
+
+    bringup: BringUpSettings | None = BringUpSettings()
+    """How :meth:`start` brings the nodes up over SDO (:meth:`configure_nodes`): by default
+    against the shipped EDS of the simulated drive. Set it (an instance attribute) before
+    :meth:`start`; None: no SDO at all, for drives configured by other means."""
+    _bringup: BringUp | None = None  # created by configure_nodes()
 
     def __init__(
         self,
@@ -152,11 +159,14 @@ class DriveBus:
     # lifecycle -------------------------------------------------------------------------
 
     def start(self, timeout: float = 2.0) -> Self:
-        """Open the bus, NMT-start every node and wait until each has sent a TPDO1.
+        """Open the bus, bring every node up over SDO (:meth:`configure_nodes`, unless
+        :attr:`bringup` is None), NMT-start every node and wait until each has sent a TPDO1.
 
         Afterwards positions and states are known, and every drive has been sent
         "disable voltage" (the master starts with the drives off; call :meth:`enable`).
-        Raises DriveError naming the nodes that did not answer within ``timeout`` s.
+        Raises DriveError naming the nodes that did not answer within ``timeout`` s (the
+        bring-up waits :attr:`bringup`'s SDO timeout per transfer and names the nodes that
+        are missing or not the EDS's drive).
         """
         if self._bus is not None:
             raise DriveError("DriveBus already started")
@@ -174,6 +184,8 @@ class DriveBus:
                 listeners.append(self._writer)
             self._notifier = can.Notifier(self._bus, listeners, timeout=0.1)
             self._started_at = self._clock()
+            if self.bringup is not None:
+                self.configure_nodes(self.node_ids)
             self._await_first_tpdos(timeout)
             with self._rx:
                 positions = list(self._positions)
@@ -214,6 +226,60 @@ class DriveBus:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+    # SDO bring-up ----------------------------------------------------------------------
+
+    def configure_nodes(self, node_ids: Iterable[int]) -> dict[int, Identity]:
+        """Bring these nodes up over SDO (:mod:`decoder.can.bringup`), all in parallel.
+
+        Sends them NMT "enter PRE-OPERATIONAL" (a powered drive disables), then per node:
+        device type and identity checked against :attr:`bringup`'s EDS, mode of operation
+        8 set and read back, the RPDO1 / TPDO1 mappings written per CiA 301, and the
+        producer heartbeat time 0x1017 = ``heartbeat_period``. The nodes stay
+        PRE-OPERATIONAL: NMT-start them afterwards (:meth:`start` does).
+
+        Blocks until every node is done (expedited SDO: a few ms per node) and returns
+        each node's identity; raises DriveError naming every node that failed and why (a
+        missing node: "no SDO answer"). A no-op returning {} when :attr:`bringup` is None.
+        Called by :meth:`start` and by recovery for rebooted nodes, from any thread but
+        the bus receiver's (which carries the SDO responses).
+        """
+        settings = self.bringup
+        if settings is None:
+            return {}
+        ids = list(node_ids)
+        unknown = [n for n in ids if n not in self._index]
+        if unknown:
+            raise ValueError(f"configure_nodes: nodes {unknown} are not on this DriveBus "
+                             f"({list(self.node_ids)})")
+        heartbeat_ms = round(self.heartbeat_period * 1000)
+        with self._tx_lock:
+            self._require_started()
+            bringup = self._bringup
+            if (bringup is None or bringup.settings != settings
+                    or bringup.heartbeat_ms != heartbeat_ms):
+                try:
+                    bringup = BringUp(self._send_sdo, settings, heartbeat_ms=heartbeat_ms,
+                                      where=self._where())
+                except ValueError as exc:
+                    raise DriveError(f"drive bring-up on {self._where()}: {exc}") from exc
+                self._bringup = bringup
+            for node in ids:
+                self._send(frames.encode_nmt(NmtCommand.ENTER_PRE_OPERATIONAL, node))
+        try:
+            return bringup.configure(ids)
+        except BringUpError as exc:
+            raise DriveError(str(exc)) from exc
+
+    @property
+    def bringup_seconds(self) -> float:
+        """Wall time of the last :meth:`configure_nodes`, s (0 before any)."""
+        return self._bringup.last_seconds if self._bringup is not None else 0.0
+
+    def _send_sdo(self, message: can.Message) -> None:
+        """Send an SDO request of the bring-up threads, under the transmit lock."""
+        with self._tx_lock:
+            self._send(message)
 
     # power -----------------------------------------------------------------------------
 
@@ -557,6 +623,10 @@ class DriveBus:
             self._on_heartbeat(i, message.data)
         elif function == frames.COB_EMCY:
             self._on_emcy(i, message.data)
+        elif function == frames.COB_SDO_TX:
+            bringup = self._bringup
+            if bringup is not None:  # an SDO response to the bring-up's client
+                bringup.on_response(cob, message.data, message.timestamp)
 
     def _bad(self, i: int, what: str) -> None:
         self._bad_frames += 1
