@@ -194,15 +194,23 @@ class UserFrame:
 
 @dataclass(frozen=True)
 class DriveParams:
-    """Parameters of the simulated drives.
+    """Parameters of the drives: the simulated ones' dynamics and the master's bring-up.
 
     - ``following_error_window`` (rad or m): a drive faults (EMCY) when its actual position
       lags its setpoint by more than this.
     - ``lag_time_constant`` (s): the first-order lag with which a drive follows its setpoint.
+    - ``eds``: the EDS every drive must match at bring-up (identity, device type), a path
+      relative to the YAML file; None (key absent): the shipped simulated drive's.
+    - ``heartbeat_ms`` (ms): the producer heartbeat time the master writes to each drive
+      (0x1017) and consumes at (a node silent for 3 periods is lost).
+    - ``sdo_timeout`` (s): how long the bring-up waits for each SDO response.
     """
 
     following_error_window: float = 0.1
     lag_time_constant: float = 0.01
+    eds: Path | None = None
+    heartbeat_ms: int = 100
+    sdo_timeout: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -650,7 +658,7 @@ def _build(top: _Node, source: Path, lines: dict[tuple[str | int, ...], int]) ->
         else 0.1
     )
     frames = _user_frames(f["user_frames"]) if "user_frames" in f else {}
-    drives = _drives(f["drives"]) if "drives" in f else DriveParams()
+    drives = _drives(f["drives"], source) if "drives" in f else DriveParams()
     primitives = _primitives(f["primitives"], frames) if "primitives" in f else Primitives()
 
     return RobotConfig(
@@ -831,9 +839,12 @@ def _user_frames(node: _Node) -> dict[str, UserFrame]:
     return frames
 
 
-def _drives(node: _Node) -> DriveParams:
+def _drives(node: _Node, source: Path) -> DriveParams:
     d = DriveParams()
-    df = node.fields(set(), {"following_error_window", "lag_time_constant"})
+    df = node.fields(
+        set(),
+        {"following_error_window", "lag_time_constant", "eds", "heartbeat_ms", "sdo_timeout"},
+    )
     window = (
         df["following_error_window"].number(low=0.0, low_open=True, unit="rad")
         if "following_error_window" in df
@@ -844,7 +855,39 @@ def _drives(node: _Node) -> DriveParams:
         if "lag_time_constant" in df
         else d.lag_time_constant
     )
-    return DriveParams(following_error_window=window, lag_time_constant=lag)
+    heartbeat_ms = (
+        df["heartbeat_ms"].integer(low=10, high=10_000) if "heartbeat_ms" in df
+        else d.heartbeat_ms
+    )
+    sdo_timeout = (
+        df["sdo_timeout"].number(low=0.001, high=10.0, unit="s") if "sdo_timeout" in df
+        else d.sdo_timeout
+    )
+    eds = _eds(df["eds"], source) if "eds" in df else None
+    return DriveParams(following_error_window=window, lag_time_constant=lag, eds=eds,
+                       heartbeat_ms=heartbeat_ms, sdo_timeout=sdo_timeout)
+
+
+def _eds(node: _Node, source: Path) -> Path:
+    """drives.eds: an existing EDS file that canopen parses, relative to the YAML file."""
+    path = Path(node.string())
+    if not path.is_absolute():
+        path = source.resolve().parent / path
+    if not path.is_file():
+        raise node.error(
+            f"{node.dotted}: EDS file {str(path)!r} does not exist (relative to this YAML file)"
+        )
+    from decoder.can.drive_od import load_eds  # canopen, only for a config that names one
+
+    try:
+        od = load_eds(path)
+    except ValueError as exc:
+        raise node.error(f"{node.dotted}: {exc}") from None
+    if od.get_variable(0x1018, 1) is None or od.get_variable(0x1000, 0) is None:
+        raise node.error(
+            f"{node.dotted}: EDS {str(path)!r} has no device type 0x1000 or identity 0x1018"
+        )
+    return path
 
 
 _LINEAR_PRIMITIVES = ("approach", "move_away", "insert", "extract")

@@ -113,6 +113,12 @@ def _program(args: argparse.Namespace) -> int:
         return 2
 
 
+def _can(args: argparse.Namespace) -> int:
+    from decoder.can import scan
+
+    return scan.main(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="gesture-bridge",
@@ -210,6 +216,27 @@ def build_parser() -> argparse.ArgumentParser:
     sh = psub.add_parser("show", help="print a program as a table")
     sh.add_argument("file", metavar="FILE")
     sh.set_defaults(func=_program)
+
+    p = sub.add_parser("can", help="CANopen bus tools (scan)")
+    csub = p.add_subparsers(dest="can_command", metavar="ACTION")
+    csub.required = True
+    c = csub.add_parser("scan", help="list the CANopen nodes on a bus: identity and state",
+                        description="Listen for heartbeats, ask every node id for its device "
+                                    "type over SDO, then read the identity (0x1018) and, from "
+                                    "CiA 402 drives, the power state and mode of each node "
+                                    "found. Reads only: writes no object, sends no NMT.")
+    c.add_argument("--can-interface", required=True,
+                   help="python-can interface (virtual, socketcan, remote, ...)")
+    c.add_argument("--can-channel", required=True, help="python-can channel (e.g. can0)")
+    c.add_argument("--eds", metavar="FILE",
+                   help="compare each node's vendor, product and device type with this EDS")
+    c.add_argument("--nodes", default="1-127", metavar="RANGE",
+                   help="node ids to ask, e.g. 1-18 or 1-7,11-17 (default 1-127)")
+    c.add_argument("--listen", type=float, default=0.3, metavar="S",
+                   help="seconds to listen for heartbeats and SDO answers (default 0.3)")
+    c.add_argument("--sdo-timeout", type=float, default=0.1, metavar="S",
+                   help="seconds to wait for each identity read (default 0.1)")
+    c.set_defaults(func=_can)
     return ap
 
 

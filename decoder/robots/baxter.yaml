@@ -113,6 +113,11 @@ user_frames:
 drives:
   following_error_window: 0.1       # rad (m for the fingers): EMCY beyond it
   lag_time_constant: 0.01           # s, first-order lag of the simulated drives
+  # SDO bring-up at start (decoder/can/bringup.py): each drive's identity is checked
+  # against an EDS (eds: PATH relative to this file; absent: the shipped simulated drive's,
+  # decoder/can/gesture_bridge_drive.eds), then mode 8, PDO mappings, heartbeat are written.
+  heartbeat_ms: 100                 # producer heartbeat 0x1017, ms; lost after 3 periods
+  sdo_timeout: 0.3                  # s to wait for each SDO response
 
 # Task primitives (issue 4, the dashboard assembly of the body-gesture paper, Table 1).
 # Baxter has no torso joint: ROTATE turns both grippers about the vertical line through

@@ -57,6 +57,11 @@ user_frames:
 drives:
   following_error_window: 0.1
   lag_time_constant: 0.01
+  # SDO bring-up at start (decoder/can/bringup.py): each drive's identity is checked
+  # against an EDS (eds: PATH relative to this file; absent: the shipped simulated drive's,
+  # decoder/can/gesture_bridge_drive.eds), then mode 8, PDO mappings, heartbeat are written.
+  heartbeat_ms: 100                 # producer heartbeat 0x1017, ms; lost after 3 periods
+  sdo_timeout: 0.3                  # s to wait for each SDO response
 
 # Task primitives: the single arm does the "bimanual" ones alone. The UR5 has no torso
 # joint: ROTATE swings the tool about the base z axis (pivot: base), turning it with it.
