@@ -16,20 +16,50 @@ immutable values under a lock, so nothing a client does can stall the servo
 loop; :meth:`Robot.stop` does not even wait for the lock: it tells the bus to
 send "disable voltage" to every drive from the caller's thread at once
 (category 0 stop), and the next tick sees that the drives are off.
+
+A command that sets an arm moving from rest (a JOG, a started plan) wakes the servo
+thread, which then runs the next tick at once instead of at its slot: the first
+moving setpoint leaves within the command's own handling, not up to a period later.
+The grid keeps its phase: the tick after a woken one is at its usual slot, so the
+number of setpoints per second (and the motion's timing) is unchanged.
+
+Threads, and what each may touch. ``_lock`` (one lock) owns the servo state
+(:class:`~decoder.servo.ServoLoop`), the flags ``_enabled``, ``_fault``, ``_halting``
+and the stop epochs; every write to them holds it.
+
+=================  =====================================  =================================
+thread             calls                                  under ``_lock``
+=================  =====================================  =================================
+asyncio (server)   jog, halt, stop, set_speed,            jog/halt/set_speed/run_plan:
+                   define_frame, run_plan, snapshot,      yes; stop: bus first, then yes;
+                   wait_disabled                          snapshot, wait_disabled: no
+                                                          (reads the bus' own caches)
+worker (to_thread) plan, enable                           plan: to copy q and override;
+                                                          enable: after the bus is up
+servo              _run → _tick                           the whole tick, then SYNC
+                                                          outside it
+bus rx / monitor   _on_emcy, _on_node_lost                bus disable first, then yes
+=================  =====================================  =================================
+
+Observers (:class:`TickObserver`) see every tick from the servo thread; a benchmark
+attaches one (:class:`TickRecorder`) instead of reading private state.
 """
 
 from __future__ import annotations
 
 import itertools
+import logging
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
 from decoder import motion
 from decoder import protocol as p
+from decoder.can.cia402 import DISABLED_STATES
 from decoder.can.master import DriveBus, DriveError
 from decoder.kinematics import RobotModel
 from decoder.motion import MotionPlan
@@ -37,11 +67,61 @@ from decoder.protocol import ErrorCode
 from decoder.robot_config import RobotConfig, quat_xyzw_to_matrix
 from decoder.servo import JogCommand, JogError, ServoLoop
 
+log = logging.getLogger("gesture_bridge.decoder")
+
 EventSink = Callable[[str, dict[str, str]], None]
 """Receives ``(event name, fields)`` from the servo or bus threads; must not block."""
 
 _AXIS_INDEX = {"x": 0, "y": 1, "z": 2, "rx": 3, "ry": 4, "rz": 5}
 _MOTION_EVENTS = frozenset({"DONE", "ABORTED", "PROGRESS"})
+
+
+@dataclass(frozen=True, slots=True)
+class Tick:
+    """What one servo tick did, as observers see it (times: ``clock`` seconds)."""
+
+    index: int
+    start: float
+    cost: float
+    """Seconds from the tick's start to its SYNC sent."""
+    woken: bool
+    """Pulled forward by a command that set an arm moving, instead of at its slot."""
+    started_moving: bool
+    """This tick's setpoint is the first to leave rest (since the last one at rest)."""
+    start_ns: int
+    """``time.monotonic_ns()`` at the start, for latencies measured against other stamps."""
+
+
+class TickObserver(Protocol):
+    """Sees every servo tick, from the servo thread: must be quick and never block."""
+
+    def on_tick(self, tick: Tick) -> None: ...
+
+
+class TickRecorder:
+    """A ring of the last ``capacity`` ticks, for benchmarks: attach with
+    :meth:`Robot.add_observer`; read after (or, approximately, during) a run.
+    """
+
+    def __init__(self, capacity: int = 1 << 16) -> None:
+        self.starts = np.zeros(capacity)
+        """Tick start times, ``clock`` seconds, ring-indexed by tick count."""
+        self.costs = np.zeros(capacity)
+        self.woken = np.zeros(capacity, dtype=bool)
+        self.started_moving = np.zeros(capacity, dtype=bool)
+        self.count = 0
+        self.first_move_ns: int | None = None
+        """monotonic_ns of the last tick whose setpoint left rest."""
+
+    def on_tick(self, tick: Tick) -> None:
+        k = self.count % len(self.starts)
+        self.starts[k] = tick.start
+        self.costs[k] = tick.cost
+        self.woken[k] = tick.woken
+        self.started_moving[k] = tick.started_moving
+        if tick.started_moving:
+            self.first_move_ns = tick.start_ns
+        self.count += 1
 
 
 class RobotError(Exception):
@@ -90,7 +170,6 @@ class Robot:
         model: RobotModel | None = None,
         on_event: EventSink | None = None,
         clock: Callable[[], float] = time.monotonic,
-        jitter_samples: int = 1 << 16,
     ) -> None:
         self.config = config
         self.bus = bus
@@ -109,18 +188,20 @@ class Robot:
         self._motion_seq: dict[str, str] = {}
         self._joint_of_node = dict(zip(self.model.node_ids, self.model.drive_joints))
         self._lock = threading.Lock()
+        # Owned by _lock (see the module docstring's thread table):
         self._enabled = False          # commanded power state (what we asked the drives for)
         self._fault: str | None = None
         self._halting = False
+        self._epoch = 0                # bumped by every STOP and HALT: a plan begun before is void
+        self._stops = 0                # bumped by every STOP: an ENABLE begun before fails
+        self._was_moving = False
         self._thread: threading.Thread | None = None
         self._running = False
-        self.tick_starts = np.zeros(jitter_samples)
+        self._wake = threading.Event()
+        self._observers: tuple[TickObserver, ...] = ()
         self.tick_count = 0
-        self.tick_cost = np.zeros(jitter_samples)
-        self.first_move_ns: int | None = None
-        """monotonic_ns of the last tick whose setpoint left rest (gesture→motion latency)."""
-        self._was_moving = False
         bus.on_emcy = self._on_emcy
+        bus.on_node_lost = self._on_node_lost
 
     # --- life cycle -------------------------------------------------------------
 
@@ -140,6 +221,7 @@ class Robot:
             return
         self.stop()
         self._running = False
+        self._wake.set()
         self._thread.join(timeout=2.0)
         self._thread = None
         self.bus.close()
@@ -176,31 +258,71 @@ class Robot:
         except JogError as e:
             raise RobotError(ErrorCode.LIMIT, f"JOG: {e}") from None
         with self._lock:
+            self._require_enabled("JOG")  # again: a STOP may have come in meanwhile
+            from_rest = not self.servo.is_moving()
             self._halting = False
             for cmd in cmds:
                 self.servo.set_jog(cmd)
+        if from_rest:
+            self._wake.set()
 
     def halt(self) -> None:
-        """Category 2 stop: decelerate within the configured distance and hold, drives on."""
+        """Category 2 stop: decelerate within the configured distance and hold, drives on.
+
+        A plan being planned when HALT comes is void (:meth:`run_plan` refuses it).
+        """
         with self._lock:
+            self._epoch += 1
             self.servo.halt()
             self._halting = self.servo.is_moving()
 
     def stop(self) -> None:
-        """Category 0 stop: "disable voltage" to every drive, sent from this thread, now."""
-        self.bus.disable_all()
-        self._enabled = False
+        """Category 0 stop: "disable voltage" to every drive, sent from this thread, now.
+
+        Returns once the frames are sent, without waiting for the drives
+        (:meth:`wait_disabled` does). A plan being planned is void, an ENABLE in progress
+        fails. Raises RobotError(INTERNAL) if the bus could not send to every drive.
+        """
+        error: DriveError | None = None
+        try:
+            self.bus.disable_all()
+        except DriveError as e:
+            error = e
         with self._lock:
+            self._epoch += 1
+            self._stops += 1
+            self._enabled = False
             self.servo.halt()
             self._halting = False
+        if error is not None:
+            raise RobotError(ErrorCode.INTERNAL, f"STOP: {error}")
+
+    def wait_disabled(self, timeout: float) -> list[str]:
+        """Block up to ``timeout`` s until every drive reports a disabled state.
+
+        Returns the drives that did not, as ``"node N (joint) reports STATE"`` (empty:
+        all off). Any thread; call it off the event loop.
+        """
+        if self.bus.wait_all_disabled(timeout):
+            return []
+        return [f"node {node} ({self._joint_of_node.get(node, '?')}) reports {state.name}"
+                for node, state in zip(self.bus.node_ids, self.bus.states(), strict=True)
+                if state not in DISABLED_STATES]
 
     def enable(self) -> None:
-        """Switch the drives on (fault reset first); blocking, call it off the event loop."""
+        """Switch the drives on (fault reset first); blocking, call it off the event loop.
+
+        A STOP that arrives meanwhile wins: the drives stay off and this raises.
+        """
+        with self._lock:
+            stops = self._stops
         try:
             self.bus.enable()
         except DriveError as e:
             raise RobotError(ErrorCode.STATE, f"ENABLE failed: {e}") from None
         with self._lock:
+            if stops != self._stops:  # a STOP between the bus' enable and here
+                raise RobotError(ErrorCode.STATE, "ENABLE aborted: a STOP came in meanwhile")
             self.servo.reset(self.bus.actual_positions())
             self._fault = None
             self._halting = False
@@ -256,11 +378,24 @@ class Robot:
         except motion.MotionError as e:
             raise RobotError(ErrorCode(e.code), f"{verb}: {e.reason}") from None
 
-    def run_plan(self, plan: MotionPlan, seq: int | None) -> str:
-        """Hand a plan to the servo loop; returns its motion id (events carry it)."""
-        self._require_enabled(plan.name)
+    @property
+    def epoch(self) -> int:
+        """Bumped by every STOP and HALT. Read it before :meth:`plan`, pass it to
+        :meth:`run_plan`: a plan begun before a STOP or HALT is then refused."""
+        return self._epoch
+
+    def run_plan(self, plan: MotionPlan, seq: int | None, *, epoch: int | None = None) -> str:
+        """Hand a plan to the servo loop; returns its motion id (events carry it).
+
+        ``epoch``: :attr:`epoch` as read before planning; if a STOP or HALT came since,
+        the plan is discarded (RobotError STATE) and nothing moves.
+        """
         motion_id = str(next(self._motion_ids))
         with self._lock:
+            if epoch is not None and epoch != self._epoch:
+                raise RobotError(ErrorCode.STATE, f"{plan.name}: discarded: a STOP or HALT "
+                                 "came while it was being planned; nothing moved")
+            self._require_enabled(plan.name)
             if not np.array_equal(self.servo.q_setpoint, plan.q[0]):
                 raise RobotError(ErrorCode.STATE, f"{plan.name}: the robot moved while it was "
                                  "being planned; send it again")
@@ -270,6 +405,7 @@ class Robot:
                 raise RobotError(ErrorCode.STATE, f"{plan.name}: {e}") from None
             self._halting = False
             self._motion_seq[motion_id] = "-" if seq is None else str(seq)
+        self._wake.set()
         return motion_id
 
     def _require_enabled(self, verb: str) -> None:
@@ -299,10 +435,14 @@ class Robot:
         q = self.bus.actual_positions()
         if self._fault is not None or self.bus.faults():
             drives = "fault"
+        elif self.bus.all_disabled():
+            drives = "disabled"
+        elif not self._enabled:
+            drives = "disabling"  # commanded off (STOP), not yet confirmed by every drive
         elif self.bus.all_enabled():
             drives = "enabled"
         else:
-            drives = "disabled"
+            drives = "enabling"
         if self._fault is not None:
             mode = "fault"
         elif not self._enabled:
@@ -327,38 +467,64 @@ class Robot:
 
     # --- servo thread -------------------------------------------------------------
 
-    def _run(self) -> None:
-        period = self.period
-        next_tick = self.clock()
-        n = len(self.tick_starts)
-        while self._running:
-            start = self.clock()
-            self.tick_starts[self.tick_count % n] = start
-            try:
-                self._tick(start)
-            except Exception as e:  # never leave the robot moving on a bug
-                self.bus.disable_all()
-                self._enabled = False
-                self._fault = f"servo error: {type(e).__name__}: {e}"
-                self.on_event("FAULT", {"reason": "servo_error"})
-            self.tick_cost[self.tick_count % n] = self.clock() - start
-            self.tick_count += 1
-            next_tick += period
-            delay = next_tick - self.clock()
-            if delay > 0:
-                time.sleep(delay)
-            elif delay < -period:  # overran by more than a tick: skip, do not burst
-                next_tick = self.clock()
+    def add_observer(self, observer: TickObserver) -> None:
+        """Let ``observer`` see every tick from now on (from the servo thread)."""
+        self._observers = (*self._observers, observer)
 
-    def _tick(self, now: float) -> None:
+    def remove_observer(self, observer: TickObserver) -> None:
+        self._observers = tuple(o for o in self._observers if o is not observer)
+
+    def _run(self) -> None:
+        """The fixed-rate loop: one tick per slot ``t_k = t_0 + k T``; a wake pulls the
+        next slot's tick forward (at most one slot ahead), the grid keeps its phase."""
+        period = self.period
+        clock = self.clock
+        wake = self._wake
+        next_slot = clock()
+        woken = False
+        while self._running:
+            wake.clear()
+            start = clock()
+            start_ns = time.monotonic_ns()
+            try:
+                started_moving = self._tick(start)
+            except Exception as e:  # never leave the robot moving on a bug
+                started_moving = False
+                if self._fault is None:
+                    log.exception("servo tick failed; drives off")
+                    self._fail(f"servo error: {type(e).__name__}: {e}",
+                               {"reason": "servo_error"})
+            cost = clock() - start
+            if self._observers:
+                tick = Tick(self.tick_count, start, cost, woken, started_moving, start_ns)
+                for observer in self._observers:
+                    observer.on_tick(tick)
+            self.tick_count += 1
+            next_slot += period  # the slot this tick took (its own, or the next one pulled in)
+            delay = next_slot - clock()
+            if delay < -period:  # overran by more than a tick: skip, do not burst
+                next_slot = clock()
+                woken = False
+            elif delay <= 0:
+                woken = False
+            elif woken:
+                # A woken tick took the next slot's place: wait out its slot undisturbed,
+                # so wakes never run more than one slot ahead of the grid.
+                time.sleep(delay)
+                woken = False
+            else:
+                woken = wake.wait(delay)
+
+    def _tick(self, now: float) -> bool:
+        """One servo tick; True if its setpoint is the first to leave rest."""
+        started_moving = False
         with self._lock:
             if self._enabled and self.bus.all_enabled():
                 step = self.servo.step(now)
                 self.bus.write_setpoints(step.q_setpoint)
                 moving = step.moving
                 events = step.events
-                if moving and not self._was_moving:
-                    self.first_move_ns = time.monotonic_ns()
+                started_moving = moving and not self._was_moving
                 self._was_moving = moving
                 if self._halting and not moving:
                     self._halting = False  # the servo reports HALT_COMPLETE itself
@@ -380,12 +546,33 @@ class Robot:
                 self.on_event(ev.code, {"seq": seq, "motion": motion_id, **detail})
             else:
                 self.on_event("STATUS", {"code": ev.code, "arm": ev.arm, **ev.detail})
+        return started_moving
+
+    def _fail(self, fault: str, fields: dict[str, str]) -> None:
+        """A fault: every drive off (bus first, no lock wait), the fault kept until ENABLE
+        succeeds, and a FAULT event. Any thread."""
+        try:
+            self.bus.disable_all()
+        except DriveError:
+            pass  # the bus itself is gone: the drives' own comm-loss reaction stops them
+        with self._lock:
+            self._fault = fault
+            self._enabled = False
+            self._stops += 1
+            self._epoch += 1
+            self.servo.halt()
+            self._halting = False
+        self.on_event("FAULT", fields)
+
+    def _on_node_lost(self, node: int) -> None:
+        """Heartbeat consumer (bus monitor thread): a drive fell silent."""
+        joint = self._joint_of_node.get(node, "?")
+        self._fail(f"node {node} ({joint}) heartbeat lost: drive gone or bus down",
+                   {"node": str(node), "joint": joint, "reason": "heartbeat_lost"})
 
     def _on_emcy(self, node: int, code: int, register: int, data: bytes) -> None:
         if code == 0:  # "error reset / no error"
             return
-        self._fault = f"node {node} EMCY 0x{code:04X}"
-        self._enabled = False
-        self.bus.disable_all()
-        self.on_event("FAULT", {"node": str(node), "joint": self._joint_of_node.get(node, "?"),
-                                "code": f"0x{code:04X}"})
+        self._fail(f"node {node} EMCY 0x{code:04X}",
+                   {"node": str(node), "joint": self._joint_of_node.get(node, "?"),
+                    "code": f"0x{code:04X}"})

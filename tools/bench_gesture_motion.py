@@ -478,34 +478,34 @@ def plan_performers(performers: int, starts: int, seed: int) -> list[tuple[dict,
     return out
 
 
-def next_tick_due_ns(robot: Any) -> int | None:
+def next_tick_due_ns(ticks: Any, period: float) -> int | None:
     """When the servo tick after now is due: the last tick's start + period (monotonic ns).
 
-    Read without a lock from the servo's ring (``tick_starts``, time.monotonic seconds);
-    None before the first tick.
+    Read without a lock from a :class:`decoder.robot.TickRecorder` (``starts``,
+    time.monotonic seconds); None before the first tick.
     """
-    k = robot.tick_count
+    k = ticks.count
     if k == 0:
         return None
-    return round((robot.tick_starts[(k - 1) % len(robot.tick_starts)] + robot.period) * 1e9)
+    return round((ticks.starts[(k - 1) % len(ticks.starts)] + period) * 1e9)
 
 
-def servo_window(robot: Any) -> str:
+def servo_window(ticks: Any, period: float) -> str:
     """One line: the servo's period jitter and tick cost over the ticks its ring still holds."""
     from bench_latency import jitter, ring_window
 
-    count = robot.tick_count
-    n = min(count, len(robot.tick_starts)) - 1
+    count = ticks.count
+    n = min(count, len(ticks.starts)) - 1
     if n < 2:
         return "servo: too few ticks recorded"
-    starts = ring_window(robot.tick_starts, count - n, count)
-    cost = Summary.of(ring_window(robot.tick_cost, count - n, count) * 1e3)
-    j = jitter(starts, robot.period)
+    starts = ring_window(ticks.starts, count - n, count)
+    cost = Summary.of(ring_window(ticks.costs, count - n, count) * 1e3)
+    j = jitter(starts, period)
     js = Summary.of(np.abs(j) * 1e3)
-    return (f"servo over its last {n} ticks ({n * robot.period:.0f} s): |period jitter| p50 "
+    return (f"servo over its last {n} ticks ({n * period:.0f} s): |period jitter| p50 "
             f"{js.p50:.3f}  p99 {js.p99:.3f}  max {js.max:.3f} ms; tick cost p50 {cost.p50:.3f}  "
             f"p99 {cost.p99:.3f}  max {cost.max:.3f} ms; periods > 2T: "
-            f"{int(np.count_nonzero(j > robot.period))}")
+            f"{int(np.count_nonzero(j > period))}")
 
 
 # --- the run ------------------------------------------------------------------------
@@ -559,9 +559,12 @@ def parse_args(argv: Sequence[str] | None) -> Plan:
 async def start_decoder(robot: str) -> Any:
     """A decoder on this loop: ephemeral port, a fresh virtual channel, drives enabled."""
     from decoder.daemon import Decoder, DecoderOptions
+    from decoder.robot import TickRecorder
 
     d = Decoder(DecoderOptions(robot=robot, port=0, can_channel=f"bgm-{uuid.uuid4().hex[:8]}"))
     await d.start()
+    d.ticks = TickRecorder()  # the servo's ticks, seen through its observer hook
+    d.robot.add_observer(d.ticks)
     return d
 
 
@@ -759,7 +762,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         bus = can.Bus(interface=decoder.options.can_interface, channel=decoder.channel)
         notifier = can.Notifier(bus, [probe], timeout=0.1)
         jog_tap = TimedTap(robot, "jog", key=lambda args, kw, r: (kw.get("arm", args[0]),
-                                                                   next_tick_due_ns(robot)))
+                                                                   next_tick_due_ns(
+                                                                       decoder.ticks,
+                                                                       robot.period)))
         with tempfile.TemporaryDirectory(prefix="bench-gm-") as tmp:
             try:
                 run = measure(plan, decoder, probe, Path(tmp))
@@ -769,7 +774,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 return 1
         drift = ClockMap.measure().offset_ns - clock.offset_ns
         period = robot.period
-        servo = servo_window(robot)
+        servo = servo_window(decoder.ticks, period)
         accepted = list(jog_tap.records)
         nodes = {a: arm_nodes(a, robot.model.arm_drive_indices, arms)
                  for a in (*arms, "both")}

@@ -209,9 +209,12 @@ async def start_echo_server() -> asyncio.Server:
 async def start_decoder(robot: str) -> Any:
     """Build and start a decoder on this loop: ephemeral port, a fresh virtual channel."""
     from decoder.daemon import Decoder, DecoderOptions
+    from decoder.robot import TickRecorder
 
     d = Decoder(DecoderOptions(robot=robot, port=0, can_channel=f"bench-{uuid.uuid4().hex[:8]}"))
     await d.start()
+    d.ticks = TickRecorder()  # the servo's ticks, seen through its observer hook
+    d.robot.add_observer(d.ticks)
     return d
 
 
@@ -637,11 +640,12 @@ def measure_load(decoder: Any, clients: int, rate_hz: float, seconds: float) -> 
                 ready += 1
             else:
                 outs.append(payload)
-        c0 = robot.tick_count
+        ticks = decoder.ticks
+        c0 = ticks.count
         t0, w0 = os.times(), time.monotonic()
         go.set()
         time.sleep(seconds)
-        c1 = robot.tick_count
+        c1 = ticks.count
         t1, w1 = os.times(), time.monotonic()
         while len(outs) < clients:
             kind, payload = results.get(timeout=seconds + 30.0)
@@ -660,14 +664,14 @@ def measure_load(decoder: Any, clients: int, rate_hz: float, seconds: float) -> 
     res.cpu_share = ((t1.user - t0.user) + (t1.system - t0.system)) / (w1 - w0)
     done = os.times()
     res.client_cpu_s = done.children_user + done.children_system
-    starts = ring_window(robot.tick_starts, c0, c1)
+    starts = ring_window(ticks.starts, c0, c1)
     res.ticks = len(starts)
     if len(starts) >= 2:
         j = jitter(starts, robot.period)
         res.jitter = Summary.of(np.abs(j) * 1e3)
         res.rate_hz = (len(starts) - 1) / (starts[-1] - starts[0])
         res.overruns = int(np.count_nonzero(j > robot.period))
-    res.tick_cost = Summary.of(ring_window(robot.tick_cost, c0, c1) * 1e3)
+    res.tick_cost = Summary.of(ring_window(ticks.costs, c0, c1) * 1e3)
     res.rtt_ms = [r for o in res.clients for r in o["rtt_ms"]]
     broken = [f"client {o['index']}: {o['error']}" for o in res.clients if o["error"]]
     silent = [f"client {o['index']}: no OK reply" for o in res.clients if not o["ok"]]

@@ -522,7 +522,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         notifier = can.Notifier(bus, [probe], timeout=0.1)
         robot = decoder.robot
         tap = TimedTap(robot, "run_plan",
-                       key=lambda args, kw, motion_id: (motion_id, next_tick_due_ns(robot)))
+                       key=lambda args, kw, motion_id: (motion_id, next_tick_due_ns(
+                           decoder.ticks, robot.period)))
         try:
             asyncio.run(measure(plan, decoder, probe, tap, result))
         except (MeasurementError, OSError) as e:
