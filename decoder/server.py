@@ -1,10 +1,30 @@
 """The decoder's TCP server: a thin asyncio layer over the protocol, sessions and the robot.
 
-One task per connection reads bytes, frames them into lines
-(:class:`~decoder.protocol.LineFramer`), parses each into a request, lets the
-:class:`~decoder.session.Session` admit it and the :class:`Dispatcher` execute it,
-and writes the reply. Events from the servo and bus threads come in through
-``loop.call_soon_threadsafe`` and go out to every greeted session.
+Two tasks per connection. The *reader* reads bytes, frames them into lines
+(:class:`~decoder.protocol.LineFramer`) and parses each at once; the *worker* takes
+the parsed requests in order, lets the :class:`~decoder.session.Session` admit each
+and the :class:`Dispatcher` execute it (a MOVE or primitive is planned off the loop,
+10-60 ms), and writes the replies in that order.
+
+STOP and HALT never wait in that queue (DESIGN.md §5). The reader acts on them the
+moment their line is framed, on whatever connection, while the worker of that or any
+other connection may be planning:
+
+- the robot is stopped (drives off) or halted at once, from the reader;
+- requests still waiting in any connection's queue that would move the robot (JOG,
+  MOVE, GRIP, the primitives; for STOP also ENABLE) are answered ``ERR STATE``
+  "cancelled by STOP" in their order: they were sent before it, and a HALT or STOP
+  overrides what came before it;
+- a plan being computed when the STOP or HALT came is discarded when it finishes
+  (``ERR STATE``), never started (:attr:`Robot.epoch <decoder.robot.Robot.epoch>`);
+- STOP is answered ``OK drives=disabled`` once every drive has reported a disabled
+  state on the bus, or ``ERR INTERNAL`` naming each drive that did not within
+  :attr:`ServerLimits.stop_confirm_s`, with a ``* FAULT reason=stop_unconfirmed`` event.
+
+So replies to STOP, HALT and what they cancel may overtake the reply of the request
+being executed; every reply carries its request's seq. Events from the servo and bus
+threads come in through ``loop.call_soon_threadsafe`` and go out to every greeted
+session.
 
 Limits (DESIGN.md §8), all constructor arguments of :class:`ServerLimits`:
 line length (512 B → ``ERR TOO_LONG`` and close), connections (16), a
@@ -20,7 +40,9 @@ import asyncio
 import itertools
 import logging
 import time
+from collections import deque
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 from decoder import protocol as p
@@ -30,6 +52,9 @@ from decoder.session import Ownership, RateLimiter, Session
 log = logging.getLogger("gesture_bridge.decoder")
 
 DEFAULT_PORT = 5005
+
+_CANCELLED_BY_HALT = (p.Jog, p.Move, p.Grip, p.Primitive)
+_CANCELLED_BY_STOP = (*_CANCELLED_BY_HALT, p.Enable)
 
 
 @dataclass(frozen=True)
@@ -45,6 +70,16 @@ class ServerLimits:
     """A reader this far behind (bytes not yet sent) is dropped, never waited for."""
     watchdog_s: float = 0.5
     """Control owner silence (any request, PING included) that halts a moving robot."""
+    stop_confirm_s: float = 0.5
+    """Seconds STOP's reply waits for every drive to report disabled before it answers
+    ``ERR INTERNAL`` naming those that did not. A CiA 402 drive answers "disable voltage"
+    within a cycle or two (a few ms); the bound is wide so that a loaded host's late
+    frames are not reported as a faulty drive, and longer than the heartbeat consumer's
+    0.3 s, so a drive that is gone is reported as lost too."""
+    max_queue: int = 256
+    """Requests (and replies to send in their place) that may wait on one connection
+    behind the one being executed: beyond, ``ERR BUSY``. Above ``burst``, so a burst is
+    answered by the rate limiter; a 4 KiB read holds up to ~800 short lines."""
 
 
 class Dispatcher:
@@ -70,12 +105,7 @@ class Dispatcher:
                 ttl = req.ttl if req.ttl is not None else robot.config.default_jog_ttl
                 robot.jog(req.arm, req.axis, frame, req.speed, ttl)
                 return ok(req.seq)
-            case p.Halt():
-                robot.halt()
-                return ok(req.seq)
-            case p.Stop():
-                robot.stop()
-                return ok(req.seq, (("drives", "disabling"),))
+            # STOP and HALT are acted on by the server as they are framed (preempt()).
             case p.Enable():
                 await asyncio.to_thread(robot.enable)
                 return ok(req.seq, (("drives", "enabled"),))
@@ -102,8 +132,9 @@ class Dispatcher:
             case p.Quit():
                 return ok(req.seq, (("bye", "1"),))
             case p.Move() | p.Grip() | p.Primitive():
+                epoch = robot.epoch  # a STOP or HALT during planning voids the plan
                 plan = await asyncio.to_thread(robot.plan, req)
-                motion_id = robot.run_plan(plan, req.seq)
+                motion_id = robot.run_plan(plan, req.seq, epoch=epoch)
                 return ok(req.seq, (("motion", motion_id), ("duration", f"{plan.duration:.3f}")))
         return p.Err(req.seq, p.ErrorCode.INTERNAL, f"{req.VERB} is not implemented")
 
@@ -125,8 +156,13 @@ def state_fields(robot: Robot) -> p.Fields:
     return tuple(fields)
 
 
+_END = p.Err(None, p.ErrorCode.INTERNAL, "end of stream")
+"""Queued by the reader at end of stream: the worker stops after the lines before it."""
+
+
 class Connection:
-    """One client: its session, its stream writer and its subscription task."""
+    """One client: its session, its stream writer, its queue of parsed requests (with
+    replies to send in their place), and its worker and subscription tasks."""
 
     def __init__(self, server: DecoderServer, session: Session,
                  writer: asyncio.StreamWriter) -> None:
@@ -134,8 +170,39 @@ class Connection:
         self.session = session
         self.writer = writer
         self.limiter = RateLimiter(server.limits.rate, server.limits.burst)
+        self.queue: deque[p.Request | p.Err] = deque()
+        self.queued = asyncio.Event()
+        self.worker: asyncio.Task | None = None
+        self.current: p.Request | None = None
+        """The request the worker is executing (a plan being computed, say)."""
         self.state_task: asyncio.Task | None = None
         self.closed = False
+        self.quitting = False
+        """QUIT or a fatal line was framed: read no further lines."""
+
+    def enqueue(self, item: p.Request | p.Err) -> None:
+        if len(self.queue) >= self.server.limits.max_queue:
+            seq = item.seq
+            self.send(p.Err(seq, p.ErrorCode.BUSY, f"{len(self.queue)} requests are waiting "
+                            "on this connection; wait for their replies"))
+            return
+        self.queue.append(item)
+        self.queued.set()
+
+    def cancel(self, kinds: tuple[type, ...], why: str) -> list[p.Err]:
+        """Take every waiting request of these kinds out of the queue; their replies
+        (``ERR STATE why``, in order) for the caller to send."""
+        if not self.queue:
+            return []
+        keep: deque[p.Request | p.Err] = deque()
+        cancelled = []
+        for item in self.queue:
+            if isinstance(item, kinds):
+                cancelled.append(p.Err(item.seq, p.ErrorCode.STATE, f"{item.VERB}: {why}"))
+            else:
+                keep.append(item)
+        self.queue = keep
+        return cancelled
 
     def send(self, reply: p.Reply) -> None:
         if self.closed:
@@ -150,6 +217,12 @@ class Connection:
     def abort(self) -> None:
         self.closed = True
         self.writer.transport.abort()
+
+
+def _send_all(cancelled: list[tuple[Connection, list[p.Err]]]) -> None:
+    for conn, replies in cancelled:
+        for reply in replies:
+            conn.send(reply)
 
 
 class DecoderServer:
@@ -178,6 +251,10 @@ class DecoderServer:
         self._owner_seen = 0.0
         self._watchdog_fired = False
         self._last_drives = ""
+        # STOP's wait for the drives' confirmation: its own thread, so planning (which
+        # uses the loop's default executor) can never delay it.
+        self._stop_waiter = ThreadPoolExecutor(max_workers=2, thread_name_prefix="stop-wait")
+        self._stop_tasks: set[asyncio.Task] = set()
 
     async def start(self) -> None:
         self._loop = asyncio.get_running_loop()
@@ -201,8 +278,11 @@ class DecoderServer:
             conn.send(p.Event("SHUTDOWN"))
             conn.closed = True
             conn.writer.close()
+        for task in list(self._stop_tasks):
+            task.cancel()
         if self._server:
             await self._server.wait_closed()
+        self._stop_waiter.shutdown(wait=False)
 
     # --- events --------------------------------------------------------------
 
@@ -248,6 +328,8 @@ class DecoderServer:
     # --- connections ---------------------------------------------------------
 
     async def _serve(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        """The reader of one connection: frame, parse, preempt or queue; never waits on
+        the robot (only the worker does)."""
         peer = writer.get_extra_info("peername")
         peer_s = f"{peer[0]}:{peer[1]}" if peer else "?"
         if len(self.connections) >= self.limits.max_connections:
@@ -259,24 +341,29 @@ class DecoderServer:
         session = Session(next(self._ids), peer_s, token=self.token)
         conn = Connection(self, session, writer)
         self.connections[session.session_id] = conn
+        conn.worker = asyncio.create_task(self._work(conn))
         framer = p.LineFramer()
         try:
-            while not conn.closed:
+            while not (conn.closed or conn.quitting):
                 data = await reader.read(4096)
                 if not data:
                     break
                 for line in framer.feed(data):
                     if isinstance(line, p.TooLong):
-                        conn.send(p.Err(None, p.ErrorCode.TOO_LONG,
-                                        f"line over {p.MAX_LINE} bytes; closing"))
-                        conn.closed = True
+                        conn.enqueue(p.Err(None, p.ErrorCode.TOO_LONG,
+                                           f"line over {p.MAX_LINE} bytes; closing"))
+                        conn.quitting = True
+                    elif line.strip():
+                        self._frame(conn, line)
+                    if conn.quitting or conn.closed:
                         break
-                    if not line.strip():
-                        continue
-                    if await self._handle_line(conn, line):
-                        conn.closed = True
-                        break
-                await writer.drain()
+                # A full read buffer is many lines: let other connections' lines (a STOP)
+                # in between chunks.
+                await asyncio.sleep(0)
+            if not conn.closed:  # answer what was sent before the end, in order
+                conn.queue.append(_END)
+                conn.queued.set()
+                await conn.worker
         except (ConnectionError, asyncio.IncompleteReadError):
             pass
         finally:
@@ -287,25 +374,108 @@ class DecoderServer:
                 pass
             writer.close()
 
-    async def _handle_line(self, conn: Connection, line: bytes) -> bool:
-        """Handle one line; True when the connection must close afterwards."""
+    def _frame(self, conn: Connection, line: bytes) -> None:
+        """One framed line, in the reader: parse, rate-limit, then preempt or queue."""
         session = conn.session
         now = self.clock()
         try:
             req = p.parse_request(line)
         except p.ProtocolError as e:
-            conn.send(e.reply())
-            return e.code is p.ErrorCode.TOO_LONG
+            conn.enqueue(e.reply())
+            if e.code is p.ErrorCode.TOO_LONG:
+                conn.quitting = True
+            return
+        preempting = isinstance(req, (p.Stop, p.Halt))
         if not isinstance(req, p.Stop) and not conn.limiter.allow(now):
-            conn.send(p.Err(req.seq, p.ErrorCode.RATE,
-                            f"over {self.limits.rate:g} requests/s; slow down"))
-            return False
+            conn.enqueue(p.Err(req.seq, p.ErrorCode.RATE,
+                               f"over {self.limits.rate:g} requests/s; slow down"))
+            return
         if session.is_owner:
             self._owner_seen = now
             self._watchdog_fired = False
+        if preempting and session.admit(req) is None:
+            self.preempt(conn, req)
+            return
+        conn.enqueue(req)
+        if isinstance(req, p.Quit):
+            conn.quitting = True
+
+    def preempt(self, conn: Connection, req: p.Stop | p.Halt) -> None:
+        """Act on a STOP or HALT now, ahead of everything queued or being planned."""
+        stop = isinstance(req, p.Stop)
+        why = f"cancelled by {req.VERB} from session {conn.session.session_id}"
+        kinds = _CANCELLED_BY_STOP if stop else _CANCELLED_BY_HALT
+        cancelled = [(other, other.cancel(kinds, why))
+                     for other in list(self.connections.values())]
+        if not stop:
+            self.robot.halt()
+            conn.send(p.Ok(req.seq))
+            _send_all(cancelled)
+            return
+        try:
+            self.robot.stop()
+        except RobotError as e:
+            conn.send(p.Err(req.seq, e.code, e.message))
+            _send_all(cancelled)
+            self.broadcast(p.Event("FAULT", (("reason", "stop_not_sent"),)))
+            return
+        task = asyncio.create_task(self._confirm_stop(conn, req, cancelled))
+        self._stop_tasks.add(task)
+        task.add_done_callback(self._stop_tasks.discard)
+
+    async def _confirm_stop(self, conn: Connection, req: p.Stop,
+                            cancelled: list[tuple[Connection, list[p.Err]]]) -> None:
+        """STOP's reply once the drives confirm, then the replies of what it cancelled."""
+        loop = asyncio.get_running_loop()
+        on: list[str] | None = None
+        try:
+            on = await loop.run_in_executor(self._stop_waiter, self.robot.wait_disabled,
+                                            self.limits.stop_confirm_s)
+        finally:
+            if on == []:
+                conn.send(p.Ok(req.seq, (("drives", "disabled"),)))
+            elif on:
+                conn.send(p.Err(req.seq, p.ErrorCode.INTERNAL, f"STOP sent, but within "
+                                f"{self.limits.stop_confirm_s:g} s not every drive reported "
+                                "disabled: "
+                                + "; ".join(on)))
+            _send_all(cancelled)
+        if not on:
+            return
+        nodes = ",".join(d.split()[1] for d in on)
+        self.broadcast(p.Event("FAULT", (("reason", "stop_unconfirmed"), ("nodes", nodes))))
+
+    async def _work(self, conn: Connection) -> None:
+        """The worker of one connection: its requests in order, one at a time."""
+        while not conn.closed:
+            if not conn.queue:
+                conn.queued.clear()
+                await conn.queued.wait()
+                continue
+            item = conn.queue.popleft()
+            if item is _END:
+                return
+            if isinstance(item, p.Err):
+                conn.send(item)
+                if item.code is p.ErrorCode.TOO_LONG:
+                    return
+                continue
+            conn.current = item
+            try:
+                if await self._handle(conn, item):
+                    return
+            finally:
+                conn.current = None
+
+    async def _handle(self, conn: Connection, req: p.Request) -> bool:
+        """Execute one admitted request in its turn; True when the connection must close."""
+        session = conn.session
         refusal = session.admit(req)
         if refusal is not None:
             conn.send(refusal)
+            return False
+        if isinstance(req, (p.Stop, p.Halt)):  # queued only when it was not admitted then
+            self.preempt(conn, req)
             return False
         if isinstance(req, p.Hello):
             err = session.hello(req, self.ownership)
@@ -313,7 +483,7 @@ class DecoderServer:
                 conn.send(err)
                 return False
             if session.is_owner:
-                self._owner_seen = now
+                self._owner_seen = self.clock()
                 self._watchdog_fired = False
             conn.send(p.Ok(req.seq, (
                 ("proto", str(p.PROTOCOL_VERSION)), ("session", str(session.session_id)),
@@ -344,6 +514,8 @@ class DecoderServer:
 
     def _drop(self, conn: Connection) -> None:
         conn.closed = True
+        if conn.worker is not None and not conn.worker.done():
+            conn.worker.cancel()  # a plan it awaits is discarded: run_plan is never called
         if conn.state_task is not None:
             conn.state_task.cancel()
         self.connections.pop(conn.session.session_id, None)

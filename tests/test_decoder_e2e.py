@@ -171,7 +171,7 @@ async def test_rate_limit_answers_rate_but_never_blocks_stop(decoder, client):
     client.write("PING\n" * n + "STOP\n")
     replies = [await client.reply() for _ in range(n + 1)]
     assert any(r.startswith("- ERR RATE") for r in replies)
-    assert replies[-1].startswith("- OK drives=disabling")
+    assert replies[-1].startswith("- OK drives=disabled")
 
 
 # --- motion ---------------------------------------------------------------------------
@@ -268,7 +268,7 @@ async def test_stop_disables_every_drive_on_the_bus_and_refuses_motion(decoder):
         assert disabled == nodes
         await c.wait_event("* DRIVES state=disabled")
         assert (await c.request("JOG arm=left axis=+x")).startswith("- ERR STATE")
-        assert (await c.ok("STOP")) == {"drives": "disabling"}  # idempotent
+        assert (await c.ok("STOP")) == {"drives": "disabled"}  # idempotent
         await c.ok("ENABLE")
         assert (await c.ok("STATE"))["drives"] == "enabled"
     finally:
