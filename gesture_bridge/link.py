@@ -15,6 +15,10 @@ formats them with.
 - When the connection drops, the link reconnects with exponential backoff and
   bumps :attr:`DecoderLink.generation`. The controller uses that to allow no
   motion after a reconnect until a fresh gesture begins.
+- STOP and HALT are never queued behind anything this link holds: a request is
+  written at once while the socket takes it; once it does not (the decoder reads
+  slower than we write), later requests wait in the link's own outbox, and a STOP
+  or HALT is written ahead of all of them (DESIGN.md §5).
 - Every round trip is measured (``rtt``: written → OK read, DESIGN.md §7) into
   :attr:`DecoderLink.rtts`.
 """
@@ -97,6 +101,9 @@ class DecoderLink:
         self._tasks: list[asyncio.Task] = []
         self._closing = False
         self._last_send = 0.0
+        self._outbox: deque[bytes] = deque()
+        """Lines waiting for the socket to take them (never a STOP or HALT)."""
+        self._flusher: asyncio.Task | None = None
         self.session_info: dict[str, str] = {}
 
     # --- life cycle -----------------------------------------------------------------
@@ -143,10 +150,31 @@ class DecoderLink:
         line = p.format_request(_with_seq(req, seq)) + "\n"
         sent = time.monotonic_ns()
         self._pending[seq] = (fut, req.VERB, sent)
-        self._writer.write(line.encode())
+        self._write(line.encode(), urgent=isinstance(req, (p.Stop, p.Halt)))
         self._last_send = time.monotonic()
         loop.call_later(self.timeout, self._expire, seq)
         return fut
+
+    def _write(self, data: bytes, *, urgent: bool) -> None:
+        """Write now if the socket takes it (or if urgent), else queue behind the outbox."""
+        writer = self._writer
+        assert writer is not None
+        if urgent or not (self._outbox or writer.transport.get_write_buffer_size()):
+            writer.write(data)
+            return
+        self._outbox.append(data)
+        if self._flusher is None or self._flusher.done():
+            self._flusher = asyncio.create_task(self._flush(writer), name="link-flush")
+
+    async def _flush(self, writer: asyncio.StreamWriter) -> None:
+        """Hand the outbox to the socket one line at a time, as it drains."""
+        try:
+            while self._outbox and writer is self._writer:
+                await writer.drain()  # with a high-water mark of 0: until the buffer is empty
+                if writer is self._writer and self._outbox:
+                    writer.write(self._outbox.popleft())
+        except (ConnectionError, RuntimeError):
+            pass
 
     async def request(self, request: p.Request | str) -> p.Ok | p.Err:
         """Send and await the reply."""
@@ -176,6 +204,9 @@ class DecoderLink:
                 await asyncio.sleep(delay)
                 delay = min(delay * 2, self.backoff[1])
                 continue
+            # Pause at any unsent byte: the outbox, not the transport, then holds the
+            # backlog, and a STOP can be written ahead of it.
+            writer.transport.set_write_buffer_limits(high=0)
             self._writer = writer
             reader_task = asyncio.create_task(self._read(reader))
             try:
@@ -214,6 +245,7 @@ class DecoderLink:
     def _drop_connection(self, why: str) -> None:
         was_connected = self.connected.is_set()
         self.connected.clear()
+        self._outbox.clear()  # stale: nothing is sent on a new connection unasked
         if self._writer is not None:
             self._writer.transport.abort()
             self._writer = None

@@ -68,3 +68,42 @@ async def test_unreachable_decoder_is_a_clear_error():
     with pytest.raises(LinkError, match="not reachable within 0.2 s"):
         await link.start(wait=0.2)
     await link.close()
+
+
+async def test_a_stop_is_written_ahead_of_everything_the_link_holds_back():
+    """A decoder that reads slower than the link writes: later requests wait in the
+    link's outbox, and a STOP goes out before every one of them."""
+    reading = asyncio.Event()
+    received: list[str] = []
+
+    async def serve(reader, writer):
+        line = await reader.readline()                      # HELLO
+        seq = line.split()[0].decode()
+        writer.write(f"{seq} OK proto=1 session=1 role=control robot=x arms=left\n".encode())
+        await writer.drain()
+        await reading.wait()                                # then stop reading for a while
+        while line := await reader.readline():
+            received.append(line.decode().strip())
+
+    server = await asyncio.start_server(serve, "127.0.0.1", 0)
+    port = server.sockets[0].getsockname()[1]
+    link = DecoderLink("127.0.0.1", port, timeout=30.0, heartbeat=60.0)
+    await link.start()
+    sent = 0
+    while not link._outbox and sent < 400_000:            # until the socket refuses more
+        link.send(f"FRAME f{sent} 0 0 0").add_done_callback(lambda f: f.exception())
+        sent += 1
+        if sent % 500 == 0:
+            await asyncio.sleep(0)
+    assert link._outbox, "the socket never filled"
+    held = [b.decode().strip() for b in link._outbox]
+    link.send("STOP").add_done_callback(lambda f: f.exception())
+    reading.set()
+    loop = asyncio.get_running_loop()
+    end = loop.time() + 30
+    while held[-1] not in received and loop.time() < end:
+        await asyncio.sleep(0.01)
+    stop_at = next(i for i, line in enumerate(received) if line.endswith(" STOP"))
+    assert all(received.index(line) > stop_at for line in held)
+    await link.close()
+    server.close()
