@@ -18,6 +18,7 @@ heartbeat is overdue.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import struct
@@ -56,12 +57,38 @@ NodeLostCallback = Callable[[int], None]
 """``on_node_lost(node)``: its heartbeat is overdue."""
 
 _PDO1 = struct.Struct("<Hi")
+_SEND_ERRORS = (can.CanError, OSError)
+"""What a send can raise: python-can's errors, or a plain OSError from a connection-based
+transport (python-can-remote's websocket to a drive process that died)."""
 _I32_MAX_SI = frames.I32_MAX * frames.POSITION_UNIT
 _I32_MIN_SI = frames.I32_MIN * frames.POSITION_UNIT
 
 
 class DriveError(RuntimeError):
     """The drives did not do what was asked; the message names the nodes and states."""
+
+
+class _LinkWatch(can.Listener):
+    """Ends a Notifier's receive thread quietly when its bus fails.
+
+    python-can's Notifier calls ``on_error`` when ``bus.recv`` raises (python-can-remote:
+    the drive process at the other end of the websocket died); without a handler the
+    thread dies printing a traceback, and a handler that only returns would spin on the
+    dead bus. This one stops the loop (Notifier's ``_stopped`` flag: ``Notifier.stop``
+    would also stop the bus logger) and leaves ``Notifier.exception`` set, which the
+    heartbeat monitor sees and reopens the bus. Runs in the Notifier thread.
+    """
+
+    def __init__(self, notifier: can.Notifier) -> None:
+        self.notifier = notifier
+
+    def on_message_received(self, msg: can.Message) -> None:
+        pass
+
+    def on_error(self, exc: Exception) -> None:
+        if not hasattr(self.notifier, "_stopped"):
+            raise NotImplementedError  # unknown python-can: let the thread end as it would
+        self.notifier._stopped = True
 
 
 class DriveBus:
@@ -153,6 +180,7 @@ class DriveBus:
         self._nmt: list[NmtState | None] = [None] * n
         self._faults: dict[int, int] = {}
         self._lost: set[int] = set()
+        self._rejoin_pending: set[int] = set()  # lost, rebooted or reconnected: enable() restarts
         self._started_at = 0.0
         self._bad_frames = 0
 
@@ -292,10 +320,17 @@ class DriveBus:
         each step awaited. The drives hold their actual position on enable: the servo
         loop must continue from :meth:`actual_positions`.
 
+        Nodes that came back (rebooted: a boot-up was heard; lost and heard again; or
+        every node after the bus was reopened) or whose heartbeat reports an NMT state
+        other than OPERATIONAL are brought back first: configured (if the master has an
+        SDO bring-up), NMT-started, and their first TPDO1 awaited, so the sequence runs on
+        what they report now (a restarted drive process comes back PRE-OPERATIONAL).
+        Their SDO bring-up is bounded by its own per-transfer timeout, not ``timeout``.
+
         Blocks up to ``timeout`` s in all. Raises DriveError naming each node that did
         not get there and the state it reports, after disabling every drive again (no
-        partial enable is left standing); or if :meth:`disable_all` is called meanwhile
-        (which wins).
+        partial enable is left standing); naming the nodes whose heartbeat is lost; or
+        if :meth:`disable_all` is called meanwhile (which wins).
         """
         deadline = time.monotonic() + timeout
         with self._tx_lock:
@@ -303,12 +338,18 @@ class DriveBus:
             epoch = self._power_epoch
         try:
             self._enable(epoch, deadline)
-        except DriveError:
+        except DriveError as exc:
             if epoch == self._power_epoch:  # a partial enable is not left standing
-                self.disable_all()
+                try:
+                    self.disable_all()
+                except DriveError as also:
+                    if self._link_error() is not None:
+                        raise exc from None  # its message already says the bus is down
+                    raise DriveError(f"{exc}; and {also}") from exc
             raise
 
     def _enable(self, epoch: int, deadline: float) -> None:
+        deadline = self._rejoin(epoch, deadline)
         states = self._known_states()
         faulted = [i for i, s in enumerate(states) if s is Cia402State.FAULT]
         if faulted:
@@ -360,7 +401,7 @@ class DriveBus:
                 controlwords[i] = CW_DISABLE_VOLTAGE
                 try:
                     bus.send(frame(ids[i], _PDO1.pack(CW_DISABLE_VOLTAGE, targets[i])))
-                except can.CanError as exc:
+                except _SEND_ERRORS as exc:
                     failed.append(f"node {self.node_ids[i]}: {exc}")
         with self._rx:
             self._rx.notify_all()  # wake a waiting enable() so it sees the new epoch
@@ -407,7 +448,7 @@ class DriveBus:
             try:
                 for i in range(n):
                     bus.send(frame(ids[i], pack(controlwords[i], counts[i])))
-            except can.CanError as exc:
+            except _SEND_ERRORS as exc:
                 raise DriveError(f"RPDO1 to node {self.node_ids[i]} not sent: {exc}") from exc
 
     def sync(self) -> None:
@@ -417,7 +458,7 @@ class DriveBus:
             self._sync_seq += 1
             try:
                 bus.send(self._sync_message)
-            except can.CanError as exc:
+            except _SEND_ERRORS as exc:
                 raise DriveError(f"SYNC not sent on {self._where()}: {exc}") from exc
 
     def wait_feedback(self, timeout: float) -> bool:
@@ -496,7 +537,7 @@ class DriveBus:
         bus = self._require_started()
         try:
             bus.send(message)
-        except can.CanError as exc:
+        except _SEND_ERRORS as exc:
             raise DriveError(f"frame 0x{message.arbitration_id:03X} not sent: {exc}") from exc
 
     def _command(self, indices: list[int], controlword: int, epoch: int) -> None:
@@ -558,6 +599,7 @@ class DriveBus:
                     min(0.1, max(0.0, deadline - time.monotonic())),
                 )
                 if done:
+                    self._rejoin_pending.clear()  # all just started: nothing to bring back
                     return
                 silent = [
                     n for n, s in zip(self.node_ids, self._statuswords, strict=True) if s is None
@@ -586,13 +628,20 @@ class DriveBus:
             bus.shutdown()
 
     def _monitor_heartbeats(self) -> None:
-        """Heartbeat consumer: report each node once when it falls silent."""
+        """Heartbeat consumer: report each node once when it falls silent (a node heard
+        again leaves the lost set; :meth:`enable` restarts it). Also the link watch: if the
+        bus's receive thread failed, reopen the bus (every half heartbeat period)."""
+        self._watch_link()
         while not self._monitor_stop.wait(self.heartbeat_period / 2):
+            notifier = self._notifier
+            if notifier is not None and self._link_error() is not None:
+                self._reopen_bus(notifier)
             lost = set(self.lost_nodes())
             with self._rx:
                 newly = sorted(lost - self._lost)
                 back = sorted(self._lost - lost)
                 self._lost = lost
+                self._rejoin_pending.update(newly)
             for node in back:
                 log.info("drive node %d: heartbeat back on %s", node, self._where())
             for node in newly:
@@ -665,8 +714,116 @@ class DriveBus:
         with self._rx:
             self._heartbeat_at[i] = self._clock()
             previous, self._nmt[i] = self._nmt[i], state
-        if state is NmtState.BOOT_UP and previous is not None:
-            log.warning("drive node %d booted (reset) on %s", self.node_ids[i], self._where())
+            # Booted, or twice in a row not OPERATIONAL (one stale heartbeat may still be
+            # in flight after an NMT start): enable() must start it again.
+            if state is NmtState.BOOT_UP or (
+                state is previous and state is not NmtState.OPERATIONAL
+            ):
+                self._rejoin_pending.add(self.node_ids[i])
+        if state is NmtState.BOOT_UP:
+            if previous is not None:
+                log.warning("drive node %d booted (reset) on %s", self.node_ids[i],
+                            self._where())
+
+    # recovery (monitor thread / enable) --------------------------------------------------
+
+    def _watch_link(self) -> None:
+        notifier = self._notifier
+        if notifier is not None:
+            notifier.add_listener(_LinkWatch(notifier))
+
+    def _reopen_bus(self, failed: can.Notifier) -> None:
+        """The receive thread of ``failed`` ended on a bus error: open the bus again as
+        :meth:`start` did and swap it in; the old one is closed. Until it succeeds, sends
+        raise DriveError and the heartbeat consumer reports the silent nodes. Every node
+        is marked for :meth:`enable` to restart (what happened meanwhile is unknown).
+        Monitor thread; a failed attempt is retried on the next round."""
+        if not getattr(failed, "_gb_reported", False):
+            failed._gb_reported = True  # type: ignore[attr-defined]
+            log.warning("CAN bus %s failed (%s: %s); reopening it", self._where(),
+                        type(failed.exception).__name__, failed.exception)
+            with contextlib.suppress(Exception):
+                with self._tx_lock:
+                    bus = self._bus
+                if bus is not None:
+                    bus.shutdown()
+        kwargs = dict(self._bus_kwargs)
+        if self.log_path is not None:
+            kwargs.setdefault("receive_own_messages", True)
+        try:
+            bus = can.Bus(interface=self.interface, channel=self.channel, **kwargs)
+        except Exception as exc:  # any failure to connect: retry on the next round
+            log.debug("CAN bus %s not reopened yet: %s", self._where(), exc)
+            return
+        if self._monitor_stop.is_set() or self._notifier is not failed:
+            bus.shutdown()  # closing meanwhile
+            return
+        listeners = [x for x in failed.listeners if not isinstance(x, _LinkWatch)]
+        with self._tx_lock:
+            self._bus = bus
+        notifier = can.Notifier(bus, listeners, timeout=0.1)
+        notifier.add_listener(_LinkWatch(notifier))
+        self._notifier = notifier
+        with self._rx:
+            self._rejoin_pending.update(self.node_ids)
+        log.warning("CAN bus %s reopened", self._where())
+
+    def _link_error(self) -> BaseException | None:
+        """Why the bus's receive thread ended, while it is not reopened (else None)."""
+        notifier = self._notifier
+        return notifier.exception if notifier is not None else None
+
+    def _rejoin(self, epoch: int, deadline: float) -> float:
+        """Part of :meth:`enable`: bring back the nodes that need it (see there). Returns
+        the deadline for the rest of enable: moved by the time the SDO bring-up took (it
+        has its own timeout per transfer), so ``timeout`` bounds the NMT and power steps."""
+        down = self._link_error()
+        if down is not None:
+            raise DriveError(f"enable: the CAN bus {self._where()} is down "
+                             f"({type(down).__name__}: {down}); reconnecting")
+        lost = self.lost_nodes()
+        if lost:
+            raise DriveError(
+                f"enable: nodes {lost} lost: no heartbeat for more than "
+                f"{3 * self.heartbeat_period:g} s on {self._where()} (drive gone or bus down)"
+            )
+        with self._rx:
+            indices = [i for i, node in enumerate(self.node_ids) if node in self._rejoin_pending]
+        if not indices:
+            return deadline
+        nodes = [self.node_ids[i] for i in indices]
+        log.info("drive nodes %s on %s came back: bring-up, NMT start", nodes, self._where())
+        began = time.monotonic()
+        self.configure_nodes(nodes)  # a rebooted drive lost its SDO configuration
+        deadline += time.monotonic() - began
+        with self._rx:  # what they reported before they left is stale
+            for i in indices:
+                self._statuswords[i] = None
+                self._states[i] = None
+        while True:
+            with self._tx_lock:
+                if epoch != self._power_epoch:
+                    raise DriveError("enable aborted: disable_all() was called")
+                for node in nodes:
+                    self._send(frames.encode_nmt(NmtCommand.START, node))
+                self._send(self._sync_message)
+            with self._rx:
+                done = self._rx.wait_for(
+                    lambda: epoch != self._power_epoch
+                    or all(self._statuswords[i] is not None for i in indices),
+                    min(0.1, max(0.0, deadline - time.monotonic())),
+                )
+                silent = [self.node_ids[i] for i in indices if self._statuswords[i] is None]
+            if epoch != self._power_epoch:
+                raise DriveError("enable aborted: disable_all() was called")
+            if done:
+                break
+            if time.monotonic() >= deadline:
+                raise DriveError(f"enable: nodes {silent} sent no TPDO1 after NMT start on "
+                                 f"{self._where()}")
+        with self._rx:
+            self._rejoin_pending.difference_update(nodes)
+        return deadline
 
     def _on_emcy(self, i: int, data: bytearray) -> None:
         if len(data) != frames.EMCY_DLC:
