@@ -3,9 +3,23 @@ signalled.
 
 The pieces, from the wire down: :class:`~decoder.server.DecoderServer` →
 :class:`~decoder.robot.Robot` (servo thread) → :class:`~decoder.can.master.DriveBus`
-(python-can) → drives. Unless ``--no-sim-drives`` is given, a
-:class:`~decoder.can.drive_sim.SimulatedDriveRack` plays one CiA 402 drive per
-actuated joint on the same bus, starting at the robot's home pose.
+(python-can) → drives. The simulated drives (a
+:class:`~decoder.can.drive_sim.SimulatedDriveRack`: one CiA 402 drive per actuated joint,
+starting at the robot's home pose) run where ``--drives`` says:
+
+- ``process``: in their own process, as real drives are separate hardware: a child
+  ``gesture-bridge drives`` (:class:`decoder.drives.DriveProcess`) that ends with the
+  decoder. The bus between them: with ``--can-interface virtual`` (the default, which
+  cannot cross processes) python-can-remote on a free 127.0.0.1 port, served by the
+  drive process (the transport measured as the cheapest here by
+  ``tools/bench_can_transport.py``); ``remote`` with ``--can-channel ws://127.0.0.1:P/``
+  likewise on that port; any other interface (``socketcan`` on ``vcan0``, the natural
+  choice where the kernel has vcan) is joined by both processes. If the child exits,
+  the decoder says so; the master's heartbeat consumer reports its nodes lost (FAULT)
+  and reconnects when it is back, and ENABLE brings the restarted drives up.
+- ``inproc``: in the decoder's own interpreter on python-can's virtual bus (the tests'
+  and the plain demo's mode; every frame crosses the GIL twice).
+- ``none`` (``--no-sim-drives``): real drives are on the bus.
 """
 
 from __future__ import annotations
@@ -13,6 +27,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import dataclasses
 import logging
 import signal
 import sys
@@ -20,7 +35,14 @@ import uuid
 from dataclasses import dataclass
 
 from decoder.can.drive_sim import DriveParams, SimulatedDriveRack
-from decoder.can.master import DriveBus
+from decoder.can.master import DriveBus, DriveError
+from decoder.drives import (
+    DriveProcess,
+    DrivesError,
+    free_loopback_port,
+    remote_address,
+    remote_url,
+)
 from decoder.kinematics import RobotModel
 from decoder.robot import Robot
 from decoder.robot_config import load_robot_config
@@ -40,12 +62,19 @@ class DecoderOptions:
     """None: a fresh channel name per process, so two decoders never share a virtual bus."""
     can_log: str | None = None
     sim_drives: bool = True
+    """False is ``drives="none"`` (kept for ``--no-sim-drives``)."""
+    drives: str = "inproc"
+    """Where the simulated drives run: ``process``, ``inproc`` or ``none``."""
     enable: bool = True
     limits: ServerLimits | None = None
 
 
 SWITCH_INTERVAL = 0.0005
 """Seconds between forced GIL hand-overs in the decoder process (Python's default: 0.005)."""
+
+PROCESS_SDO_TIMEOUT = 1.0
+"""s per SDO answer from a drive process: it answers behind the servo's PDO traffic, in an
+interpreter of its own that shares the cores (canopen's default, 0.3 s, is for a real bus)."""
 
 DRIVE_VELOCITY_HEADROOM = 1.5
 """A drive can move this much faster than the servo loop ever asks (so it can catch up a lag)."""
@@ -63,19 +92,55 @@ def drive_params(model: RobotModel) -> list[DriveParams]:
     ]
 
 
+DRIVES_MODES = ("process", "inproc", "none")
+
+
+def drives_transport(interface: str, channel: str | None) -> tuple[str, str]:
+    """The (interface, channel) both the decoder and a drive process use in ``process``
+    mode: ``virtual`` becomes python-can-remote on a free loopback port."""
+    if interface == "virtual":
+        return "remote", remote_url("127.0.0.1", free_loopback_port())
+    if channel is None:
+        raise ValueError(f"--drives process over {interface} needs --can-channel")
+    if interface == "remote":
+        remote_address(channel)  # loopback only, or DrivesError
+    return interface, channel
+
+
 class Decoder:
-    """A running decoder: robot, bus, simulated drives and server, closed in reverse order."""
+    """A running decoder: robot, bus, simulated drives and server, closed in reverse order.
+
+    ``drive_process`` is the child playing the drives in ``process`` mode (else None);
+    ``rack`` the in-process rack in ``inproc`` mode (else None)."""
 
     def __init__(self, options: DecoderOptions) -> None:
         self.options = options
+        mode = options.drives if options.sim_drives else "none"
+        if mode not in DRIVES_MODES:
+            raise ValueError(f"--drives {mode!r}: expected one of {', '.join(DRIVES_MODES)}")
+        self.drives_mode = mode
         self.config = load_robot_config(options.robot)
-        channel = options.can_channel or f"gb-{uuid.uuid4().hex[:8]}"
+        interface = options.can_interface
+        if mode == "process":
+            interface, channel = drives_transport(interface, options.can_channel)
+        else:
+            channel = options.can_channel or f"gb-{uuid.uuid4().hex[:8]}"
+        self.interface = interface
         self.channel = channel
         model = RobotModel(self.config)
-        self.rack = (SimulatedDriveRack(drive_params(model), interface=options.can_interface,
-                                        channel=channel) if options.sim_drives else None)
-        self.bus = DriveBus([int(n) for n in model.node_ids], interface=options.can_interface,
+        self.rack = (SimulatedDriveRack(drive_params(model), interface=interface,
+                                        channel=channel) if mode == "inproc" else None)
+        self.drive_process = (DriveProcess(options.robot, interface, channel,
+                                           on_exit=self._drive_process_exited)
+                              if mode == "process" else None)
+        self.drive_process_exit: str | None = None
+        """Why the drive process ended while the decoder ran (None while it runs)."""
+        self.bus = DriveBus([int(n) for n in model.node_ids], interface=interface,
                             channel=channel, log_path=options.can_log)
+        settings = getattr(self.bus, "bringup", None)
+        if mode == "process" and settings is not None:
+            self.bus.bringup = dataclasses.replace(
+                settings, sdo_timeout=max(settings.sdo_timeout, PROCESS_SDO_TIMEOUT))
         self.robot = Robot(self.config, self.bus, model=model)
         self.server = DecoderServer(self.robot, host=options.host, port=options.port,
                                     token=options.token, limits=options.limits,
@@ -89,8 +154,32 @@ class Decoder:
         sys.setswitchinterval(SWITCH_INTERVAL)
         if self.rack is not None:
             self.rack.start()
-        await asyncio.to_thread(self.robot.start, enable=self.options.enable)
+        if self.drive_process is not None:
+            await asyncio.to_thread(self.drive_process.start)
+        try:
+            await asyncio.to_thread(self.robot.start, enable=self.options.enable)
+        except BaseException:
+            with contextlib.suppress(Exception):
+                await asyncio.to_thread(self.robot.close)
+            if self.drive_process is not None:
+                await asyncio.to_thread(self.drive_process.close)
+            raise
         await self.server.start()
+
+    def _drive_process_exited(self, message: str) -> None:
+        """The child playing the drives ended on its own (watcher thread)."""
+        self.drive_process_exit = message
+        log.error("%s", message)
+        print(f"decoder: {message}", flush=True)
+
+    async def restart_drives(self) -> None:
+        """Start the drive process again (``process`` mode) after it ended; the drives
+        come back PRE-OPERATIONAL and disabled: ENABLE brings them up."""
+        if self.drive_process is None:
+            raise ValueError(f"restart_drives: the drives run {self.drives_mode}, not in a "
+                             "process of their own")
+        await asyncio.to_thread(self.drive_process.start)
+        self.drive_process_exit = None
 
     @property
     def port(self) -> int:
@@ -101,6 +190,8 @@ class Decoder:
         await asyncio.to_thread(self.robot.close)
         if self.rack is not None:
             self.rack.close()
+        if self.drive_process is not None:
+            await asyncio.to_thread(self.drive_process.close)
 
     async def __aenter__(self) -> Decoder:
         await self.start()
@@ -119,9 +210,11 @@ async def serve(options: DecoderOptions, *, ready: asyncio.Event | None = None) 
             loop.add_signal_handler(sig, stop.set)
     decoder = Decoder(options)
     await decoder.start()
-    print(f"decoder: {decoder.config.name} ({len(decoder.robot.model.node_ids)} drives on "
-          f"{options.can_interface}:{decoder.channel}) listening on "
-          f"{options.host}:{decoder.port}", flush=True)
+    where = {"process": f"in process {decoder.drive_process.pid}"
+             if decoder.drive_process else "", "inproc": "in-process", "none": "on the bus"}
+    print(f"decoder: {decoder.config.name} ({len(decoder.robot.model.node_ids)} drives "
+          f"{where[decoder.drives_mode]} on {decoder.interface}:{decoder.channel}) listening "
+          f"on {options.host}:{decoder.port}", flush=True)
     if ready is not None:
         ready.set()
     try:
@@ -137,9 +230,13 @@ def main(args: argparse.Namespace) -> int:
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
     options = DecoderOptions(robot=args.robot, host=args.host, port=args.port, token=args.token,
                              can_interface=args.can_interface, can_channel=args.can_channel,
-                             can_log=args.can_log, sim_drives=args.sim_drives, enable=args.enable)
+                             can_log=args.can_log, sim_drives=args.sim_drives, enable=args.enable,
+                             drives=args.drives or "inproc")
+    if args.drives not in (None, "none") and not args.sim_drives:
+        print(f"gesture-bridge decoder: --drives {args.drives} contradicts --no-sim-drives")
+        return 2
     try:
         return asyncio.run(serve(options))
-    except (ValueError, OSError) as e:
+    except (ValueError, OSError, DrivesError, DriveError) as e:
         print(f"gesture-bridge decoder: {e}")
         return 2

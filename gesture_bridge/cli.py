@@ -31,8 +31,33 @@ def _decoder_arguments(ap: argparse.ArgumentParser) -> None:
                     help="record the bus with python-can's logger (.log, .asc, .blf, .csv)")
     ap.add_argument("--no-sim-drives", dest="sim_drives", action="store_false",
                     help="do not start the simulated drives (real drives are on the bus)")
+    ap.add_argument("--drives", choices=["process", "inproc", "none"],
+                    help="where the simulated drives run: process (a child `gesture-bridge "
+                         "drives`; with --can-interface virtual the bus is python-can-remote "
+                         "on 127.0.0.1), inproc (default: this interpreter, virtual bus) or "
+                         "none (= --no-sim-drives)")
     ap.add_argument("--start-disabled", dest="enable", action="store_false",
                     help="leave the drives switched off at start-up until ENABLE")
+    ap.add_argument("-v", "--verbose", action="store_true")
+
+
+def _drives(args: argparse.Namespace) -> int:
+    from decoder import drives
+
+    return drives.main(args)
+
+
+def _drives_arguments(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--robot", default="baxter",
+                    help="robot config: baxter (default), ur5, or a PATH.yaml")
+    ap.add_argument("--can-interface", required=True,
+                    help="python-can interface that crosses processes: remote "
+                         "(python-can-remote, served here), socketcan, udp_multicast")
+    ap.add_argument("--can-channel", required=True,
+                    help="e.g. ws://127.0.0.1:5600/ for remote (loopback only), vcan0")
+    ap.add_argument("--exit-with-stdin", action="store_true",
+                    help="also exit when stdin reaches EOF (how the decoder's child ends "
+                         "with it)")
     ap.add_argument("-v", "--verbose", action="store_true")
 
 
@@ -133,6 +158,13 @@ def build_parser() -> argparse.ArgumentParser:
                                    "robot on Pinocchio, CiA 402 drives on a python-can bus.")
     _decoder_arguments(p)
     p.set_defaults(func=_decoder)
+
+    p = sub.add_parser("drives", help="run a robot's simulated CiA 402 drives in this process",
+                       description="Play one simulated CiA 402 drive per joint of a robot on "
+                                   "a cross-process CAN bus until SIGTERM/SIGINT; prints one "
+                                   "ready line.")
+    _drives_arguments(p)
+    p.set_defaults(func=_drives)
 
     p = sub.add_parser("controller", help="run the external controller (gestures → decoder)",
                        description="Read tracking frames, recognize the vocabulary's gestures and "
