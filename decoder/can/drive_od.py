@@ -43,6 +43,7 @@ called there too, on NMT reset. The rack's heartbeat thread only reads
 
 from __future__ import annotations
 
+import configparser
 import dataclasses
 import logging
 from collections.abc import Callable
@@ -86,7 +87,7 @@ def load_eds(path: str | Path = DEFAULT_EDS) -> ObjectDictionary:
     node-relative objects are served live). Raises ValueError naming the file."""
     try:
         return canopen.objectdictionary.import_od(str(path))
-    except (OSError, ValueError, KeyError) as exc:
+    except (OSError, ValueError, KeyError, configparser.Error) as exc:
         raise ValueError(f"cannot load EDS {path}: {exc}") from exc
 
 
@@ -166,7 +167,8 @@ class DriveNode:
     - ``heartbeat_ms``: the power-on producer heartbeat time, ms (0x1017).
     - ``controlword``: ``controlword(node, word)`` applies an SDO-written controlword the
       way the rack applies an RPDO1's (EMCY, TPDO on a change).
-    - ``emcy``: ``emcy(frame)`` sends an EMCY (a mode change that faults the drive).
+    - ``emcy``: ``emcy(frame)`` sends an EMCY and the new statusword (a mode change that
+      faulted the drive).
     - ``pdo_changed``: ``pdo_changed(node, rpdo_valid, tpdo_valid)`` after a COB-ID write
       or a reset, so the rack's hot path knows which PDOs are live.
     """

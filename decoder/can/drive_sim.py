@@ -497,7 +497,7 @@ class SimulatedDriveRack:
         heartbeat_ms = round(self.heartbeat_period * 1000)
         return {
             node: DriveNode(drive, od, network, heartbeat_ms=heartbeat_ms,
-                            controlword=self._sdo_controlword, emcy=self._send_emcy,
+                            controlword=self._sdo_controlword, emcy=self._sdo_fault,
                             pdo_changed=self._pdo_changed)
             for node, drive in self.drives.items()
         }
@@ -515,6 +515,12 @@ class SimulatedDriveRack:
             self._send_emcy(emcy)
         if drive.statusword() != before and self._nmt[node] is NmtState.OPERATIONAL:
             self._send_tpdo(drive)
+
+    def _sdo_fault(self, emcy: Emcy) -> None:
+        """An SDO write faulted the drive (0x6060 left mode 8): its EMCY, then its TPDO1."""
+        self._send_emcy(emcy)
+        if self._nmt[emcy.node_id] is NmtState.OPERATIONAL:
+            self._send_tpdo(self.drives[emcy.node_id])
 
     def _pdo_changed(self, node: int, rpdo_valid: bool, tpdo_valid: bool) -> None:
         for off, valid in ((self._rpdo_off, rpdo_valid), (self._tpdo_off, tpdo_valid)):
