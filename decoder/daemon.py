@@ -34,6 +34,7 @@ import sys
 import uuid
 from dataclasses import dataclass
 
+from decoder.can.bringup import apply_robot_config
 from decoder.can.drive_sim import DriveParams, SimulatedDriveRack
 from decoder.can.master import DriveBus, DriveError
 from decoder.drives import (
@@ -137,6 +138,7 @@ class Decoder:
         """Why the drive process ended while the decoder ran (None while it runs)."""
         self.bus = DriveBus([int(n) for n in model.node_ids], interface=interface,
                             channel=channel, log_path=options.can_log)
+        apply_robot_config(self.bus, self.config.drives)  # drives: eds, heartbeat, SDO timeout
         settings = getattr(self.bus, "bringup", None)
         if mode == "process" and settings is not None:
             self.bus.bringup = dataclasses.replace(

@@ -40,6 +40,7 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import can
 import canopen
@@ -49,6 +50,10 @@ from canopen.sdo import SdoAbortedError, SdoCommunicationError
 from decoder.can import frames
 from decoder.can.cia402 import MODE_CSP
 from decoder.can.drive_od import DEFAULT_EDS, PDO_INVALID, load_eds
+
+if TYPE_CHECKING:  # master imports this module
+    from decoder.can.master import DriveBus
+    from decoder.robot_config import DriveParams as DrivesConfig
 
 log = logging.getLogger(__name__)
 
@@ -76,6 +81,15 @@ class BringUpSettings:
         object.__setattr__(self, "eds", Path(self.eds))
         if not self.sdo_timeout > 0:
             raise ValueError(f"sdo_timeout must be > 0 s, got {self.sdo_timeout!r}")
+
+
+def apply_robot_config(bus: DriveBus, drives: DrivesConfig) -> None:
+    """Take a robot config's ``drives:`` bring-up keys into a DriveBus, before its start:
+    ``eds`` (None: the shipped one) and ``sdo_timeout`` into ``bus.bringup``,
+    ``heartbeat_ms`` into ``bus.heartbeat_period`` (what the bring-up writes to 0x1017
+    and the heartbeat consumer checks, s)."""
+    bus.bringup = BringUpSettings(eds=drives.eds or DEFAULT_EDS, sdo_timeout=drives.sdo_timeout)
+    bus.heartbeat_period = drives.heartbeat_ms / 1000.0
 
 
 @dataclass(frozen=True)
