@@ -381,3 +381,65 @@ def test_robot_config_drives_bringup_fields_are_strict(tmp_path: Path) -> None:
     bad = text.replace("  sdo_timeout: 0.3 ", "  sdo_timout: 0.3 ", 1)
     with pytest.raises(RobotConfigError, match=r"unknown key 'sdo_timout'"):
         parse_robot_config(bad, path)
+
+
+def test_an_invalid_pdo_is_not_served_by_the_hot_path(channel: str, tool: canopen.Network) -> None:
+    with (SimulatedDriveRack([DriveParams(1), DriveParams(2)], channel=channel) as rack,
+          can.Bus(interface="virtual", channel=channel) as bus):
+        sdo = remote(tool, 1).sdo
+        for n in (1, 2):
+            remote(tool, n).sdo[0x6060].raw = 8
+        sdo[0x1400][1].raw = 0x80000201  # RPDO1 of node 1 off
+        sdo[0x1800][1].raw = 0x80000181  # TPDO1 of node 1 off
+        bus.send(frames.encode_nmt(frames.NmtCommand.START))
+        assert eventually(lambda: rack.nmt_state(1) is frames.NmtState.OPERATIONAL)
+        for word in (0x06, 0x07, 0x0F):
+            for n in (1, 2):
+                bus.send(frames.encode_rpdo1(n, word, 0))
+        assert eventually(lambda: rack.drives[2].state is S.OPERATION_ENABLED)
+        time.sleep(0.05)
+        assert rack.drives[1].state is S.SWITCH_ON_DISABLED  # its RPDO1s were ignored
+        while bus.recv(0) is not None:
+            pass
+        bus.send(frames.encode_sync())
+        time.sleep(0.1)
+        tpdos = set()
+        while (m := bus.recv(0)) is not None:
+            if m.arbitration_id & 0x780 == 0x180:
+                tpdos.add(m.arbitration_id & 0x7F)
+        assert tpdos == {2}
+
+
+def test_configure_nodes_switches_a_powered_drive_off_first(channel: str) -> None:
+    with (SimulatedDriveRack([DriveParams(1), DriveParams(2)], channel=channel) as rack,
+          DriveBus([1, 2], channel=channel) as master):
+        master.enable(timeout=WAIT)
+        assert rack.drives[1].state is S.OPERATION_ENABLED
+        identities = master.configure_nodes([1])
+        assert identities[1].serial == 1 and identities[1].product_code == 0x402
+        assert rack.drives[1].state is S.SWITCH_ON_DISABLED  # left OPERATIONAL: disabled
+        assert rack.nmt_state(1) is frames.NmtState.PRE_OPERATIONAL
+        assert rack.drives[2].state is S.OPERATION_ENABLED  # the others are left alone
+        with pytest.raises(ValueError, match=r"nodes \[9\] are not on this DriveBus"):
+            master.configure_nodes([9])
+
+
+async def test_decoder_with_a_wrong_eds_in_its_robot_config_does_not_start(
+    tmp_path: Path,
+) -> None:
+    from decoder.daemon import Decoder, DecoderOptions
+
+    copy_eds(tmp_path, 0x999).rename(tmp_path / "their_drive.eds")
+    text = (ROBOTS_DIR / "baxter.yaml").read_text()
+    hb = next(ln for ln in text.splitlines() if ln.startswith("  heartbeat_ms: 100"))
+    config = tmp_path / "baxter_real.yaml"
+    config.write_text(text.replace(hb, hb + "\n  eds: their_drive.eds", 1))
+    d = Decoder(DecoderOptions(robot=str(config), port=0, can_channel=unique_channel(),
+                               drives="inproc"))
+    try:
+        with pytest.raises(DriveError, match=r"node 11 is not the drive of their_drive\.eds: "
+                                             r"product code 0x00000402, expected 0x00000999"):
+            await d.start()
+    finally:
+        if d.rack is not None:
+            d.rack.close()
