@@ -45,7 +45,7 @@ from decoder.drives import (
     remote_url,
 )
 from decoder.kinematics import RobotModel
-from decoder.robot import Robot
+from decoder.robot import Robot, RobotError
 from decoder.robot_config import load_robot_config
 from decoder.server import DEFAULT_PORT, DecoderServer, ServerLimits
 
@@ -188,8 +188,16 @@ class Decoder:
         return self.server.port
 
     async def close(self) -> None:
-        await self.server.close()
-        await asyncio.to_thread(self.robot.close)
+        # With the drive process gone, STOP cannot reach the drives and the robot says so
+        # (RobotError): the rest is still closed, the drive process last.
+        try:
+            await self.server.close()
+        except RobotError as e:
+            log.error("closing the server: %s", e.message)
+        try:
+            await asyncio.to_thread(self.robot.close)
+        except RobotError as e:
+            log.error("closing the robot: %s", e.message)
         if self.rack is not None:
             self.rack.close()
         if self.drive_process is not None:

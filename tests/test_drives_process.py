@@ -168,6 +168,15 @@ async def test_a_drive_process_that_cannot_start_is_a_clear_start_up_error():
     assert d.drive_process is not None and not d.drive_process.alive()
 
 
+async def test_a_decoder_whose_drive_process_died_still_closes():
+    d = Decoder(DecoderOptions(robot=ROBOT, port=0, drives="process"))
+    await d.start()
+    d.drive_process.kill(signal.SIGKILL)
+    await until(lambda: d.drive_process_exit is not None, "the decoder notices the exit")
+    await d.close()  # STOP cannot reach the drives: logged, and the rest still closes
+    assert d.drive_process.proc is None
+
+
 def test_drive_options_are_checked_with_the_reason():
     with pytest.raises(DrivesError, match="loopback only"):
         Decoder(DecoderOptions(robot=ROBOT, port=0, drives="process", can_interface="remote",

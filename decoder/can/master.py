@@ -625,7 +625,10 @@ class DriveBus:
         with self._tx_lock:
             bus, self._bus = self._bus, None
         if bus is not None:
-            bus.shutdown()
+            try:
+                bus.shutdown()
+            except Exception as exc:  # a dead link (python-can-remote) cannot close cleanly
+                log.warning("CAN bus %s closed with an error: %s", self._where(), exc)
 
     def _monitor_heartbeats(self) -> None:
         """Heartbeat consumer: report each node once when it falls silent (a node heard
