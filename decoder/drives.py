@@ -49,7 +49,8 @@ if TYPE_CHECKING:
 READY = "drives: ready"
 """The ready line starts with this (then robot, drive count, transport, pid)."""
 
-LOOPBACK = frozenset({"127.0.0.1", "localhost", "::1"})
+LOOPBACK = frozenset({"127.0.0.1"})
+"""The only address the drive bus is served on (never 0.0.0.0: it carries STOP)."""
 
 
 class DrivesError(RuntimeError):
