@@ -5,9 +5,10 @@ Usage: ``python tools/bench_rack_frames.py [--drives 18] [--ticks 3000] [--repea
 Builds a :class:`~decoder.can.drive_sim.SimulatedDriveRack` of enabled drives on a fresh
 ``virtual`` channel with one listener (as the master is), then feeds its bus callback
 ``ticks`` servo ticks (one RPDO1 per drive, then a SYNC) from this thread and prints the
-received frames handled per second (best of ``repeat``) and the µs per tick. The callback
-is called directly, so the figure is the rack's own cost per frame, without the Notifier
-thread hop; the TPDO1 answers are really sent on the bus.
+received frames handled per second (best of ``repeat``) and the µs per tick, both per
+second of this thread's CPU time (steady on a loaded machine) and of wall time. The
+callback is called directly, so the figure is the rack's own cost per frame, without the
+Notifier thread hop; the TPDO1 answers are really sent on the bus.
 """
 
 from __future__ import annotations
@@ -23,8 +24,8 @@ from decoder.can.cia402 import CW_ENABLE_OPERATION, CW_SHUTDOWN, CW_SWITCH_ON
 from decoder.can.drive_sim import DriveParams, SimulatedDriveRack
 
 
-def run(drives: int, ticks: int) -> float:
-    """Frames/s of one run."""
+def run(drives: int, ticks: int) -> tuple[float, float]:
+    """(frames per CPU second, frames per wall second) of one run."""
     channel = f"bench-rack-{uuid.uuid4().hex[:8]}"
     params = [DriveParams(n, following_error_window=10.0) for n in range(1, drives + 1)]
     with SimulatedDriveRack(params, channel=channel, heartbeat_period=1.0) as rack, \
@@ -40,15 +41,16 @@ def run(drives: int, ticks: int) -> float:
         rpdos = [[frames.encode_rpdo1(n, CW_ENABLE_OPERATION, k) for n in rack.drives]
                  for k in range(100)]
         sync = frames.encode_sync()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         for k in range(ticks):
             for m in rpdos[k % 100]:
                 handle(m)
             handle(sync)
-        elapsed = time.perf_counter() - t0
+        cpu, elapsed = time.thread_time() - c0, time.perf_counter() - t0
         while listener.recv(0) is not None:
             pass
-    return ticks * (drives + 1) / elapsed
+    frames_ = ticks * (drives + 1)
+    return frames_ / cpu, frames_ / elapsed
 
 
 def main() -> None:
@@ -57,10 +59,11 @@ def main() -> None:
     ap.add_argument("--ticks", type=int, default=3000)
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
-    best = max(run(args.drives, args.ticks) for _ in range(args.repeat))
-    tick_us = 1e6 * (args.drives + 1) / best
-    print(f"rack hot path, {args.drives} drives: {best:,.0f} frames/s handled "
-          f"({tick_us:.1f} us per tick of {args.drives} RPDO1 + SYNC)")
+    runs = [run(args.drives, args.ticks) for _ in range(args.repeat)]
+    cpu, wall = max(r[0] for r in runs), max(r[1] for r in runs)
+    print(f"rack hot path, {args.drives} drives: {cpu:,.0f} frames per CPU s "
+          f"({1e6 * (args.drives + 1) / cpu:.1f} us CPU per tick of {args.drives} RPDO1 + "
+          f"SYNC); {wall:,.0f} frames per wall s")
 
 
 if __name__ == "__main__":
