@@ -14,6 +14,12 @@ SWITCH_ON_DISABLED ignores "enable operation" anyway). Frames are received by a
 python-can Notifier thread that decodes them into caches under a second lock and then
 calls the user callbacks; a small heartbeat-consumer thread reports nodes whose
 heartbeat is overdue.
+
+Bring-up. :meth:`DriveBus.start` (and recovery, through :meth:`DriveBus.configure_nodes`)
+first configures the nodes over SDO with canopen (:mod:`decoder.can.bringup`): one
+short-lived thread per node sends its SDO requests under the same transmit lock, and the
+Notifier listener hands the SDO responses (0x580 + n) to them; the caller blocks until
+all are done. Only SYNC, PDOs, NMT and the broadcast disable are hand-written.
 """
 
 from __future__ import annotations
