@@ -33,7 +33,6 @@ drive disables on leaving OPERATIONAL, so configuring never races a moving joint
 
 from __future__ import annotations
 
-import functools
 import logging
 import threading
 import time
@@ -103,19 +102,9 @@ class Identity:
     serial: int
 
 
-@functools.lru_cache(maxsize=8)
-def _cached_eds(path: str, mtime_ns: int) -> ObjectDictionary:
-    return load_eds(path)
-
-
 def eds_dictionary(path: str | Path) -> ObjectDictionary:
     """The parsed EDS (cached per file and modification time; treat as read-only)."""
-    p = Path(path)
-    try:
-        mtime = p.stat().st_mtime_ns
-    except OSError as exc:
-        raise ValueError(f"cannot load EDS {p}: {exc}") from exc
-    return _cached_eds(str(p), mtime)
+    return load_eds(path)
 
 
 def expected_identity(od: ObjectDictionary) -> Identity:

@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import configparser
 import dataclasses
+import functools
 import logging
 from collections.abc import Callable
 from pathlib import Path
@@ -84,11 +85,20 @@ _FAULT_REGISTER = frames.ERROR_REGISTER_GENERIC | frames.ERROR_REGISTER_DEVICE_P
 
 def load_eds(path: str | Path = DEFAULT_EDS) -> ObjectDictionary:
     """The object dictionary of an EDS, parsed by canopen (node id not substituted: the
-    node-relative objects are served live). Raises ValueError naming the file."""
+    node-relative objects are served live). Cached per file, modification time and size (a
+    parse takes ~8 ms): treat it as read-only, as LocalNode and RemoteNode do. Raises
+    ValueError naming the file."""
+    p = Path(path)
     try:
-        return canopen.objectdictionary.import_od(str(path))
+        st = p.stat()
+        return _load_eds(str(p), st.st_mtime_ns, st.st_size)
     except (OSError, ValueError, KeyError, configparser.Error) as exc:
         raise ValueError(f"cannot load EDS {path}: {exc}") from exc
+
+
+@functools.lru_cache(maxsize=8)
+def _load_eds(path: str, mtime_ns: int, size: int) -> ObjectDictionary:
+    return canopen.objectdictionary.import_od(path)
 
 
 class _Pdo:
