@@ -126,12 +126,13 @@ class DriveRackHost:
         self._server: RemoteServer | None = None
 
     def start(self) -> DriveRackHost:
-        """Serve (``remote``) and start the rack. Sets this interpreter's switch interval
-        as the decoder does: the server's threads and the rack's receiver hand frames to
-        each other, and each hand-over may wait the interval for the GIL (default 5 ms)."""
-        from decoder.daemon import SWITCH_INTERVAL
+        """Serve (``remote``) and start the rack.
 
-        sys.setswitchinterval(SWITCH_INTERVAL)
+        The interpreter keeps Python's switch interval (5 ms), unlike the decoder's 0.5 ms:
+        here throughput is what runs out (Baxter at 500 Hz keeps this process near a
+        core), and forced GIL hand-overs cost ~25 % more CPU per frame
+        (tools/bench_can_transport.py, remote); threads hand frames over when they block
+        on a queue or socket, not at the interval."""
         if self._address is not None:
             self._server = serve_remote(self._local, *self._address)
         try:

@@ -43,6 +43,21 @@ Figures, per transport:
   and holding: its servo rate, the CPU share of each process, how often the drives'
   feedback lags the last SYNC.
 
+The choice (decoder/drives.py), measured on the 2-core development VM with other work
+sharing the cores (load average 4-5), Baxter, 10 s each: python-can-remote served by
+the drive process costs the decoder's process the least, 1.19 ms of CPU per tick (32
+µs/frame; udp_multicast 1.89 ms, 51 µs/frame, since every process also reads its own
+datagrams back: 32.7 frames received per tick instead of 16.8; in-process virtual 1.57
+ms for master and drives together), needs neither root nor a namespace around the
+decoder and its TCP clients, and a drive process restarts under the same address. The
+hub layout costs a third process 2.7 ms per tick. What none of them did on that loaded
+machine is hold Baxter's 18 drives at 500 Hz in the drive process: python-can-remote
+then queues (one-way master→drives in seconds: every frame, STOP's included, waits its
+turn), udp_multicast drops (heartbeats lost). UR5's 6 drives kept up (feedback p50 1.5
+ms remote, 1.6 ms udp_multicast). The deployed decoder's own share fell from 83 % of a
+core (inproc) to 42 % (process, drives 48 %). Where the kernel has vcan, SocketCAN does
+all the copying in the kernel and stays the natural choice.
+
 Usage::
 
     .venv/bin/python tools/bench_can_transport.py            # every transport, 10 s each
@@ -87,6 +102,7 @@ MCAST_GROUP = "239.74.163.2"
 _PROBE = struct.Struct("<II")
 _NETNS_ENV = "GB_BENCH_IN_NETNS"
 _CLK_TCK = os.sysconf("SC_CLK_TCK")
+STOP_SAMPLES = 30
 
 
 def cpu_seconds(pid: int) -> float:
@@ -146,10 +162,9 @@ class ProbeReturn(can.Listener):
 
 def child_main(args: argparse.Namespace) -> int:
     """``--child rack|rack-serve|hub``: run until stdin closes, then print JSON stats."""
-    from decoder.daemon import SWITCH_INTERVAL
     from decoder.drives import build_rack, serve_remote
 
-    sys.setswitchinterval(SWITCH_INTERVAL)  # as the decoder and `gesture-bridge drives` do
+    # The switch interval stays Python's, as in `gesture-bridge drives` (decoder/drives.py).
     server = None
     if args.child == "hub":
         server = serve_remote(args.virtual_channel)
@@ -342,10 +357,20 @@ def measure_deployed(mode: str, robot: str, seconds: float) -> dict:
                 if not d.bus.wait_feedback(0.0):
                     stale += 1
             wall = time.monotonic() - t0
-            return {"mode": mode, "rate": (d.robot.tick_count - ticks0) / wall,
-                    "cpu": {k: (cpu_seconds(p) - cpu0[k]) / wall for k, p in pids.items()},
-                    "stale": stale / max(samples, 1), "lost": d.bus.lost_nodes(),
-                    "transport": f"{d.interface}:{d.channel}"}
+            result = {"mode": mode, "rate": (d.robot.tick_count - ticks0) / wall,
+                      "cpu": {k: (cpu_seconds(p) - cpu0[k]) / wall for k, p in pids.items()},
+                      "stale": stale / max(samples, 1), "lost": d.bus.lost_nodes(),
+                      "transport": f"{d.interface}:{d.channel}"}
+            stops: list[float] = []
+            for _ in range(STOP_SAMPLES):  # STOP sent -> every drive reports disabled
+                await asyncio.to_thread(d.robot.enable)
+                await asyncio.sleep(0.05)
+                began = time.monotonic()
+                d.robot.stop()
+                if await asyncio.to_thread(d.bus.wait_all_disabled, 5.0):
+                    stops.append((time.monotonic() - began) * 1e6)
+            result["stop_us"] = stops
+            return result
         finally:
             await d.close()
 
@@ -354,9 +379,13 @@ def measure_deployed(mode: str, robot: str, seconds: float) -> dict:
 
 def report_deployed(r: dict) -> None:
     cpu = ", ".join(f"{name} {100 * share:.0f} % core" for name, share in r["cpu"].items())
-    print(f"  decoder --drives {r['mode']:8s} servo {r['rate']:5.0f} ticks/s   {cpu}   "
-          f"feedback behind the last SYNC in {100 * r['stale']:.0f} % of samples   "
-          f"lost nodes {r['lost'] or 'none'}   ({r['transport']})")
+    stops = r["stop_us"]
+    print(f"  decoder --drives {r['mode']} ({r['transport']}): servo {r['rate']:.0f} ticks/s, "
+          f"{cpu}, feedback behind the last SYNC in {100 * r['stale']:.0f} % of samples, "
+          f"lost nodes {r['lost'] or 'none'}\n"
+          f"    STOP -> all disabled p50 {pct(stops, 50):.0f} µs  p99 {pct(stops, 99):.0f} µs"
+          f"  max {max(stops, default=float('nan')):.0f} µs  (n={len(stops)} of "
+          f"{STOP_SAMPLES})")
 
 
 def pct(xs: list[float], q: float) -> float:
