@@ -1,11 +1,12 @@
-"""tools/bench_gesture_motion.py and tools/bench_primitives.py: the analysis on hand-built
-bus traces and poses, and each tool end to end in its smallest --quick run (no timing goals
-asserted: the machine may be loaded)."""
+"""tools/bench_latency.py, bench_gesture_motion.py, bench_primitives.py and bench_scale.py:
+the analysis on hand-built bus traces, poses and tick windows, and each tool end to end in
+its smallest --quick run (no timing goals asserted: the machine may be loaded)."""
 
 from __future__ import annotations
 
 import importlib
 import math
+import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,8 +17,10 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tools"))
+bl = importlib.import_module("bench_latency")
 gm = importlib.import_module("bench_gesture_motion")
 bp = importlib.import_module("bench_primitives")
+bs = importlib.import_module("bench_scale")
 
 NODES = (11, 12, 21, 22)
 """Two drives per arm: left = indices 0, 1; right = indices 2, 3."""
@@ -100,17 +103,19 @@ def test_analyse_pairs_a_command_with_its_arms_first_onset_and_skips_the_rest():
     trace = [tr(500, 2, True), tr(900, 2, False),      # right arm moved and stopped
              tr(1_500, 0, True), tr(3_000, 0, False),
              tr(4_000, 1, True)]                        # left still moving after 4000
-    cmds = [gm.MotionCommand("UP", "left", 100, 1_000, True),
+    cmds = [gm.MotionCommand("UP", "left", 100, 1_000, True, 1_600),  # OK read after motion
             gm.MotionCommand("DOWN", "left", 4_100, 4_200, True),   # arm not at rest
             gm.MotionCommand("LEFT", "right", 5_000, 5_100, True),  # nothing follows
             gm.MotionCommand("UP", "left", 6_000, 6_100, False)]    # refused
-    a = gm.analyse(cmds, trace, nodes, accepted=[(1_200, ("right", None)),
-                                                 (1_300, ("left", 1_400))], limit_ns=10_000)
+    a = gm.analyse(cmds, trace, nodes, moving_ticks=[(400, False), (1_400, True)],
+                   limit_ns=10_000)
     assert (a.not_at_rest, a.no_motion, a.refused) == (1, 1, 1)
     (s,) = a.samples
-    assert (s.moved_ns, s.moved_seen_ns, s.accepted_ns, s.tick_due_ns) == (1_500, 1_507,
-                                                                             1_300, 1_400)
+    assert (s.moved_ns, s.moved_seen_ns, s.ok_read_ns, s.tick_ns, s.woken) == (
+        1_500, 1_507, 1_600, 1_400, True)
     assert s.total_ms == pytest.approx(1_400 / 1e6)
+    late = gm.analyse(cmds[:1], trace, nodes, moving_ticks=[(1_501, False)], limit_ns=10_000)
+    assert late.samples[0].tick_ns is None      # a tick after the motion is not its tick
 
 
 def test_written_stamps_are_the_links_own_send_stamps_of_the_same_verb():
@@ -127,11 +132,13 @@ def test_written_stamps_are_the_links_own_send_stamps_of_the_same_verb():
     class Rt:
         verb: str
         sent_ns: int
+        rtt_ns: int = 10
 
     recs = [Rec(Cmd("JOG arm=left axis=+x"), 100), Rec(Cmd("HALT"), 200),
             Rec(Cmd("JOG arm=left axis=-x"), 300), Rec(Cmd("JOG arm=left axis=+y"), 400)]
     rts = [Rt("HELLO", 1), Rt("JOG", 104), Rt("PING", 150), Rt("HALT", 203), Rt("JOG", 302)]
     assert gm.written_stamps(recs, rts) == [104, 203, 302, 400]   # last: no reply, own stamp
+    assert gm.ok_read_stamps(recs, rts) == [114, 213, 312, None]
 
 
 def test_performers_do_whole_opposite_pairs_and_the_script_loads():
@@ -146,6 +153,42 @@ def test_performers_do_whole_opposite_pairs_and_the_script_loads():
     assert gm.command_arm("JOG arm=right axis=+x") == "right"
     with pytest.raises(ValueError, match="has no arm"):
         gm.command_arm("JOG axis=+x")
+
+
+# --- latency: statistics, tick windows, the config copy ----------------------------
+
+
+def test_period_stats_give_rate_jitter_and_overruns_of_stamps():
+    stamps = np.array([0.0, 0.002, 0.0041, 0.006, 0.0105])   # one period of 4.5 ms
+    rate, j, over = bl.period_stats(stamps, 0.002)
+    assert rate == pytest.approx(4 / 0.0105)
+    assert j.n == 4 and j.max == pytest.approx(2.5) and over == 1
+    assert bl.period_stats(np.array([1.0]), 0.002)[1].n == 0
+
+
+def test_tick_slice_reads_a_window_of_the_recorders_ring_clamped_to_what_it_holds():
+    from decoder.robot import Tick, TickRecorder
+
+    rec = TickRecorder(capacity=4)
+    for k in range(6):
+        rec.on_tick(Tick(k, k * 0.002, 1e-4, k == 3, k == 3, int(k * 2e6)))
+    w = bl.tick_slice(rec, 0)
+    assert (w["count0"], w["count1"]) == (3, 6)          # ticks 0..2 overwritten
+    np.testing.assert_allclose(w["starts"], [0.006, 0.008, 0.010])
+    assert w["woken"].tolist() == [True, False, False]
+    assert gm.moving_ticks_of(w) == [(6_000_000, True)]
+    assert bl.tick_slice(rec, 4, 5)["starts"].tolist() == [0.008]
+
+
+def test_servo_rate_copy_changes_only_the_rate(tmp_path):
+    from decoder.robot_config import load_robot_config
+
+    path = bl.servo_rate_copy("baxter", 1000.0, str(tmp_path))
+    fast, base = load_robot_config(path), load_robot_config("baxter")
+    assert fast.servo_rate_hz == 1000.0 and base.servo_rate_hz == 500.0
+    assert fast.arms.keys() == base.arms.keys()
+    assert bl.drives_modes("both") == ("process", "inproc")
+    assert bl.drives_modes("inproc") == ("inproc",)
 
 
 # --- primitive analysis -----------------------------------------------------------
@@ -202,23 +245,48 @@ def test_move_lines_go_there_and_back():
 # --- the tools end to end ---------------------------------------------------------
 
 
-def test_bench_gesture_motion_quick_prints_the_table_and_exits_0(capsys):
-    rc = gm.main(["--quick", "--starts", "2"])
+def test_bench_latency_quick_prints_the_table_and_the_goals_and_exits_0(capsys):
+    rc = bl.main(["--quick", "--drives", "process", "--samples", "100", "--other-samples",
+                  "30", "--stop-samples", "20", "--behind-samples", "3", "--load-seconds", "1"])
     out = capsys.readouterr().out
-    assert rc == 0, out
+    assert rc == 0 or "FAILED" in out, out   # a loaded host may time out: it must say so
+    assert "--- drives process: drives in their own process" in out
+    assert "echo floor (asyncio streams, own process)" in out
+    assert "stop: STOP written -> all drives disabled (bus stamp)" in out
+    assert "STOP behind BI_APPROACH (one write) -> STOP's OK" in out
+    assert "servo loop at 1000 Hz under load" in out
+    assert "goals (drives process):" in out
+
+
+def test_bench_gesture_motion_quick_prints_the_table_and_exits_0(capsys):
+    rc = gm.main(["--quick", "--starts", "2", "--drives", "process"])
+    out = capsys.readouterr().out
+    assert rc == 0 or "FAILED" in out, out   # a loaded host may time out: it must say so
+    assert "--- drives process: drives in their own process" in out
     assert "gesture->motion: frame arrival -> first moving RPDO1" in out
     assert "controller: frame arrival -> command written" in out
-    assert "goal gesture->motion p99 <= 5 ms:" in out
+    assert "goal gesture->motion p99 <= 5 ms (drives process):" in out
 
 
 def test_bench_primitives_quick_prints_the_tables_and_exits_0(capsys):
-    rc = bp.main(["--quick", "--repeats", "1", "--speed", "1"])
+    rc = bp.main(["--quick", "--repeats", "1", "--speed", "1", "--drives", "inproc"])
     out = capsys.readouterr().out
-    assert rc == 0, out
+    assert rc == 0 or "FAILED" in out, out   # a loaded host may time out: it must say so
+    assert "--- drives inproc: decoder and drives in this process" in out
     assert "start: OK read by the client -> first moving RPDO1" in out
     for verb in ("BI_APPROACH", "BI_EXTRACT", "ROTATE", "MOVE"):
         assert f"\n{verb} " in out
     assert "goal relative pose error <= 1 mm / 0.5 deg" in out
+
+
+def test_bench_scale_quick_prints_the_tables_and_exits_0(capsys):
+    rc = bs.main(["--quick", "--robots", "ur5", "--side-by-side", "1", "--seconds", "1"])
+    out = capsys.readouterr().out
+    assert rc in (0, 1), out
+    assert "(a) one decoder: servo tick and simulated drives, per joint" in out
+    assert re.search(r"^ur5\s+6\s+idle\s", out, re.M) and re.search(r"^ur5\s+6\s+jog\s", out, re.M)
+    assert "goal 1 Baxter decoders hold 500 Hz side by side:" in out
+    assert "ServoLoop.step" in out
 
 
 def test_bad_arguments_exit_2():
@@ -227,4 +295,10 @@ def test_bad_arguments_exit_2():
     assert e.value.code == 2
     with pytest.raises(SystemExit) as e:
         bp.parse_args(["--speed", "3"])
+    assert e.value.code == 2
+    with pytest.raises(SystemExit) as e:
+        bl.parse_args(["--drives", "elsewhere"])
+    assert e.value.code == 2
+    with pytest.raises(SystemExit) as e:
+        bs.parse_args(["--side-by-side", "9"])
     assert e.value.code == 2

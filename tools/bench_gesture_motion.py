@@ -58,14 +58,12 @@ from __future__ import annotations
 import argparse
 import asyncio
 import bisect
-import contextlib
 import math
 import os
 import sys
 import tempfile
 import threading
 import time
-import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -76,7 +74,15 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench_latency import LoopThread, Row, Summary, format_table
+from bench_latency import (
+    DecoderRig,
+    Row,
+    Summary,
+    SyncRecorder,
+    add_drives_argument,
+    drives_modes,
+    format_table,
+)
 
 GOAL_P99_MS = 5.0
 """Issue 3: gesture→motion p99 ≤ 5 ms on loopback, beyond the hold time."""
@@ -257,33 +263,6 @@ class SetpointProbe:
             self.ticks += 1
 
 
-class TimedTap:
-    """Wraps a bound method of a live object and records ``clock()`` after each return.
-
-    ``records`` holds ``(monotonic ns after return, key(args, kwargs, result))``;
-    :meth:`remove` restores the original method. Instrumentation only: it changes no
-    behaviour of the wrapped call.
-    """
-
-    def __init__(self, obj: object, name: str,
-                 key: Callable[[tuple, dict, Any], Any] = lambda a, k, r: None, *,
-                 clock: Callable[[], int] = time.monotonic_ns) -> None:
-        self._obj, self._name = obj, name
-        original = getattr(obj, name)
-        self.records: list[tuple[int, Any]] = []
-
-        def tapped(*args: Any, **kwargs: Any) -> Any:
-            result = original(*args, **kwargs)
-            self.records.append((clock(), key(args, kwargs, result)))
-            return result
-
-        setattr(obj, name, tapped)
-
-    def remove(self) -> None:
-        with contextlib.suppress(AttributeError):
-            delattr(self._obj, self._name)
-
-
 # --- pure analysis ------------------------------------------------------------------
 
 
@@ -296,6 +275,8 @@ class MotionCommand:
     origin_ns: int
     written_ns: int
     ok: bool
+    ok_read_ns: int | None = None
+    """DecoderLink read the OK (its send stamp + rtt); None when no reply came."""
 
 
 @dataclass(frozen=True)
@@ -310,10 +291,13 @@ class Sample:
     """Bus stamp of the first moving RPDO1 of the arm."""
     moved_seen_ns: int
     """When the listener saw that RPDO1."""
-    accepted_ns: int | None
-    """Robot.jog returned for the arm (the decoder handed the jog to the servo)."""
-    tick_due_ns: int | None = None
-    """When the servo tick after ``accepted_ns`` was due: last tick start + period."""
+    ok_read_ns: int | None = None
+    """The link read the JOG's OK."""
+    tick_ns: int | None = None
+    """Start of the servo tick whose setpoint left rest for it (the decoder's
+    TickRecorder: the first such tick in [written, moved])."""
+    woken: bool | None = None
+    """That tick was pulled forward by the command (a wake), not run at its slot."""
 
     @property
     def total_ms(self) -> float:
@@ -376,17 +360,17 @@ def first_onset(transitions: Sequence[Transition], nodes: frozenset[int], t_ns: 
 
 def analyse(commands: Sequence[MotionCommand], transitions: Sequence[Transition],
             nodes_of: Callable[[str], frozenset[int]],
-            accepted: Sequence[tuple[int, tuple[str, int | None]]] = (),
+            moving_ticks: Sequence[tuple[int, bool]] = (),
             limit_ns: int = MOTION_TIMEOUT_NS) -> Analysis:
     """Pair each motion command with the first moving setpoint of its arm after it.
 
-    ``accepted``: (monotonic ns, (arm, next servo tick due ns)) of each ``Robot.jog``
-    return, in time order; a sample's ``accepted_ns`` is the first for its arm at or
-    after ``written_ns`` (and not after the motion).
+    ``moving_ticks``: (start monotonic ns, woken) of every servo tick whose setpoint left
+    rest, in time order (the decoder's TickRecorder); a sample's ``tick_ns`` is the first
+    in ``[written_ns, moved_ns]``.
     """
     out = Analysis()
     ordered = sorted(transitions, key=lambda tr: tr.bus_ns)
-    acc_t = [t for t, _ in accepted]
+    tick_t = [t for t, _ in moving_ticks]
     for cmd in commands:
         if not cmd.ok:
             out.refused += 1
@@ -399,42 +383,54 @@ def analyse(commands: Sequence[MotionCommand], transitions: Sequence[Transition]
         if onset is None:
             out.no_motion += 1
             continue
-        acc = due = None
-        for t, (arm, tick_due) in accepted[bisect.bisect_left(acc_t, cmd.written_ns):]:
-            if t > onset.bus_ns:
-                break
-            if arm == cmd.arm:
-                acc, due = t, tick_due
-                break
+        tick = woken = None
+        j = bisect.bisect_left(tick_t, cmd.written_ns)
+        if j < len(moving_ticks) and moving_ticks[j][0] <= onset.bus_ns:
+            tick, woken = moving_ticks[j]
         out.samples.append(Sample(cmd.gesture, cmd.arm, cmd.origin_ns, cmd.written_ns,
-                                  onset.bus_ns, onset.seen_ns, acc, due))
+                                  onset.bus_ns, onset.seen_ns, cmd.ok_read_ns, tick, woken))
     return out
 
 
-def written_stamps(records: Sequence[Any], round_trips: Sequence[Any]) -> list[int]:
-    """For each CommandRecord, the DecoderLink's own send stamp of its request.
+def _matched_round_trips(records: Sequence[Any], round_trips: Sequence[Any]) -> list[Any]:
+    """For each CommandRecord, the DecoderLink round trip of its request (None: none).
 
     The controller stamps ``record.sent_ns`` just before ``link.send``, which stamps
-    again just before the write; the link's stamp of a command is the first unused
-    round trip of the same verb at or after the record's. A command whose reply never
-    came (no round trip) keeps the controller's stamp.
-    """
-    by_verb: dict[str, list[int]] = {}
+    again just before the write; the link's round trip of a command is the first unused
+    one of the same verb at or after the record's stamp."""
+    by_verb: dict[str, list[Any]] = {}
     for rt in round_trips:
-        by_verb.setdefault(rt.verb, []).append(rt.sent_ns)
-    for stamps in by_verb.values():
-        stamps.sort()
+        by_verb.setdefault(rt.verb, []).append(rt)
+    for rts in by_verb.values():
+        rts.sort(key=lambda rt: rt.sent_ns)
     used: dict[str, int] = {}
     out = []
     for rec in records:
         verb = rec.command.line.split(" ", 1)[0].upper()
-        stamps = by_verb.get(verb, [])
-        j = max(bisect.bisect_left(stamps, rec.sent_ns), used.get(verb, 0))
-        if j < len(stamps):
-            out.append(stamps[j])
+        rts = by_verb.get(verb, [])
+        j = max(bisect.bisect_left([rt.sent_ns for rt in rts], rec.sent_ns), used.get(verb, 0))
+        if j < len(rts):
+            out.append(rts[j])
             used[verb] = j + 1
         else:
-            out.append(rec.sent_ns)
+            out.append(None)
+    return out
+
+
+def written_stamps(records: Sequence[Any], round_trips: Sequence[Any]) -> list[int]:
+    """For each CommandRecord, the DecoderLink's own send stamp of its request; a command
+    whose reply never came (no round trip) keeps the controller's stamp."""
+    return [rec.sent_ns if rt is None else rt.sent_ns
+            for rec, rt in zip(records, _matched_round_trips(records, round_trips),
+                               strict=True)]
+
+
+def ok_read_stamps(records: Sequence[Any], round_trips: Sequence[Any]) -> list[int | None]:
+    """For each CommandRecord, when the DecoderLink read its reply (None: no reply)."""
+    out: list[int | None] = []
+    for rt in _matched_round_trips(records, round_trips):
+        rtt = getattr(rt, "rtt_ns", None)
+        out.append(None if rt is None or rtt is None else rt.sent_ns + rtt)
     return out
 
 
@@ -478,34 +474,31 @@ def plan_performers(performers: int, starts: int, seed: int) -> list[tuple[dict,
     return out
 
 
-def next_tick_due_ns(ticks: Any, period: float) -> int | None:
-    """When the servo tick after now is due: the last tick's start + period (monotonic ns).
-
-    Read without a lock from a :class:`decoder.robot.TickRecorder` (``starts``,
-    time.monotonic seconds); None before the first tick.
-    """
-    k = ticks.count
-    if k == 0:
-        return None
-    return round((ticks.starts[(k - 1) % len(ticks.starts)] + period) * 1e9)
+def moving_ticks_of(ticks: dict[str, Any]) -> list[tuple[int, bool]]:
+    """(start monotonic ns, woken) of the ticks whose setpoint left rest, from a
+    :meth:`bench_latency.DecoderRig.ticks` window."""
+    sel = np.flatnonzero(ticks["started_moving"])
+    return [(round(float(ticks["starts"][i]) * 1e9), bool(ticks["woken"][i])) for i in sel]
 
 
-def servo_window(ticks: Any, period: float) -> str:
-    """One line: the servo's period jitter and tick cost over the ticks its ring still holds."""
-    from bench_latency import jitter, ring_window
+def servo_lines(ticks: dict[str, Any], sync_stamps: Sequence[float], period: float) -> str:
+    """The servo's period jitter (its tick starts, and the SYNC stamps on the bus) and
+    tick cost over a :meth:`bench_latency.DecoderRig.ticks` window."""
+    from bench_latency import period_stats
 
-    count = ticks.count
-    n = min(count, len(ticks.starts)) - 1
-    if n < 2:
+    starts = ticks["starts"]
+    if len(starts) < 3:
         return "servo: too few ticks recorded"
-    starts = ring_window(ticks.starts, count - n, count)
-    cost = Summary.of(ring_window(ticks.costs, count - n, count) * 1e3)
-    j = jitter(starts, period)
-    js = Summary.of(np.abs(j) * 1e3)
-    return (f"servo over its last {n} ticks ({n * period:.0f} s): |period jitter| p50 "
-            f"{js.p50:.3f}  p99 {js.p99:.3f}  max {js.max:.3f} ms; tick cost p50 {cost.p50:.3f}  "
-            f"p99 {cost.p99:.3f}  max {cost.max:.3f} ms; periods > 2T: "
-            f"{int(np.count_nonzero(j > period))}")
+    cost = Summary.of(ticks["costs"] * 1e3)
+    rate, js, over = period_stats(starts, period)
+    srate, ss, sover = period_stats(np.asarray(sync_stamps, dtype=np.float64), period)
+    return (f"servo over {len(starts)} ticks ({len(starts) * period:.0f} s): tick starts "
+            f"(TickRecorder) {rate:.1f} Hz, |period jitter| p50 {js.p50:.3f}  p99 "
+            f"{js.p99:.3f}  max {js.max:.3f} ms, periods > 2T: {over}, woken ticks "
+            f"{int(np.count_nonzero(ticks['woken']))}; SYNC on the bus {srate:.1f} Hz, "
+            f"|period jitter| p50 {ss.p50:.3f}  p99 {ss.p99:.3f}  max {ss.max:.3f} ms, "
+            f"periods > 2T: {sover}; tick cost p50 {cost.p50:.3f}  p99 {cost.p99:.3f}  max "
+            f"{cost.max:.3f} ms")
 
 
 # --- the run ------------------------------------------------------------------------
@@ -522,6 +515,7 @@ class Plan:
     arm: str
     quick: bool
     controller_process: bool = False
+    drives: str = "both"
 
 
 def parse_args(argv: Sequence[str] | None) -> Plan:
@@ -531,12 +525,13 @@ def parse_args(argv: Sequence[str] | None) -> Plan:
                     help="K random performers, one after the other (default 4; 1 with --quick)")
     ap.add_argument("--starts", type=int, default=None,
                     help="gesture starts in all, rounded up to whole opposite pairs per "
-                         "performer (default 216; 4 with --quick)")
+                         "performer, per drives mode (default 120; 4 with --quick)")
     ap.add_argument("--hold", type=float, default=0.6, help="seconds each posture is held")
     ap.add_argument("--idle", type=float, default=0.4, help="seconds of neutral between")
     ap.add_argument("--seed", type=int, default=7, help="seed of the random performers")
     ap.add_argument("--robot", default="baxter", help="robot config: baxter, ur5 or a YAML path")
     ap.add_argument("--arm", default="left", help="the arm the bindings jog (left|right|both)")
+    add_drives_argument(ap)
     ap.add_argument("--quick", action="store_true",
                     help="smoke run: one performer, UP DOWN LEFT RIGHT once (~15 s)")
     ap.add_argument("--controller-process", action="store_true",
@@ -544,7 +539,7 @@ def parse_args(argv: Sequence[str] | None) -> Plan:
                          "two daemons), not on the decoder's interpreter")
     a = ap.parse_args(argv)
     performers = a.performers if a.performers is not None else (1 if a.quick else 4)
-    starts = a.starts if a.starts is not None else (4 if a.quick else 216)
+    starts = a.starts if a.starts is not None else (4 if a.quick else 120)
     if performers < 1:
         ap.error(f"--performers must be ≥ 1, got {performers}")
     if starts < 1:
@@ -553,19 +548,7 @@ def parse_args(argv: Sequence[str] | None) -> Plan:
         if not 0.05 <= v <= 10:
             ap.error(f"{name} must be within 0.05..10 s, got {v}")
     return Plan(performers, starts, a.hold, a.idle, a.seed, a.robot, a.arm, a.quick,
-                a.controller_process)
-
-
-async def start_decoder(robot: str) -> Any:
-    """A decoder on this loop: ephemeral port, a fresh virtual channel, drives enabled."""
-    from decoder.daemon import Decoder, DecoderOptions
-    from decoder.robot import TickRecorder
-
-    d = Decoder(DecoderOptions(robot=robot, port=0, can_channel=f"bgm-{uuid.uuid4().hex[:8]}"))
-    await d.start()
-    d.ticks = TickRecorder()  # the servo's ticks, seen through its observer hook
-    d.robot.add_observer(d.ticks)
-    return d
+                a.controller_process, a.drives)
 
 
 @dataclass
@@ -597,14 +580,16 @@ async def run_performer(script: Path, port: int, arm: str, result: RunResult,
                                        decoder=f"127.0.0.1:{port}", arm=arm),
                      out=feedback.append)
     report = await ctl.run()
-    written = written_stamps(report.commands, list(ctl.link.rtts))
-    for rec, w in zip(report.commands, written, strict=True):
+    rts = list(ctl.link.rtts)
+    written = written_stamps(report.commands, rts)
+    ok_read = ok_read_stamps(report.commands, rts)
+    for rec, w, r in zip(report.commands, written, ok_read, strict=True):
         cmd = rec.command
         if cmd.kind != "motion":
             result.other_commands[cmd.kind] = result.other_commands.get(cmd.kind, 0) + 1
             continue
         result.commands.append(MotionCommand(cmd.gesture, command_arm(cmd.line), cmd.origin_ns,
-                                             w, bool(rec.ok)))
+                                             w, bool(rec.ok), r))
     result.labels += sum(1 for lab in ctl.source.labels if lab.gesture in GESTURES)
     result.frames += report.frames
     result.dropped_frames += report.dropped_frames
@@ -644,9 +629,14 @@ def _run_in_process(script: Path, port: int, arm: str, timeout: float) -> RunRes
     return out
 
 
-def measure(plan: Plan, decoder: Any, probe: SetpointProbe, workdir: Path) -> RunResult:
+def measure(plan: Plan, rig: Any, workdir: Path, moving: list[tuple[int, bool]],
+            tick_log: list[dict[str, Any]]) -> RunResult:
+    """The performers one after the other against ``rig``; appends the servo's moving
+    ticks (and its tick windows) as its TickRecorder saw them, per performer (its ring
+    holds ~2 min of ticks)."""
     result = RunResult()
     feedback: list[str] = []
+    count = rig.tick_count()
     for k, (params, gestures) in enumerate(plan_performers(plan.performers, plan.starts,
                                                            plan.seed)):
         script = workdir / f"performer{k}.yaml"
@@ -655,10 +645,14 @@ def measure(plan: Plan, decoder: Any, probe: SetpointProbe, workdir: Path) -> Ru
               f"{len(gestures)} gestures", file=sys.stderr, flush=True)
         if plan.controller_process:
             seconds = 2.0 + len(gestures) * (plan.hold + plan.idle + 3.0)
-            result.merge(_run_in_process(script, decoder.port, plan.arm, 60.0 + 2 * seconds))
+            result.merge(_run_in_process(script, rig.port, plan.arm, 60.0 + 2 * seconds))
         else:
-            asyncio.run(run_performer(script, decoder.port, plan.arm, result, feedback))
+            asyncio.run(run_performer(script, rig.port, plan.arm, result, feedback))
         time.sleep(0.3)  # the arm halts and the session is released before the next
+        ticks = rig.ticks(count)
+        count = ticks["count1"]
+        moving += moving_ticks_of(ticks)
+        tick_log.append(ticks)
     return result
 
 
@@ -676,124 +670,156 @@ def build_rows(a: Analysis) -> list[Row]:
                     Summary.of(_ms([x.written_ns - x.origin_ns for x in s]))))
     rows.append(Row("  decoder: command written -> first moving RPDO1",
                     Summary.of(_ms([x.moved_ns - x.written_ns for x in s]))))
-    acc = [x for x in s if x.accepted_ns is not None]
-    rows.append(Row("    written -> Robot.jog returned (net, parse, admit)",
-                    Summary.of(_ms([x.accepted_ns - x.written_ns for x in acc]))))
-    rows.append(Row("    Robot.jog returned -> first moving RPDO1 (servo tick)",
-                    Summary.of(_ms([x.moved_ns - x.accepted_ns for x in acc]))))
-    due = [x for x in acc if x.tick_due_ns is not None]
-    rows.append(Row("      of which: the next tick was due (wait for the period)",
-                    Summary.of(_ms([max(0, x.tick_due_ns - x.accepted_ns) for x in due]))))
-    rows.append(Row("      of which: first moving RPDO1 after that tick was due",
-                    Summary.of(_ms([x.moved_ns - max(x.tick_due_ns, x.accepted_ns)
-                                    for x in due]))))
+    ok = [x for x in s if x.ok_read_ns is not None]
+    rows.append(Row("    command written -> its OK read by the link (rtt JOG)",
+                    Summary.of(_ms([x.ok_read_ns - x.written_ns for x in ok]))))
+    rows.append(Row("    OK read -> first moving RPDO1 (<0: moved first)",
+                    Summary.of(_ms([x.moved_ns - x.ok_read_ns for x in ok]))))
+    tk = [x for x in s if x.tick_ns is not None]
+    rows.append(Row("    written -> start of the servo tick that moved (TickRecorder)",
+                    Summary.of(_ms([x.tick_ns - x.written_ns for x in tk]))))
+    rows.append(Row("    that tick's start -> its moving RPDO1 on the bus",
+                    Summary.of(_ms([x.moved_ns - x.tick_ns for x in tk]))))
     rows.append(Row("listener delay: RPDO1 bus stamp -> seen by the listener",
                     Summary.of(_ms([x.moved_seen_ns - x.moved_ns for x in s]))))
     return rows
 
 
-def report(plan: Plan, rows: Sequence[Row], a: Analysis, run: RunResult, clock: ClockMap,
-           drift_ns: int, period: float, elapsed: float, probe: SetpointProbe) -> str:
-    head = [
-        (f"gesture->motion benchmark: robot {plan.robot}, arm {plan.arm}, {plan.performers} "
-        f"performer(s), postures held {plan.hold:g} s with {plan.idle:g} s idle, python "
-        f"{sys.version.split()[0]}, {os.cpu_count()} cores, load average "
-        f"{os.getloadavg()[0]:.2f}, {elapsed:.0f} s, controller "
-        f"{'in a process of its own' if plan.controller_process else 'in this process'}"),
+@dataclass
+class ModeRun:
+    """One drives mode measured (``error``: it could not be)."""
+
+    mode: str
+    transport: str = "-"
+    analysis: Analysis = field(default_factory=Analysis)
+    run: RunResult = field(default_factory=RunResult)
+    clock: ClockMap | None = None
+    drift_ns: int = 0
+    period: float = float("nan")
+    ticks_seen: int = 0
+    rpdos_seen: int = 0
+    servo: str = ""
+    error: str | None = None
+
+
+def report(plan: Plan, m: ModeRun) -> str:
+    a, run = m.analysis, m.run
+    head = [f"--- drives {m.mode}: {m.transport}"]
+    if m.error and not a.samples:
+        return "\n".join([*head, f"FAILED: {m.error}"])
+    assert m.clock is not None
+    head += [
         f"gesture starts performed {run.labels}; motion commands {len(run.commands)} "
         f"(refused {a.refused}, arm not at rest {a.not_at_rest}, no motion seen {a.no_motion}); "
         f"samples {len(a.samples)}; other commands "
         + (", ".join(f"{k} {v}" for k, v in sorted(run.other_commands.items())) or "none"),
-        (f"origin = arrival (monotonic_ns) of the frame that completed the gesture, i.e. after "
-        f"its hold time (excluded by construction); bus stamps time.time() mapped to "
-        f"monotonic (offset +-{clock.uncertainty_ns / 1e3:.2f} us, drift over the run "
-        f"{drift_ns / 1e3:+.1f} us); servo period {period * 1e3:g} ms; {probe.ticks} ticks, "
-        f"{probe.rpdos} RPDO1 seen; frames {run.frames}, dropped by the controller "
-        f"{run.dropped_frames}"),
+        (f"bus stamps time.time() mapped to monotonic (offset +-"
+         f"{m.clock.uncertainty_ns / 1e3:.2f} us, drift over the run {m.drift_ns / 1e3:+.1f} "
+         f"us); servo period {m.period * 1e3:g} ms; {m.ticks_seen} SYNC, {m.rpdos_seen} RPDO1 "
+         f"seen; frames {run.frames}, dropped by the controller {run.dropped_frames}"),
     ]
+    woken = [x.woken for x in a.samples if x.woken is not None]
+    if woken:
+        head.append(f"the servo tick that moved was woken by the command in {sum(woken)} of "
+                    f"{len(woken)} samples (the rest ran at their slot)")
     if len(a.samples) < 200 and not plan.quick:
         head.append(f"NOTE: {len(a.samples)} samples, fewer than 200: p99 is close to the max")
     if plan.quick:
         head.append("NOTE: --quick smoke run: too few samples for p99")
+    rows = build_rows(a)
     total = rows[0].summary
     verdict = ("-" if total.n == 0 else "yes" if total.p99 <= GOAL_P99_MS else "no")
-    return ("\n".join(head) + "\n\n" + format_table(rows)
-            + f"\n\ngoal gesture->motion p99 <= {GOAL_P99_MS:g} ms: {verdict}")
+    out = ("\n".join(head) + "\n\n" + format_table(rows)
+           + f"\n\ngoal gesture->motion p99 <= {GOAL_P99_MS:g} ms (drives {m.mode}): {verdict}")
+    if m.servo:
+        out += "\n" + m.servo
+    if m.error:
+        out += f"\nFAILED: {m.error}"
+    elif not a.samples:
+        out += "\nFAILED: no sample"
+    return out
 
 
+def run_mode(plan: Plan, mode: str) -> ModeRun:
+    """Measure gesture→motion against a decoder with its drives ``mode``."""
+    import can
 
-def close_rig(dec_thread, decoder, bus, notifier, tap) -> None:
-    """Tear down what a benchmark set up, whichever parts exist (None: never started)."""
-    if tap is not None:
-        tap.remove()
-    if notifier is not None:
-        notifier.stop(timeout=2.0)
-    if bus is not None:
-        bus.shutdown()
-    if decoder is not None:
-        with contextlib.suppress(Exception):
-            dec_thread.call(decoder.close(), timeout=10.0)
-    dec_thread.stop()
+    from decoder.can import frames
+
+    m = ModeRun(mode)
+    print(f"== drives {mode}", file=sys.stderr, flush=True)
+    try:
+        rig = DecoderRig(plan.robot, mode)
+    except Exception as e:  # noqa: BLE001 - any start-up failure: nothing measured
+        m.error = f"cannot start the decoder: {type(e).__name__}: {e}"
+        return m
+    bus = notifier = None
+    try:
+        arms = rig.arm_names
+        if plan.arm != "both" and plan.arm not in arms:
+            raise MeasurementError(f"--arm {plan.arm}: robot {plan.robot} has arms "
+                                   f"{'|'.join(arms)}")
+        m.transport, m.period = rig.transport, rig.period
+        m.clock = ClockMap.measure()
+        probe = SetpointProbe(rig.node_ids, m.clock)
+        sync = SyncRecorder()
+        sync.recording = True
+        bus = rig.open_bus([frames.COB_RPDO1 + n for n in rig.node_ids] + [frames.COB_SYNC])
+        notifier = can.Notifier(bus, [probe, sync], timeout=0.1)
+        moving: list[tuple[int, bool]] = []
+        tick_log: list[dict[str, Any]] = []
+        with tempfile.TemporaryDirectory(prefix="bench-gm-") as tmp:
+            m.run = measure(plan, rig, Path(tmp), moving, tick_log)
+        m.drift_ns = ClockMap.measure().offset_ns - m.clock.offset_ns
+        nodes = {a: arm_nodes(a, rig.model.arm_drive_indices, arms) for a in (*arms, "both")}
+        m.analysis = analyse(m.run.commands, list(probe.transitions), nodes.__getitem__,
+                             moving)
+        m.ticks_seen, m.rpdos_seen = probe.ticks, probe.rpdos
+        last = tick_log[-1] if tick_log else None
+        if last is not None:
+            m.servo = servo_lines(last, sync.stamps, rig.period)
+            m.servo = m.servo.replace("servo over", "servo (last performer) over", 1)
+        if notifier.exception is not None:
+            raise MeasurementError(f"the bus listener died: {notifier.exception!r}")
+    except Exception as e:  # noqa: BLE001 - a controller that could not run, and the like
+        m.error = f"{type(e).__name__}: {e}"
+    finally:
+        if notifier is not None:
+            notifier.stop(timeout=2.0)
+        if bus is not None:
+            bus.shutdown()
+        rig.close()
+    return m
+
 
 def main(argv: Sequence[str] | None = None) -> int:
     plan = parse_args(argv)
-    import can
-
     t0 = time.monotonic()
-    dec_thread = LoopThread("decoder").start()
-    decoder = None
-    notifier = bus = None
-    jog_tap = None
-    try:
-        try:
-            decoder = dec_thread.call(start_decoder(plan.robot), timeout=120.0)
-        except Exception as e:  # noqa: BLE001 - any start-up failure: nothing measured
-            print(f"bench_gesture_motion: cannot start the decoder: {type(e).__name__}: {e}",
-                  file=sys.stderr)
-            return 1
-        robot = decoder.robot
-        arms = robot.arm_names
-        if plan.arm != "both" and plan.arm not in arms:
-            print(f"bench_gesture_motion: --arm {plan.arm}: robot {plan.robot} has arms "
-                  f"{'|'.join(arms)}", file=sys.stderr)
-            return 2
-        clock = ClockMap.measure()
-        probe = SetpointProbe(decoder.bus.node_ids, clock)
-        bus = can.Bus(interface=decoder.options.can_interface, channel=decoder.channel)
-        notifier = can.Notifier(bus, [probe], timeout=0.1)
-        jog_tap = TimedTap(robot, "jog", key=lambda args, kw, r: (kw.get("arm", args[0]),
-                                                                   next_tick_due_ns(
-                                                                       decoder.ticks,
-                                                                       robot.period)))
-        with tempfile.TemporaryDirectory(prefix="bench-gm-") as tmp:
-            try:
-                run = measure(plan, decoder, probe, Path(tmp))
-            except Exception as e:  # noqa: BLE001 - a controller that could not run
-                print(f"bench_gesture_motion: the controller failed: {type(e).__name__}: {e}",
-                      file=sys.stderr)
-                return 1
-        drift = ClockMap.measure().offset_ns - clock.offset_ns
-        period = robot.period
-        servo = servo_window(decoder.ticks, period)
-        accepted = list(jog_tap.records)
-        nodes = {a: arm_nodes(a, robot.model.arm_drive_indices, arms)
-                 for a in (*arms, "both")}
-        analysis = analyse(run.commands, list(probe.transitions), nodes.__getitem__, accepted)
-        if notifier.exception is not None:
-            print(f"bench_gesture_motion: the bus listener died: {notifier.exception!r}",
-                  file=sys.stderr)
-            return 1
-    finally:
-        close_rig(dec_thread, decoder, bus, notifier, jog_tap)
-    rows = build_rows(analysis)
-    print(report(plan, rows, analysis, run, clock, drift, period, time.monotonic() - t0, probe)
-          + "\n" + servo, flush=True)
-    if not analysis.samples:
-        print(f"bench_gesture_motion: no sample: {len(run.commands)} motion commands, "
-              f"{analysis.refused} refused, {analysis.not_at_rest} not at rest, "
-              f"{analysis.no_motion} without motion", file=sys.stderr)
-        return 1
-    return 0
+    runs = [run_mode(plan, mode) for mode in drives_modes(plan.drives)]
+    head = (f"gesture->motion benchmark: robot {plan.robot}, arm {plan.arm}, drives "
+            f"{plan.drives}, {plan.performers} performer(s), postures held {plan.hold:g} s with "
+            f"{plan.idle:g} s idle, python {sys.version.split()[0]}, {os.cpu_count()} cores, "
+            f"load average {os.getloadavg()[0]:.2f}, {time.monotonic() - t0:.0f} s, controller "
+            f"{'in a process of its own' if plan.controller_process else 'in this process'}\n"
+            "origin = arrival (monotonic_ns) of the frame that completed the gesture, i.e. after "
+            "its hold time (excluded by construction); moved = bus stamp of the first RPDO1 of "
+            "the arm whose target changed, seen by one more client on the decoder's bus "
+            "(RPDO1 and SYNC only); the decoder's side split by the link's OK and by the "
+            "servo's TickRecorder (its observer hook); no decoder code is patched")
+    print(head + "\n\n" + "\n\n".join(report(plan, m) for m in runs), flush=True)
+    rc = 0
+    for m in runs:
+        if not m.analysis.samples:
+            a = m.analysis
+            print(f"bench_gesture_motion: drives {m.mode}: no sample: "
+                  f"{len(m.run.commands)} motion commands, {a.refused} refused, "
+                  f"{a.not_at_rest} not at rest, {a.no_motion} without motion"
+                  + (f" ({m.error})" if m.error else ""), file=sys.stderr)
+            rc = 1
+        elif m.error:
+            print(f"bench_gesture_motion: drives {m.mode}: {m.error}", file=sys.stderr)
+            rc = 1
+    return rc
 
 
 if __name__ == "__main__":

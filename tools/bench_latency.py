@@ -39,12 +39,14 @@ import os
 import queue
 import socket
 import sys
+import tempfile
 import threading
 import time
 import uuid
 from collections import deque
 from collections.abc import Awaitable, Callable, Coroutine, Sequence
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -58,6 +60,9 @@ STOP_P99_MS = 1.0
 JITTER_P99_MS = 0.5
 SERVO_RATE_TOLERANCE = 0.01
 """The measured servo rate must be within 1 % of the configured one."""
+BEHIND_MOTION = "BI_APPROACH"
+BEHIND_MAX_MS = 2.0
+"""Goal: a STOP pipelined right behind a planned motion is answered within 2 ms."""
 LOAD_CLIENTS = 8
 LOAD_RATE_HZ = 200.0
 JOG_LINE = "JOG arm={arm} axis={sign}x speed=0.05 ttl=0.05"
@@ -202,20 +207,320 @@ async def _echo(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> N
         writer.close()
 
 
-async def start_echo_server() -> asyncio.Server:
-    return await asyncio.start_server(_echo, "127.0.0.1", 0)
+def _echo_child(conn: Any) -> None:
+    """The echo floor's process: a plain asyncio echo server on 127.0.0.1, until EOF on
+    ``conn`` (its port is sent first)."""
+
+    async def serve() -> None:
+        server = await asyncio.start_server(_echo, "127.0.0.1", 0)
+        conn.send(server.sockets[0].getsockname()[1])
+        loop = asyncio.get_running_loop()
+        with contextlib.suppress(EOFError, OSError):
+            await loop.run_in_executor(None, conn.recv)
+        server.close()
+
+    asyncio.run(serve())
 
 
-async def start_decoder(robot: str) -> Any:
-    """Build and start a decoder on this loop: ephemeral port, a fresh virtual channel."""
-    from decoder.daemon import Decoder, DecoderOptions
-    from decoder.robot import TickRecorder
+class EchoProcess:
+    """The echo floor in a process of its own (never the decoder's interpreter)."""
 
-    d = Decoder(DecoderOptions(robot=robot, port=0, can_channel=f"bench-{uuid.uuid4().hex[:8]}"))
-    await d.start()
-    d.ticks = TickRecorder()  # the servo's ticks, seen through its observer hook
-    d.robot.add_observer(d.ticks)
-    return d
+    def __init__(self) -> None:
+        ctx = mp.get_context("spawn")
+        self._conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_echo_child, args=(child,), name="echo", daemon=True)
+        self.proc.start()
+        child.close()
+        if not self._conn.poll(60.0):
+            self.close()
+            raise MeasurementError("the echo server process did not start within 60 s")
+        self.port: int = self._conn.recv()
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError):
+            self._conn.send("close")
+        self.proc.join(timeout=5.0)
+        if self.proc.is_alive():
+            self.proc.terminate()
+
+
+# --- the decoder under test: in its own process (drives in theirs) or in this one ---------
+
+DRIVES_MODES = ("process", "inproc")
+"""Where the simulated drives run (``gesture-bridge decoder --drives``); ``both``: each."""
+
+
+def drives_modes(choice: str) -> tuple[str, ...]:
+    """``--drives`` value → the modes to run, in order."""
+    return DRIVES_MODES if choice == "both" else (choice,)
+
+
+def add_drives_argument(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--drives", choices=(*DRIVES_MODES, "both"), default="both",
+                    help="process: the deployed shape (the decoder in a process of its own, "
+                         "its simulated drives in theirs, python-can-remote on 127.0.0.1 "
+                         "between them); inproc: decoder and drives in this interpreter "
+                         "(virtual bus); both (default): each in turn")
+
+
+def cpu_seconds(pid: int) -> float:
+    """user + system CPU seconds of process ``pid`` so far (``/proc/PID/stat``)."""
+    with open(f"/proc/{pid}/stat", encoding="ascii") as fh:
+        fields = fh.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def tick_slice(rec: Any, count0: int, count1: int | None = None) -> dict[str, Any]:
+    """Ticks ``count0 .. count1-1`` of a TickRecorder (clamped to what its ring holds)."""
+    c1 = rec.count if count1 is None else min(count1, rec.count)
+    c0 = max(count0, c1 - len(rec.starts) + 1, 0)
+    idx = np.arange(c0, c1) % len(rec.starts)
+    return {"count0": c0, "count1": c1, "starts": rec.starts[idx].copy(),
+            "costs": rec.costs[idx].copy(), "woken": rec.woken[idx].copy(),
+            "started_moving": rec.started_moving[idx].copy()}
+
+
+def _decoder_child(robot: str, conn: Any) -> None:
+    """``--drives process``: the decoder as ``gesture-bridge decoder --drives process``
+    builds it (:class:`decoder.daemon.Decoder`, plain asyncio), in this process of its own,
+    its drives in a child ``gesture-bridge drives``; a TickRecorder attached (the servo's
+    observer hook), read over ``conn`` on request. Ends on EOF or ``close``."""
+    sys.stdout = sys.stderr  # the decoder's and the drive process's lines: not the table
+
+    async def run() -> None:
+        from decoder.daemon import Decoder, DecoderOptions
+        from decoder.robot import TickRecorder
+
+        d = Decoder(DecoderOptions(robot=robot, port=0, drives="process"))
+        try:
+            await d.start()
+        except Exception as e:  # noqa: BLE001 - reported by the parent
+            conn.send(("error", f"{type(e).__name__}: {e}"))
+            return
+        rec = TickRecorder()
+        d.robot.add_observer(rec)
+        assert d.drive_process is not None
+        conn.send(("ready", {"port": d.port, "interface": d.interface, "channel": d.channel,
+                             "drives_pid": d.drive_process.pid}))
+        loop = asyncio.get_running_loop()
+        try:
+            while True:
+                msg = await loop.run_in_executor(None, conn.recv)
+                if msg[0] == "count":
+                    conn.send(rec.count)
+                elif msg[0] == "ticks":
+                    conn.send(tick_slice(rec, *msg[1:]))
+                else:
+                    break
+        except (EOFError, OSError):
+            pass
+        finally:
+            await d.close()
+
+    asyncio.run(run())
+
+
+class DecoderRig:
+    """The decoder a benchmark measures, from outside as far as the mode allows.
+
+    ``process`` (the deployed shape): the decoder in a process of its own (a spawned
+    child building :class:`decoder.daemon.Decoder` as the daemon does), its simulated
+    drives in theirs (``gesture-bridge drives``), python-can-remote on 127.0.0.1 between
+    them; this process talks to it over TCP only and watches the bus as one more
+    python-can-remote client (:meth:`open_bus`), which the server feeds only the frames
+    its filters let through. ``inproc``: the decoder and its drives on python-can's
+    ``virtual`` bus on a thread of this process (its own event loop), the bus watched by
+    an in-process listener. Both attach a :class:`decoder.robot.TickRecorder` (the
+    servo's observer) read through :meth:`ticks`.
+    """
+
+    def __init__(self, robot: str, mode: str, start_timeout: float = 120.0,
+                 attempts: int = 2) -> None:
+        from decoder.kinematics import RobotModel
+        from decoder.robot_config import load_robot_config
+
+        if mode not in DRIVES_MODES:
+            raise ValueError(f"drives mode {mode!r}: expected one of {DRIVES_MODES}")
+        self.robot, self.mode = robot, mode
+        self.config = load_robot_config(robot)
+        self.model = RobotModel(self.config)
+        self.node_ids = [int(n) for n in self.model.node_ids]
+        self.period = 1.0 / float(self.config.servo_rate_hz)
+        self.arm_names = tuple(self.config.arms)
+        self.decoder: Any = None
+        self._thread: LoopThread | None = None
+        self._proc: Any = None
+        self._conn: Any = None
+        self._rec: Any = None
+        self._lock = threading.Lock()
+        self.start_failures: list[str] = []
+        """Start-ups that failed before the one that worked (a loaded host can starve the
+        drive process past its heartbeat timeout while the decoder enables)."""
+        for attempt in range(attempts):
+            try:
+                if mode == "inproc":
+                    self._start_inproc(start_timeout)
+                else:
+                    self._start_process(start_timeout)
+                break
+            except Exception as e:
+                if attempt == attempts - 1:
+                    raise
+                self.start_failures.append(f"{type(e).__name__}: {e}")
+                print(f"bench: decoder start-up failed, retrying: {e}", file=sys.stderr,
+                      flush=True)
+
+    def _start_inproc(self, timeout: float) -> None:
+        from decoder.daemon import Decoder, DecoderOptions
+        from decoder.robot import TickRecorder
+
+        async def start() -> Any:
+            d = Decoder(DecoderOptions(robot=self.robot, port=0, drives="inproc",
+                                       can_channel=f"bench-{uuid.uuid4().hex[:8]}"))
+            await d.start()
+            return d
+
+        self._thread = LoopThread("decoder").start()
+        try:
+            self.decoder = self._thread.call(start(), timeout=timeout)
+        except BaseException:
+            self._thread.stop()
+            raise
+        self._rec = TickRecorder()
+        self.decoder.robot.add_observer(self._rec)
+        self.port = int(self.decoder.port)
+        self.interface, self.channel = self.decoder.interface, self.decoder.channel
+        self.pids = {"bench+decoder+drives": os.getpid()}
+
+    def _start_process(self, timeout: float) -> None:
+        ctx = mp.get_context("spawn")  # no fork of a process running threads
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(target=_decoder_child, args=(self.robot, child),
+                                 name="decoder", daemon=True)
+        self._proc.start()
+        child.close()
+        if not self._conn.poll(timeout):
+            self.close()
+            raise MeasurementError(f"the decoder process did not start within {timeout:g} s")
+        try:
+            kind, info = self._conn.recv()
+        except EOFError:
+            self.close()
+            raise MeasurementError("the decoder process died at start-up") from None
+        if kind != "ready":
+            self.close()
+            raise MeasurementError(f"the decoder process did not start: {info}")
+        self.port = int(info["port"])
+        self.interface, self.channel = info["interface"], info["channel"]
+        self.pids = {"decoder": self._proc.pid, "drives": int(info["drives_pid"])}
+
+    @property
+    def transport(self) -> str:
+        retried = (f" [start-up retried after: {'; '.join(self.start_failures)}]"
+                   if self.start_failures else "")
+        if self.mode == "process":
+            return (f"drives in their own process (pid {self.pids['drives']}), decoder in its "
+                    f"own (pid {self.pids['decoder']}), bus {self.interface} {self.channel}"
+                    + retried)
+        return (f"decoder and drives in this process (pid {os.getpid()}), bus "
+                f"{self.interface} {self.channel}" + retried)
+
+    def _ask(self, msg: tuple[Any, ...]) -> Any:
+        with self._lock:
+            self._conn.send(msg)
+            if not self._conn.poll(30.0):
+                raise MeasurementError("the decoder process did not answer within 30 s")
+            return self._conn.recv()
+
+    def tick_count(self) -> int:
+        return self._rec.count if self._rec is not None else self._ask(("count",))
+
+    def ticks(self, count0: int, count1: int | None = None) -> dict[str, Any]:
+        """The servo's ticks ``count0 .. count1-1`` as its TickRecorder saw them."""
+        if self._rec is not None:
+            return tick_slice(self._rec, count0, count1)
+        return self._ask(("ticks", count0, count1))
+
+    def cpu(self) -> dict[str, float]:
+        """CPU seconds so far of each process the decoder and its drives run in."""
+        return {name: cpu_seconds(pid) for name, pid in self.pids.items()}
+
+    def open_bus(self, arbitration_ids: Sequence[int] | None = None) -> Any:
+        """One more client on the decoder's bus, seeing only ``arbitration_ids`` (None:
+        every frame). Over python-can-remote the filter runs in the drive process, so
+        the frames left out never cross the websocket."""
+        import can
+
+        filters = (None if arbitration_ids is None else
+                   [{"can_id": int(a), "can_mask": 0x7FF, "extended": False}
+                    for a in arbitration_ids])
+        return can.Bus(interface=self.interface, channel=self.channel, can_filters=filters)
+
+    def close(self) -> None:
+        if self._thread is not None:
+            if self.decoder is not None:
+                with contextlib.suppress(Exception):
+                    self._thread.call(self.decoder.close(), timeout=15.0)
+            self._thread.stop()
+            self._thread = None
+        if self._proc is not None:
+            with contextlib.suppress(OSError):
+                self._conn.send(("close",))
+            self._proc.join(timeout=15.0)
+            if self._proc.is_alive():
+                self._proc.terminate()
+                self._proc.join(timeout=5.0)
+            self._proc = None
+
+    def __enter__(self) -> DecoderRig:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def servo_rate_copy(robot: str, rate_hz: float, directory: str) -> str:
+    """A copy of robot config ``robot`` (name or YAML path) with ``servo_rate_hz`` set to
+    ``rate_hz``: the path of the copy, in ``directory``."""
+    import re
+
+    from decoder.robot_config import load_robot_config
+
+    src = Path(robot) if robot.endswith((".yaml", ".yml")) else (
+        Path(__file__).resolve().parents[1] / "decoder" / "robots" / f"{robot}.yaml")
+    text, n = re.subn(r"(?m)^servo_rate_hz:\s*[0-9.eE+-]+", f"servo_rate_hz: {rate_hz:g}",
+                      src.read_text(encoding="utf-8"))
+    if n != 1:
+        raise MeasurementError(f"{src}: no top-level servo_rate_hz line to change")
+
+    def absolute(m: re.Match[str]) -> str:  # an EDS is named relative to the config file
+        return f"{m.group(1)}{(src.parent / m.group(2)).resolve()}"
+
+    text = re.sub(r"(?m)^(\s*eds:\s*)([^\s#/][^\s#]*)", absolute, text)
+    out = Path(directory) / f"{src.stem}-{rate_hz:g}hz.yaml"
+    out.write_text(text, encoding="utf-8")
+    if float(load_robot_config(str(out)).servo_rate_hz) != rate_hz:
+        raise MeasurementError(f"{out}: servo_rate_hz did not take")
+    return str(out)
+
+
+class SyncRecorder:
+    """python-can listener: the bus stamp (``msg.timestamp``, time.time()) of every SYNC.
+
+    Over python-can-remote a frame is stamped in the drive process when it reaches the
+    drives' bus there, so the SYNC stamps are the servo period as the drives see it; on
+    the in-process virtual bus, when the servo thread sent it."""
+
+    def __init__(self) -> None:
+        from decoder.can import frames
+
+        self._sync = frames.COB_SYNC
+        self.stamps: list[float] = []
+        self.recording = False
+
+    def __call__(self, msg: Any) -> None:
+        if self.recording and msg.arbitration_id == self._sync:
+            self.stamps.append(msg.timestamp)
 
 
 # --- the measuring client (main thread) ---------------------------------------------
@@ -325,6 +630,8 @@ class Series:
     values_ns: list[int] = field(default_factory=list)
     taken: int = 0
     error: str | None = None
+    samples: int | None = None
+    """Samples of this series (None: the run's ``samples``)."""
 
 
 async def run_interleaved(series: Sequence[Series], samples: int, warmup: int, block: int,
@@ -335,15 +642,17 @@ async def run_interleaved(series: Sequence[Series], samples: int, warmup: int, b
     every connection under the decoder's per-connection rate limit. A series that fails
     stops there (its error kept); the others go on.
     """
-    total = warmup + samples
-    step = max(1, total // 10)
-    while any(s.taken < total and s.error is None for s in series):
+    def total(s: Series) -> int:
+        return warmup + (samples if s.samples is None else s.samples)
+
+    step = max(1, total(series[0]) // 10)
+    while any(s.taken < total(s) and s.error is None for s in series):
         if series[0].taken % step < block:
-            print("  rtt: " + ", ".join(f"{s.name.split(' (')[0]} {s.taken}/{total}"
+            print("  rtt: " + ", ".join(f"{s.name.split(' (')[0]} {s.taken}/{total(s)}"
                                         for s in series), file=sys.stderr, flush=True)
         for s in series:
             for _ in range(block):
-                if s.taken >= total or s.error is not None:
+                if s.taken >= total(s) or s.error is not None:
                     break
                 try:
                     ns = await s.sample(s.taken)
@@ -424,23 +733,31 @@ class StopResult:
     """rtt of the STOP request itself."""
     stuck_enables: int = 0
     """ENABLEs answered OK after which the drives stayed disabled (each retried)."""
+    unconfirmed: int = 0
+    """STOP replies without ``drives=disabled``."""
     error: str | None = None
 
 
-async def measure_stop(client: LineClient, decoder: Any, samples: int, warmup: int,
+async def measure_stop(client: LineClient, rig: DecoderRig, samples: int, warmup: int,
                        settle: float, timeout: float) -> StopResult:
-    """STOP, wait until every drive is disabled on the bus, ENABLE, settle; repeat."""
+    """STOP, wait until every drive is disabled on the bus, ENABLE, settle; repeat.
+
+    The bus is watched by one more client on it (:meth:`DecoderRig.open_bus`, TPDO1
+    frames only). STOP's own reply now comes once the decoder has seen every drive
+    disabled (``OK drives=disabled``); it is checked, and timed as ``rtt STOP``."""
     import can
 
-    probe = DisableProbe(decoder.bus.node_ids)
-    bus = can.Bus(interface=decoder.options.can_interface, channel=decoder.channel)
+    from decoder.can import frames
+
+    probe = DisableProbe(rig.node_ids)
+    bus = rig.open_bus([frames.COB_TPDO1 + n for n in rig.node_ids])
     notifier = can.Notifier(bus, [probe], timeout=0.1)
     loop = asyncio.get_running_loop()
     result = StopResult()
     total = warmup + samples
     step = max(1, total // 20)
     try:
-        await _await_enabled(probe, timeout, client)
+        await _await_enabled(probe, max(timeout, 5.0), client)
         for k in range(total):
             fut: asyncio.Future[None] = loop.create_future()
 
@@ -454,10 +771,12 @@ async def measure_stop(client: LineClient, decoder: Any, samples: int, warmup: i
             ok_ns, reply = await client.exchange(b"%d STOP\n" % seq)
             if not reply.startswith(b"%d OK" % seq):
                 raise MeasurementError(f"STOP -> {reply.decode(errors='replace').strip()!r}")
+            if b"drives=disabled" not in reply:
+                result.unconfirmed += 1
             try:
                 await asyncio.wait_for(fut, timeout)
             except TimeoutError:
-                missing = sorted(set(decoder.bus.node_ids) - set(probe.first))
+                missing = sorted(set(rig.node_ids) - set(probe.first))
                 raise MeasurementError(f"stop sample {k}: nodes {missing} not reported "
                                        f"disabled within {timeout:g} s") from None
             probe.disarm()
@@ -465,8 +784,6 @@ async def measure_stop(client: LineClient, decoder: Any, samples: int, warmup: i
                 result.bus_ms.append((max(t for t, _ in probe.first.values()) - wall) * 1e3)
                 result.seen_ms.append((max(s for _, s in probe.first.values()) - perf) * 1e3)
                 result.ok_ms.append(ok_ns / 1e6)
-            await _await_true(decoder.bus.all_disabled, timeout,
-                              "the decoder's DriveBus did not see every drive disabled")
             await _enable(client, probe, settle, timeout, result)
             if (k + 1) % step == 0:
                 print(f"  stop: {k + 1}/{total}", file=sys.stderr, flush=True)
@@ -481,6 +798,61 @@ async def measure_stop(client: LineClient, decoder: Any, samples: int, warmup: i
         with contextlib.suppress(MeasurementError):
             await client.request_ok("ENABLE")
     return result
+
+
+@dataclass
+class BehindPlanResult:
+    """A STOP pipelined behind a planned motion on one connection (one write)."""
+
+    stop_ms: list[float] = field(default_factory=list)
+    """STOP written → its reply read."""
+    stop_first: int = 0
+    """Samples whose STOP reply came before the motion's reply."""
+    plan_replies: dict[str, int] = field(default_factory=dict)
+    """The motion's replies by kind (``ERR STATE``: the plan voided by the STOP)."""
+    error: str | None = None
+
+
+async def measure_stop_behind_plan(client: LineClient, motion: str, samples: int,
+                                   timeout: float) -> BehindPlanResult:
+    """``motion`` then ``STOP`` in one write; time STOP's reply; ENABLE; repeat.
+
+    A voided plan moves nothing, so the robot stays where it was and every sample
+    starts from the same pose."""
+    res = BehindPlanResult()
+    reader, writer = client.reader, client.writer
+    try:
+        for _ in range(samples):
+            s_plan, s_stop = client.next_seq(), client.next_seq()
+            want = {b"%d" % s_plan, b"%d" % s_stop}
+            got: dict[bytes, tuple[int, bytes]] = {}
+            t0 = time.perf_counter_ns()
+            writer.write(b"%d %s\n%d STOP\n" % (s_plan, motion.encode(), s_stop))
+            while len(got) < 2:
+                try:
+                    line = await asyncio.wait_for(reader.readline(), timeout)
+                except TimeoutError:
+                    raise MeasurementError(f"{motion} + STOP: no reply within {timeout:g} s "
+                                           f"(got {sorted(got)})") from None
+                if not line:
+                    raise MeasurementError(f"{motion} + STOP: connection closed")
+                head = line.split(b" ", 1)[0]
+                if head in want and head not in got:
+                    got[head] = (time.perf_counter_ns(), line)
+            t_stop, stop_line = got[b"%d" % s_stop]
+            t_plan, plan_line = got[b"%d" % s_plan]
+            if not stop_line.startswith(b"%d OK" % s_stop):
+                raise MeasurementError(f"STOP behind {motion} -> "
+                                       f"{stop_line.decode(errors='replace').strip()!r}")
+            res.stop_ms.append((t_stop - t0) / 1e6)
+            res.stop_first += t_stop <= t_plan
+            kind = " ".join(plan_line.decode(errors="replace").split()[1:3])
+            res.plan_replies[kind] = res.plan_replies.get(kind, 0) + 1
+            await client.request_ok("ENABLE")
+            await asyncio.sleep(0.02)
+    except MeasurementError as e:
+        res.error = str(e)
+    return res
 
 
 async def _enable(client: LineClient, probe: DisableProbe, settle: float, timeout: float,
@@ -498,23 +870,17 @@ async def _enable(client: LineClient, probe: DisableProbe, settle: float, timeou
                 raise
 
 
-async def _await_true(predicate: Callable[[], bool], timeout: float, what: str) -> None:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise MeasurementError(f"{what} within {timeout:g} s")
-        await asyncio.sleep(0.0005)
-
-
 async def _await_enabled(probe: DisableProbe, timeout: float, client: LineClient) -> None:
     deadline = time.monotonic() + timeout
     while not probe.all_enabled():
         if time.monotonic() > deadline:
-            states = sorted({s.name if s else "nothing" for s in probe.states.values()})
+            states = sorted(f"{n}:{s.name if s else 'nothing'}" for n, s in probe.states.items()
+                            if s is None or s.name != "OPERATION_ENABLED")
             events = b" | ".join(e.strip() for e in client.events).decode(errors="replace")
             raise MeasurementError(f"drives not all enabled on the bus within {timeout:g} s "
-                                   f"after ENABLE OK (they report {', '.join(states)}); last "
-                                   f"events: {events or 'none'}")
+                                   f"after ENABLE OK (not enabled: "
+                                   f"{', '.join(states) or 'no TPDO1 seen'}); last events: "
+                                   f"{events or 'none'}")
         await asyncio.sleep(0.001)
 
 
@@ -560,6 +926,12 @@ def load_client(index: int, port: int, role: str, rate_hz: float, seconds: float
             raise ConnectionError(f"HELLO role={role} -> {reply!r}")
         fields = dict(w.split(b"=", 1) for w in reply.split()[2:] if b"=" in w)
         arm = fields.get(b"arms", b"left").split(b",")[0].decode()
+        if role == "control":  # drives on, whatever an earlier phase left them as
+            sock.settimeout(10.0)
+            reply, _ = request("ENABLE")
+            if reply is None or b" OK" not in reply:
+                raise ConnectionError(f"ENABLE -> {reply!r}")
+            sock.settimeout(1.0)
         results.put(("ready", index))
         go.wait()
         period = 1.0 / rate_hz
@@ -599,36 +971,64 @@ def load_client(index: int, port: int, role: str, rate_hz: float, seconds: float
 
 @dataclass
 class LoadResult:
+    label: str = ""
+    rate_config_hz: float = float("nan")
     seconds: float = 0.0
     ticks: int = 0
+    """Servo ticks the TickRecorder saw in the window."""
     rate_hz: float = float("nan")
+    """From the TickRecorder's tick starts."""
     jitter: Summary = field(default_factory=lambda: Summary.of([]))
-    tick_cost: Summary = field(default_factory=lambda: Summary.of([]))
+    """|period jitter| of the servo's tick starts (TickRecorder), ms."""
     overruns: int = 0
-    """Periods longer than 2 × the configured period."""
-    cpu_share: float = float("nan")
-    """(user + sys CPU seconds of this process) / wall seconds, over the load window."""
+    """Periods longer than 2 × the configured period (tick starts)."""
+    woken: int = 0
+    """Ticks pulled forward by a command (a JOG from rest); their periods are short by
+    design and count in the jitter."""
+    syncs: int = 0
+    sync_rate_hz: float = float("nan")
+    sync_jitter: Summary = field(default_factory=lambda: Summary.of([]))
+    """|period jitter| of the SYNC bus stamps, ms: the period as the drives see it."""
+    sync_overruns: int = 0
+    tick_cost: Summary = field(default_factory=lambda: Summary.of([]))
+    cpu_share: dict[str, float] = field(default_factory=dict)
+    """Per process of the decoder and its drives: CPU seconds / wall seconds."""
     client_cpu_s: float = float("nan")
     clients: list[dict[str, Any]] = field(default_factory=list)
     rtt_ms: list[float] = field(default_factory=list)
     error: str | None = None
 
 
-def measure_load(decoder: Any, clients: int, rate_hz: float, seconds: float) -> LoadResult:
+def period_stats(stamps: np.ndarray, period: float) -> tuple[float, Summary, int]:
+    """(rate Hz, |jitter| summary ms, periods > 2T) of consecutive time stamps (s)."""
+    if len(stamps) < 2:
+        return float("nan"), Summary.of([]), 0
+    j = jitter(stamps, period)
+    rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+    return float(rate), Summary.of(np.abs(j) * 1e3), int(np.count_nonzero(j > period))
+
+
+def measure_load(rig: DecoderRig, clients: int, rate_hz: float, seconds: float,
+                 label: str = "") -> LoadResult:
     """Run ``clients`` processes (1 control owner, the rest monitors) for ``seconds``.
 
-    The main thread only sleeps in the window, so this process's CPU is the decoder's
-    (server loop, servo thread, bus threads and the simulated drives) plus the idle
-    echo thread.
+    The servo's period is read twice: from its TickRecorder (tick starts, servo thread)
+    and from the SYNC frames' bus stamps seen by one more client on the bus (SYNC only).
     """
-    robot = decoder.robot
+    import can
+
+    from decoder.can import frames
+
     ctx = mp.get_context("spawn")  # no fork of a process running threads
     go = ctx.Event()
     results = ctx.Queue()
     procs = [ctx.Process(target=load_client, name=f"load-{i}", daemon=True,
-                         args=(i, decoder.port, "control" if i == 0 else "monitor", rate_hz,
+                         args=(i, rig.port, "control" if i == 0 else "monitor", rate_hz,
                                seconds, go, results)) for i in range(clients)]
-    res = LoadResult()
+    res = LoadResult(label=label, rate_config_hz=1.0 / rig.period)
+    sync = SyncRecorder()
+    bus = rig.open_bus([frames.COB_SYNC])
+    notifier = can.Notifier(bus, [sync], timeout=0.1)
     for p in procs:
         p.start()
     outs: list[dict[str, Any]] = []
@@ -640,13 +1040,14 @@ def measure_load(decoder: Any, clients: int, rate_hz: float, seconds: float) -> 
                 ready += 1
             else:
                 outs.append(payload)
-        ticks = decoder.ticks
-        c0 = ticks.count
-        t0, w0 = os.times(), time.monotonic()
+        c0 = rig.tick_count()
+        cpu0, w0 = rig.cpu(), time.monotonic()
+        sync.recording = True
         go.set()
         time.sleep(seconds)
-        c1 = ticks.count
-        t1, w1 = os.times(), time.monotonic()
+        sync.recording = False
+        c1 = rig.tick_count()
+        cpu1, w1 = rig.cpu(), time.monotonic()
         while len(outs) < clients:
             kind, payload = results.get(timeout=seconds + 30.0)
             if kind == "done":
@@ -655,29 +1056,72 @@ def measure_load(decoder: Any, clients: int, rate_hz: float, seconds: float) -> 
         res.error = f"only {len(outs)} of {clients} load clients reported"
         return res
     finally:
+        notifier.stop(timeout=2.0)
+        bus.shutdown()
         for p in procs:
             p.join(timeout=5.0)
             if p.is_alive():
                 p.terminate()
     res.clients = sorted(outs, key=lambda o: o["index"])
     res.seconds = w1 - w0
-    res.cpu_share = ((t1.user - t0.user) + (t1.system - t0.system)) / (w1 - w0)
+    res.cpu_share = {k: (cpu1[k] - cpu0[k]) / res.seconds for k in cpu0}
     done = os.times()
     res.client_cpu_s = done.children_user + done.children_system
-    starts = ring_window(ticks.starts, c0, c1)
+    ticks = rig.ticks(c0, c1)
+    starts = ticks["starts"]
     res.ticks = len(starts)
-    if len(starts) >= 2:
-        j = jitter(starts, robot.period)
-        res.jitter = Summary.of(np.abs(j) * 1e3)
-        res.rate_hz = (len(starts) - 1) / (starts[-1] - starts[0])
-        res.overruns = int(np.count_nonzero(j > robot.period))
-    res.tick_cost = Summary.of(ring_window(ticks.costs, c0, c1) * 1e3)
+    res.rate_hz, res.jitter, res.overruns = period_stats(starts, rig.period)
+    res.woken = int(np.count_nonzero(ticks["woken"]))
+    res.tick_cost = Summary.of(ticks["costs"] * 1e3)
+    stamps = np.asarray(sync.stamps, dtype=np.float64)
+    res.syncs = len(stamps)
+    res.sync_rate_hz, res.sync_jitter, res.sync_overruns = period_stats(stamps, rig.period)
     res.rtt_ms = [r for o in res.clients for r in o["rtt_ms"]]
     broken = [f"client {o['index']}: {o['error']}" for o in res.clients if o["error"]]
     silent = [f"client {o['index']}: no OK reply" for o in res.clients if not o["ok"]]
     if broken or silent or len(res.clients) < clients:
         res.error = "; ".join(broken + silent) or "a load client did not report"
     return res
+
+
+def load_lines(load: LoadResult) -> list[str]:
+    """The servo loop under load: rate, jitter (tick starts and SYNC stamps), cost, CPU."""
+    rate = load.rate_config_hz
+    period = 1.0 / rate
+
+    def line(what: str, rate_hz: float, n: int, j: Summary, over: int) -> str:
+        rate_ok = abs(rate_hz - rate) <= SERVO_RATE_TOLERANCE * rate
+        return (f"  {what}: {rate_hz:.1f} Hz over {n} (configured {rate:g} Hz: "
+                f"{'yes' if rate_ok else 'no'}); |period jitter| p50 {_ms(j.p50)}  p99 "
+                f"{_ms(j.p99)}  p99.9 {_ms(j.p999)}  max {_ms(j.max)} ms; goal p99<="
+                f"{JITTER_P99_MS:g} ms: {_yes(j.p99 <= JITTER_P99_MS if j.n else None)}; "
+                f"periods > 2T: {over}")
+
+    c = load.tick_cost
+    cpu = ", ".join(f"{k} {v * 100:.1f} %" for k, v in load.cpu_share.items())
+    out = [f"servo loop at {rate:g} Hz under load ({LOAD_CLIENTS} clients x {LOAD_RATE_HZ:g}/s, "
+           f"{load.seconds:.1f} s){' ' + load.label if load.label else ''}:",
+           line("SYNC on the bus (as the drives see it)", load.sync_rate_hz, load.syncs,
+                load.sync_jitter, load.sync_overruns),
+           line("servo tick starts (TickRecorder)", load.rate_hz, load.ticks, load.jitter,
+                load.overruns)
+           + f"; woken ticks {load.woken}",
+           f"  servo tick cost: p50 {_ms(c.p50)}  p99 {_ms(c.p99)}  max {_ms(c.max)} ms (of a "
+           f"{period * 1e3:g} ms period)",
+           f"  CPU (user+sys / wall, % of one core, {os.cpu_count()} cores): {cpu}"]
+    for o in load.clients:
+        what = "JOG ±x" if o["role"] == "control" else "PING/STATE"
+        out.append(f"  load client {o['index']} ({o['role']}, {what}, {LOAD_RATE_HZ:g}/s): "
+                   f"sent {o['sent']} ({o['sent'] / max(load.seconds, 1e-9):.0f}/s), "
+                   f"OK {o['ok']}, ERR {o['errors'] or 'none'}, timeouts {o['timeouts']}"
+                   + (f", error: {o['error']}" if o["error"] else ""))
+    if load.error:
+        out.append(f"  load: {load.error}")
+    return out
+
+
+def _yes(ok: bool | None) -> str:
+    return "-" if ok is None else ("yes" if ok else "no")
 
 
 # --- the run ------------------------------------------------------------------------
@@ -694,59 +1138,70 @@ class Plan:
     quick: bool
     robot: str
     json: str | None = None
-    switch_interval: float | None = None
-    """Experiment only: sys.setswitchinterval for this process, decoder included."""
+    drives: str = "both"
+    other_samples: int = 2000
+    """Samples of the JOG and DecoderLink rtt series (the PING series: ``samples``)."""
+    behind_samples: int = 200
+    fast_rate_hz: float = 1000.0
+    """The servo loop's second run, on a config copy with this ``servo_rate_hz``."""
 
 
 def parse_args(argv: Sequence[str] | None) -> Plan:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--samples", type=int, default=None,
-                    help=f"rtt samples per series (default {REQUIRED_SAMPLES}; 1000 with --quick)")
+                    help=f"rtt samples of the echo floor and of PING (default "
+                         f"{REQUIRED_SAMPLES}; 500 with --quick)")
+    ap.add_argument("--other-samples", type=int, default=None,
+                    help="rtt samples of JOG and of PING through DecoderLink (default 2000; "
+                         "200 with --quick)")
     ap.add_argument("--stop-samples", type=int, default=None,
-                    help="stop samples (default: --samples; 300 with --quick)")
+                    help=f"stop samples (default {REQUIRED_SAMPLES}; 100 with --quick)")
+    ap.add_argument("--behind-samples", type=int, default=None,
+                    help="BI_APPROACH + STOP pipelined samples (default 200; 10 with --quick)")
     ap.add_argument("--load-seconds", type=float, default=None,
-                    help="length of the load window, s (default 10; 3 with --quick)")
+                    help="length of each load window, s (default 10; 2 with --quick)")
     ap.add_argument("--robot", default="baxter", help="robot config: baxter, ur5 or a YAML path")
+    add_drives_argument(ap)
     ap.add_argument("--interval", type=float, default=0.0025,
                     help="sleep between sequential requests, s (default 0.0025: 400/s, under "
                          "the decoder's 500/s per-connection rate limit)")
     ap.add_argument("--quick", action="store_true",
-                    help="~20 s smoke run with fewer samples (fails only if nothing measured)")
+                    help="smoke run with few samples (fails only if nothing measured)")
     ap.add_argument("--json", metavar="FILE", help="also write the figures to FILE as JSON")
-    ap.add_argument("--switch-interval", type=float, default=None, metavar="S",
-                    help="experiment: set the interpreter's GIL switch interval (s) for this "
-                         "process, decoder included (the daemon keeps Python's default)")
     a = ap.parse_args(argv)
-    samples = a.samples if a.samples is not None else (1000 if a.quick else REQUIRED_SAMPLES)
-    stop = a.stop_samples if a.stop_samples is not None else (300 if a.quick else samples)
-    load = a.load_seconds if a.load_seconds is not None else (3.0 if a.quick else 10.0)
-    for name, v in (("--samples", samples), ("--stop-samples", stop)):
+    samples = a.samples if a.samples is not None else (500 if a.quick else REQUIRED_SAMPLES)
+    other = a.other_samples if a.other_samples is not None else (200 if a.quick else 2000)
+    stop = a.stop_samples if a.stop_samples is not None else (
+        100 if a.quick else REQUIRED_SAMPLES)
+    behind = a.behind_samples if a.behind_samples is not None else (10 if a.quick else 200)
+    load = a.load_seconds if a.load_seconds is not None else (2.0 if a.quick else 10.0)
+    for name, v in (("--samples", samples), ("--other-samples", other),
+                    ("--stop-samples", stop), ("--behind-samples", behind)):
         if v < 1:
             ap.error(f"{name} must be ≥ 1, got {v}")
     if not load > 0:
         ap.error(f"--load-seconds must be > 0, got {load}")
     if not 0 <= a.interval <= 1:
         ap.error(f"--interval must be within 0..1 s, got {a.interval}")
-    if a.switch_interval is not None and not 0 < a.switch_interval <= 0.1:
-        ap.error(f"--switch-interval must be within (0, 0.1] s, got {a.switch_interval}")
     warmup = min(1000, max(20, samples // 10))
     return Plan(samples, stop, warmup, load, a.interval, 100, a.quick, a.robot, a.json,
-                a.switch_interval)
+                a.drives, other, behind)
 
 
-async def measure_rtt_and_stop(plan: Plan, echo_port: int, decoder: Any) -> dict[str, Any]:
-    """The main-thread client phases: interleaved rtt series, then the stop series."""
+async def measure_rtt_and_stop(plan: Plan, echo_port: int, rig: DecoderRig) -> dict[str, Any]:
+    """The client phases: interleaved rtt series, the stop series, STOP behind a plan."""
     from gesture_bridge.link import DecoderLink
 
     echo = await LineClient.connect("echo", echo_port)
-    ping = await LineClient.connect("decoder PING", decoder.port)
-    ctl = await LineClient.connect("decoder JOG", decoder.port)
-    link = DecoderLink("127.0.0.1", decoder.port, role="monitor", heartbeat=3600.0)
+    ping = await LineClient.connect("decoder PING", rig.port)
+    ctl = await LineClient.connect("decoder JOG", rig.port, timeout=5.0)
+    link = DecoderLink("127.0.0.1", rig.port, role="monitor", heartbeat=3600.0)
     await link.start()
     try:
         await ping.request_ok("HELLO role=monitor")
         hello = await ctl.request_ok("HELLO role=control")
+        await ctl.request_ok("ENABLE")  # a fault at start-up (e.g. a lost heartbeat) cleared
         arm = hello.get("arms", "left").split(",")[0]
         jog = [JOG_LINE.format(arm=arm, sign=s).encode() for s in "+-"]
 
@@ -757,48 +1212,114 @@ async def measure_rtt_and_stop(plan: Plan, echo_port: int, decoder: Any) -> dict
             return b"%d %s\n" % (seq, jog[k % 2])
 
         series = [
-            Series("echo floor (asyncio streams)", raw_sampler(echo, ping_line, echo=True)),
+            Series("echo floor (asyncio streams, own process)",
+                   raw_sampler(echo, ping_line, echo=True)),
             Series("rtt PING (raw streams)", raw_sampler(ping, ping_line, echo=False)),
-            Series("rtt JOG (raw streams)", raw_sampler(ctl, jog_line, echo=False)),
-            Series("rtt PING (DecoderLink)", link_sampler(link)),
+            Series("rtt JOG (raw streams)", raw_sampler(ctl, jog_line, echo=False),
+                   samples=plan.other_samples),
+            Series("rtt PING (DecoderLink)", link_sampler(link), samples=plan.other_samples),
         ]
-        print(f"rtt: {len(series)} series x {plan.warmup}+{plan.samples} samples, interleaved "
-              f"in blocks of {plan.block}", file=sys.stderr, flush=True)
+        print(f"rtt: {len(series)} series, {plan.warmup} warm-up + {plan.samples} / "
+              f"{plan.other_samples} samples, interleaved in blocks of {plan.block}",
+              file=sys.stderr, flush=True)
         await run_interleaved(series, plan.samples, plan.warmup, plan.block, plan.interval)
+        await asyncio.sleep(0.3)  # the last JOG's ttl runs out: the arm at rest
         print(f"stop: {plan.stop_samples} samples (+{min(plan.warmup, 100)} warm-up)",
               file=sys.stderr, flush=True)
-        stop = await measure_stop(ctl, decoder, plan.stop_samples, min(plan.warmup, 100),
-                                  settle=0.005, timeout=1.0)
+        stop = await measure_stop(ctl, rig, plan.stop_samples, min(plan.warmup, 100),
+                                  settle=0.0, timeout=1.0)
+        print(f"stop behind a plan: {plan.behind_samples} samples", file=sys.stderr,
+              flush=True)
+        behind = await measure_stop_behind_plan(ctl, BEHIND_MOTION, plan.behind_samples,
+                                                timeout=2.0)
     finally:
         await link.close()
         for c in (echo, ping, ctl):
             await c.close()
-    return {"series": series, "stop": stop}
+    return {"series": series, "stop": stop, "behind": behind}
 
 
-def build_rows(plan: Plan, series: Sequence[Series], stop: StopResult,
-               load: LoadResult) -> list[Row]:
-    echo_s = series[0]
+@dataclass
+class ModeResult:
+    """Everything one drives mode measured."""
+
+    mode: str
+    transport: str
+    n_drives: int
+    period: float
+    series: list[Series] = field(default_factory=list)
+    stop: StopResult = field(default_factory=StopResult)
+    behind: BehindPlanResult = field(default_factory=BehindPlanResult)
+    loads: list[LoadResult] = field(default_factory=list)
+    error: str | None = None
+    """Set when the mode could not be measured at all."""
+
+
+def run_mode(plan: Plan, mode: str, echo_port: int, workdir: str) -> ModeResult:
+    """Measure one drives mode: rtt, stop and STOP behind a plan, then the servo loop
+    under load at the config's rate and on a copy at :attr:`Plan.fast_rate_hz`."""
+    print(f"== drives {mode}", file=sys.stderr, flush=True)
+    try:
+        rig = DecoderRig(plan.robot, mode)
+    except Exception as e:  # noqa: BLE001 - any start-up failure: this mode not measured
+        return ModeResult(mode, "-", 0, float("nan"), error=f"cannot start the decoder: "
+                          f"{type(e).__name__}: {e}")
+    res = ModeResult(mode, rig.transport, len(rig.node_ids), rig.period)
+    try:
+        phases = asyncio.run(measure_rtt_and_stop(plan, echo_port, rig))
+        res.series, res.stop, res.behind = phases["series"], phases["stop"], phases["behind"]
+        time.sleep(0.2)  # let the server drop the bench sessions (control role released)
+        print(f"load: {LOAD_CLIENTS} clients x {LOAD_RATE_HZ:g}/s for {plan.load_seconds:g} s",
+              file=sys.stderr, flush=True)
+        res.loads.append(measure_load(rig, LOAD_CLIENTS, LOAD_RATE_HZ, plan.load_seconds))
+    except Exception as e:  # noqa: BLE001 - reported in the table
+        res.error = f"{type(e).__name__}: {e}"
+    finally:
+        rig.close()
+    if res.error is None:
+        label = f"(robot config copy with servo_rate_hz: {plan.fast_rate_hz:g})"
+        try:
+            with DecoderRig(servo_rate_copy(plan.robot, plan.fast_rate_hz, workdir),
+                            mode) as fast:
+                print(f"load at {plan.fast_rate_hz:g} Hz", file=sys.stderr, flush=True)
+                res.loads.append(measure_load(fast, LOAD_CLIENTS, LOAD_RATE_HZ,
+                                              plan.load_seconds, label))
+        except Exception as e:  # noqa: BLE001 - reported beside the table
+            res.loads.append(LoadResult(label=label, rate_config_hz=plan.fast_rate_hz,
+                                        error=f"{type(e).__name__}: {e}"))
+    return res
+
+
+def build_rows(plan: Plan, m: ModeResult) -> list[Row]:
+    echo_s = m.series[0]
     echo = Summary.of(np.asarray(echo_s.values_ns) / 1e6)
     rows = [Row(echo_s.name, echo, "floor", None, plan.samples, echo_s.error)]
-    for s in series[1:]:
+    for s in m.series[1:]:
+        wanted = plan.samples if s.samples is None else s.samples
         rows.append(rtt_row(s.name, Summary.of(np.asarray(s.values_ns) / 1e6), echo,
-                            plan.samples, s.error))
-    st = Summary.of(stop.bus_ms)
+                            wanted, s.error))
+    st = Summary.of(m.stop.bus_ms)
     rows.append(Row("stop: STOP written -> all drives disabled (bus stamp)", st,
                     f"p99<={STOP_P99_MS:g}", bool(st.p99 <= STOP_P99_MS) if st.n else None,
-                    plan.stop_samples, stop.error))
-    rows.append(Row("stop, as seen by the bus listener", Summary.of(stop.seen_ms), "-", None,
-                    plan.stop_samples, stop.error))
-    rows.append(Row("rtt STOP (raw streams)", Summary.of(stop.ok_ms), "-", None,
-                    plan.stop_samples, stop.error))
-    rows.append(Row(f"rtt under load ({LOAD_CLIENTS} clients, all verbs)",
-                    Summary.of(load.rtt_ms), "-", None, 0, load.error))
+                    plan.stop_samples, m.stop.error))
+    rows.append(Row("stop, as seen by the bus observer", Summary.of(m.stop.seen_ms), "-", None,
+                    plan.stop_samples, m.stop.error))
+    rows.append(Row("rtt STOP (OK drives=disabled)", Summary.of(m.stop.ok_ms), "-", None,
+                    plan.stop_samples, m.stop.error))
+    bh = Summary.of(m.behind.stop_ms)
+    rows.append(Row(f"STOP behind {BEHIND_MOTION} (one write) -> STOP's OK", bh,
+                    f"max<={BEHIND_MAX_MS:g}", bool(bh.max <= BEHIND_MAX_MS) if bh.n else None,
+                    plan.behind_samples, m.behind.error))
+    if m.loads:
+        rows.append(Row(f"rtt under load ({LOAD_CLIENTS} clients, all verbs)",
+                        Summary.of(m.loads[0].rtt_ms), "-", None, 0, m.loads[0].error))
     return rows
 
 
-def failures(plan: Plan, rows: Sequence[Row], load: LoadResult) -> list[str]:
+def failures(plan: Plan, m: ModeResult, rows: Sequence[Row]) -> list[str]:
     """What could not be measured; in --quick mode only what was not measured at all."""
+    if m.error:
+        return [f"drives {m.mode}: {m.error}"]
     out = []
     for r in rows:
         if r.summary.n == 0:
@@ -806,123 +1327,126 @@ def failures(plan: Plan, rows: Sequence[Row], load: LoadResult) -> list[str]:
         elif not plan.quick and (r.error or r.summary.n < r.wanted):
             out.append(f"{r.metric}: {r.summary.n} of {r.wanted} samples"
                        + (f" ({r.error})" if r.error else ""))
-    if load.ticks < 2:
-        out.append("servo jitter: no ticks recorded under load")
-    elif load.error and not plan.quick:
-        out.append(f"load: {load.error}")
+    for load in m.loads:
+        if load.ticks < 2 or load.syncs < 2:
+            out.append(f"servo jitter {load.label}: no ticks recorded under load"
+                       + (f" ({load.error})" if load.error else ""))
+        elif load.error and not plan.quick:
+            out.append(f"load {load.label}: {load.error}")
+    return [f"drives {m.mode}: {f}" for f in out]
+
+
+def goal_lines(m: ModeResult, rows: Sequence[Row]) -> list[str]:
+    """The issue's goals for this mode, each met / not met."""
+    out = []
+    for r in rows:
+        if r.met is not None or r.metric.startswith("stop: "):
+            out.append(f"  {_yes(r.met):3}  {r.metric}: {r.goal}")
+    if m.loads:
+        j = m.loads[0]
+        ok = (j.sync_jitter.p99 <= JITTER_P99_MS and j.jitter.p99 <= JITTER_P99_MS
+              if j.syncs and j.ticks else None)
+        out.append(f"  {_yes(ok):3}  servo period jitter p99<={JITTER_P99_MS:g} ms at "
+                   f"{j.rate_config_hz:g} Hz under load (SYNC {_ms(j.sync_jitter.p99)}, tick "
+                   f"starts {_ms(j.jitter.p99)} ms)")
+    for j in m.loads[1:]:
+        ok = (j.sync_jitter.p99 <= JITTER_P99_MS and j.jitter.p99 <= JITTER_P99_MS
+              if j.syncs and j.ticks else None)
+        out.append(f"  {_yes(ok):3}  (reported) servo at {j.rate_config_hz:g} Hz: jitter p99 "
+                   f"SYNC {_ms(j.sync_jitter.p99)}, tick starts {_ms(j.jitter.p99)} ms, rate "
+                   f"{j.sync_rate_hz:.1f} Hz")
     return out
 
 
-def report(plan: Plan, rows: Sequence[Row], stop: StopResult, load: LoadResult,
-           period: float) -> str:
-    lines = [format_table(rows), ""]
+def report(plan: Plan, m: ModeResult) -> str:
+    lines = [f"--- drives {m.mode}: {m.transport}"]
+    if m.error:
+        return "\n".join([*lines, f"FAILED: {m.error}"])
+    rows = build_rows(plan, m)
+    lines += [format_table(rows), ""]
     for r in rows:
-        if r.error and r.error != load.error:
+        if r.error and (not m.loads or r.error != m.loads[0].error):
             lines.append(f"FAILED {r.metric}: {r.error}")
-    if stop.stuck_enables:
-        lines.append(f"stop: {stop.stuck_enables} ENABLE replies were OK but the drives stayed "
-                     "disabled (retried); see DriveBus.enable right after disable_all")
-    rate = 1.0 / period
-    j = load.jitter
-    rate_ok = abs(load.rate_hz - rate) <= SERVO_RATE_TOLERANCE * rate
-    jit_ok = j.p99 <= JITTER_P99_MS
-    lines.append(
-        f"servo loop under load: {load.rate_hz:.1f} Hz over {load.ticks} ticks (configured "
-        f"{rate:g} Hz): {'yes' if rate_ok else 'no'}; |period jitter| p50 {_ms(j.p50)}  "
-        f"p99 {_ms(j.p99)}  p99.9 {_ms(j.p999)}  max {_ms(j.max)} ms; goal p99<="
-        f"{JITTER_P99_MS:g} ms: {'yes' if jit_ok else 'no'}; periods > 2xT: {load.overruns}")
-    c = load.tick_cost
-    lines.append(f"servo tick cost under load: p50 {_ms(c.p50)}  p99 {_ms(c.p99)}  "
-                 f"max {_ms(c.max)} ms (of a {period * 1e3:g} ms period)")
-    lines.append(f"decoder process CPU under load: {load.cpu_share * 100:.1f} % of one core "
-                 f"(user+sys / wall over {load.seconds:.1f} s, {os.cpu_count()} cores; includes "
-                 f"the simulated drives); the {LOAD_CLIENTS} client processes used "
-                 f"{load.client_cpu_s:.1f} s CPU")
-    for o in load.clients:
-        what = "JOG ±x" if o["role"] == "control" else "PING/STATE"
-        lines.append(f"  load client {o['index']} ({o['role']}, {what}, {LOAD_RATE_HZ:g}/s): "
-                     f"sent {o['sent']} ({o['sent'] / max(load.seconds, 1e-9):.0f}/s), "
-                     f"OK {o['ok']}, ERR {o['errors'] or 'none'}, "
-                     f"timeouts {o['timeouts']}" + (f", error: {o['error']}" if o["error"]
-                                                    else ""))
-    if load.error:
-        lines.append(f"  load: {load.error}")
+    if m.stop.stuck_enables:
+        lines.append(f"stop: {m.stop.stuck_enables} ENABLE replies were OK but the drives "
+                     "stayed disabled on the bus (retried)")
+    if m.stop.unconfirmed:
+        lines.append(f"stop: {m.stop.unconfirmed} STOP replies without drives=disabled")
+    b = m.behind
+    if b.stop_ms:
+        lines.append(f"STOP behind {BEHIND_MOTION}: STOP answered first in {b.stop_first} of "
+                     f"{len(b.stop_ms)}; the motion's replies: "
+                     + ", ".join(f"{k} {v}" for k, v in sorted(b.plan_replies.items())))
+    for load in m.loads:
+        lines += load_lines(load)
+    lines += ["", f"goals (drives {m.mode}):", *goal_lines(m, rows)]
     return "\n".join(lines)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     plan = parse_args(argv)
-    if plan.switch_interval is not None:
-        sys.setswitchinterval(plan.switch_interval)
     t_start = time.monotonic()
-    echo_thread = LoopThread("echo").start()
-    dec_thread = LoopThread("decoder").start()
-    decoder = None
     try:
-        try:
-            echo_server = echo_thread.call(start_echo_server())
-            decoder = dec_thread.call(start_decoder(plan.robot), timeout=120.0)
-        except Exception as e:  # noqa: BLE001 - any start-up failure: nothing measured
-            print(f"bench_latency: cannot start: {type(e).__name__}: {e}", file=sys.stderr)
-            return 1
-        echo_port = echo_server.sockets[0].getsockname()[1]
-        n_drives = len(decoder.bus.node_ids)
-        phases = asyncio.run(measure_rtt_and_stop(plan, echo_port, decoder))
-        time.sleep(0.2)  # let the server drop the bench sessions (control role released)
-        print(f"load: {LOAD_CLIENTS} clients x {LOAD_RATE_HZ:g}/s for {plan.load_seconds:g} s",
-              file=sys.stderr, flush=True)
-        load = measure_load(decoder, LOAD_CLIENTS, LOAD_RATE_HZ, plan.load_seconds)
-        period = decoder.robot.period
+        echo = EchoProcess()
+    except Exception as e:  # noqa: BLE001 - nothing measured
+        print(f"bench_latency: cannot start the echo server: {type(e).__name__}: {e}",
+              file=sys.stderr)
+        return 1
+    results: list[ModeResult] = []
+    try:
+        with tempfile.TemporaryDirectory(prefix="bench-latency-") as tmp:
+            for mode in drives_modes(plan.drives):
+                results.append(run_mode(plan, mode, echo.port, tmp))
     finally:
-        if decoder is not None:
-            with contextlib.suppress(Exception):
-                dec_thread.call(decoder.close(), timeout=10.0)
-        dec_thread.stop()
-        echo_thread.stop()
-
-    rows = build_rows(plan, phases["series"], phases["stop"], load)
+        echo.close()
     head = [
-        f"decoder latency benchmark: robot {plan.robot} ({n_drives} drives, virtual CAN), "
-        f"python {sys.version.split()[0]}, {os.cpu_count()} cores, load average "
-        f"{os.getloadavg()[0]:.2f}, {time.monotonic() - t_start:.0f} s, GIL switch interval "
-        f"{sys.getswitchinterval() * 1e3:g} ms"
-        + (" (EXPERIMENT: set by --switch-interval)" if plan.switch_interval else ""),
+        f"decoder latency benchmark: robot {plan.robot}, drives {plan.drives}, python "
+        f"{sys.version.split()[0]}, {os.cpu_count()} cores, load average "
+        f"{os.getloadavg()[0]:.2f}, {time.monotonic() - t_start:.0f} s",
         ("rtt clients: raw asyncio streams (one line in, one line out, sequential, "
-         "time.perf_counter_ns; identical code for the echo floor) and gesture_bridge.link."
-         "DecoderLink (its own rtts, time.monotonic_ns); series interleaved in blocks of "
-         f"{plan.block}, {plan.interval * 1e3:g} ms between requests, {plan.warmup} warm-up "
-         "samples dropped"),
-        ("stop clock: msg.timestamp of each drive's TPDO1 (python-can virtual bus: time.time() "
-         "at the drive's send) - time.time() just before the STOP write; the listener row uses "
-         "time.perf_counter() on both sides"),
+         "time.perf_counter_ns; identical code for the echo floor, which runs in a process "
+         "of its own) and gesture_bridge.link.DecoderLink (its own rtts); series interleaved "
+         f"in blocks of {plan.block}, {plan.interval * 1e3:g} ms between requests, "
+         f"{plan.warmup} warm-up samples dropped"),
+        ("stop clock: bus stamp of each drive's disabled TPDO1 (python-can-remote: time.time() "
+         "when the drive process sent it; virtual: at the drive's send) - time.time() just "
+         "before the STOP write; the observer row uses time.perf_counter() on both sides"),
+        ("servo jitter: from the SYNC frames' bus stamps (over python-can-remote stamped in "
+         "the drive process as it receives them: the period the drives see) and from the "
+         "servo thread's own tick starts (decoder.robot.TickRecorder, its observer hook)"),
     ]
     if plan.samples < REQUIRED_SAMPLES or plan.stop_samples < REQUIRED_SAMPLES:
         head.append(f"NOTE: below the {REQUIRED_SAMPLES} samples DESIGN.md §7 asks for "
                     f"(rtt {plan.samples}, stop {plan.stop_samples})"
                     + (" (--quick smoke run)" if plan.quick else ""))
-    text = "\n".join(head) + "\n\n" + report(plan, rows, phases["stop"], load, period)
-    print(text, flush=True)
-    failed = failures(plan, rows, load)
+    print("\n".join(head) + "\n\n" + "\n\n".join(report(plan, m) for m in results), flush=True)
+    failed = []
+    for m in results:
+        failed += failures(plan, m, build_rows(plan, m) if m.error is None else [])
     for f in failed:
-        print(f"bench_latency: measurement failed: {f}", file=sys.stderr)
+        print(f"FAILED (measurement): {f}", flush=True)
     if plan.json is not None:
-        write_json(plan.json, plan, rows, load, phases["stop"].stuck_enables, failed)
+        write_json(plan.json, plan, results, failed)
     return 1 if failed else 0
 
 
-def write_json(path: str, plan: Plan, rows: Sequence[Row], load: LoadResult,
-               stuck_enables: int, failed: Sequence[str]) -> None:
+def write_json(path: str, plan: Plan, results: Sequence[ModeResult],
+               failed: Sequence[str]) -> None:
     """The figures as JSON (milliseconds; NaN where nothing was measured)."""
-    doc = {
-        "plan": asdict(plan),
-        "rows": [{**asdict(r), "summary": asdict(r.summary)} for r in rows],
-        "servo": {"rate_hz": load.rate_hz, "ticks": load.ticks, "jitter_ms": asdict(load.jitter),
-                  "tick_cost_ms": asdict(load.tick_cost), "overruns": load.overruns},
-        "cpu_share": load.cpu_share,
-        "clients": [{k: v for k, v in o.items() if k != "rtt_ms"} for o in load.clients],
-        "stuck_enables": stuck_enables,
-        "failed": list(failed),
-    }
+    modes = []
+    for m in results:
+        rows = build_rows(plan, m) if m.error is None else []
+        modes.append({
+            "mode": m.mode, "transport": m.transport, "error": m.error,
+            "rows": [{**asdict(r), "summary": asdict(r.summary)} for r in rows],
+            "servo": [{"label": x.label, "rate_config_hz": x.rate_config_hz,
+                       "rate_hz": x.rate_hz, "ticks": x.ticks, "jitter_ms": asdict(x.jitter),
+                       "sync_rate_hz": x.sync_rate_hz, "sync_jitter_ms": asdict(x.sync_jitter),
+                       "tick_cost_ms": asdict(x.tick_cost), "overruns": x.overruns,
+                       "cpu_share": x.cpu_share, "error": x.error} for x in m.loads],
+            "stuck_enables": m.stop.stuck_enables,
+        })
+    doc = {"plan": asdict(plan), "modes": modes, "failed": list(failed)}
     with open(path, "w", encoding="utf-8") as fh:
         json.dump(doc, fh, indent=2, allow_nan=True)
         fh.write("\n")

@@ -4,29 +4,31 @@ Goals from issue 4: primitive start latency (OK → first moving setpoint on the
 ≤ 1 servo tick; relative pose error during bimanual moves ≤ 1 mm / 0.5°; both arms
 start and finish within one servo tick of each other.
 
-On an in-process decoder (own thread and event loop, :class:`bench_latency.LoopThread`;
-simulated drives on a fresh python-can ``virtual`` channel), N times each of the pairs
+Against a decoder with its simulated drives in their own process (``--drives process``:
+the decoder in a process of its own too, python-can-remote on 127.0.0.1 between them)
+and/or in this interpreter (``inproc``: python-can ``virtual``; :class:`bench_latency.
+DecoderRig`), N times each of the pairs
 BI_APPROACH / BI_MOVE_AWAY, BI_INSERT / BI_EXTRACT, ROTATE dir=left / dir=right, and
 MOVE arm=left to the home position + :data:`MOVE_OFFSET` and back, so the robot returns.
 Each motion is sent through :class:`gesture_bridge.link.DecoderLink` (the controller's
 client) and waited for until its ``* DONE``, then until the drives have settled.
 
-A python-can listener (:class:`bench_gesture_motion.SetpointProbe`) sees every frame:
-RPDO1 targets (setpoints), TPDO1 actual positions, SYNC (one per servo tick).
+A python-can listener (:class:`bench_gesture_motion.SetpointProbe`), one more client on
+the decoder's bus, sees every PDO frame: RPDO1 targets (setpoints), TPDO1 actual
+positions, SYNC (one per servo tick). Nothing in the decoder is patched: the servo's
+ticks come from its observer hook (:class:`decoder.robot.TickRecorder`).
 
 (a) Start latency, monotonic ns (bus stamps mapped by :class:`bench_gesture_motion.ClockMap`):
 
     first moving = bus stamp of the first RPDO1 after the request whose target differs
                    from the node's previous target, over the arm drives of the plan
     vs OK read   = first moving − the link's read stamp of the OK (sent + rtt)
-    vs OK written= first moving − ``Robot.run_plan`` returned (a tap on the live robot:
-                   the plan is in the servo loop and the server formats and writes the
-                   OK in the same event-loop step, a few µs later)
+    vs written   = first moving − the link's send stamp of the request
 
    in ms and in servo ticks (``/ period``, period = 1 / servo_rate_hz of the config),
-   and split at ``due``, when the servo tick after the hand-over was due (the servo's
-   last tick start + period, read from its ring by the tap): the wait for the period,
-   then how late the moving RPDO1 came after that.
+   and split at ``tick``, the start of the servo tick whose setpoint left rest (its
+   TickRecorder; a plan from rest wakes the servo): written → tick start, then tick
+   start → its moving RPDO1 on the bus.
    Negative: the setpoint moved before the OK was read. Goal judged on the max.
 
 (b) Relative pose during bimanual motions. For every complete TPDO1 set (all drives
@@ -71,13 +73,17 @@ from bench_gesture_motion import (
     ClockMap,
     MeasurementError,
     SetpointProbe,
-    TimedTap,
     arm_nodes,
-    close_rig,
-    next_tick_due_ns,
-    start_decoder,
+    moving_ticks_of,
 )
-from bench_latency import LoopThread, Row, Summary, format_table
+from bench_latency import (
+    DecoderRig,
+    Row,
+    Summary,
+    add_drives_argument,
+    drives_modes,
+    format_table,
+)
 
 GOAL_START_TICKS = 1.0
 GOAL_POSITION_MM = 1.0
@@ -182,10 +188,11 @@ class MotionResult:
     duration: float
     """Planned duration, s (from the OK)."""
     ok_read_ns: int
-    ok_written_ns: int | None
+    sent_ns: int | None
+    """The link wrote the request."""
     first_move_ns: int
-    tick_due_ns: int | None
-    """When the servo tick after ``ok_written_ns`` was due (last tick start + period)."""
+    tick_ns: int | None
+    """Start of the servo tick whose setpoint left rest for it (TickRecorder)."""
     ticks: dict[str, tuple[int, int]]
     """Per arm of the plan: (first, last) tick with a moving setpoint."""
     pose_error_m: float | None = None
@@ -210,7 +217,7 @@ class MotionResult:
 
 
 def analyse_capture(verb: str, line: str, duration: float, ok_read_ns: int,
-                    ok_written_ns: int | None, tick_due_ns: int | None, cap: Capture,
+                    sent_ns: int | None, tick_ns: int | None, cap: Capture,
                     plan_arms: Sequence[str], nodes_of: Callable[[str], frozenset[int]],
                     fk: Callable[[np.ndarray, str], tuple[np.ndarray, np.ndarray]] | None,
                     unit: float) -> MotionResult:
@@ -232,7 +239,7 @@ def analyse_capture(verb: str, line: str, duration: float, ok_read_ns: int,
     if fk is not None and len(plan_arms) == 2:
         pose, angle, sets = relative_pose_errors(cap.actuals, fk,
                                                  (plan_arms[0], plan_arms[1]), unit)
-    return MotionResult(verb, line, duration, ok_read_ns, ok_written_ns, first_ns, tick_due_ns,
+    return MotionResult(verb, line, duration, ok_read_ns, sent_ns, first_ns, tick_ns,
                         ticks, pose, angle, sets or len(cap.actuals), cap.incomplete_sets)
 
 
@@ -273,25 +280,28 @@ class Plan:
     robot: str
     speed: float | None
     quick: bool
+    drives: str = "both"
 
 
 def parse_args(argv: Sequence[str] | None) -> Plan:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeats", type=int, default=None,
-                    help="repetitions of every pair (default 50; 10 with --quick)")
+                    help="repetitions of every pair, per drives mode (default 25; 10 with "
+                         "--quick)")
     ap.add_argument("--robot", default="baxter", help="robot config with two arms (baxter)")
     ap.add_argument("--speed", type=float, default=None,
                     help="speed override 0.01..1 sent as SPEED first (default: the config's, "
                          "0.2 on baxter, as the body-gesture paper programs)")
+    add_drives_argument(ap)
     ap.add_argument("--quick", action="store_true", help="smoke run: fewer repetitions")
     a = ap.parse_args(argv)
-    repeats = a.repeats if a.repeats is not None else (10 if a.quick else 50)
+    repeats = a.repeats if a.repeats is not None else (10 if a.quick else 25)
     if repeats < 1:
         ap.error(f"--repeats must be ≥ 1, got {repeats}")
     if a.speed is not None and not 0.01 <= a.speed <= 1.0:
         ap.error(f"--speed must be within 0.01..1, got {a.speed}")
-    return Plan(repeats, a.robot, a.speed, a.quick)
+    return Plan(repeats, a.robot, a.speed, a.quick, a.drives)
 
 
 class MotionClient:
@@ -312,6 +322,12 @@ class MotionClient:
 
     async def request_ok(self, line: str) -> tuple[dict[str, str], int]:
         """Send ``line``; its OK fields and the monotonic ns at which the link read it."""
+        fields, _, ok_read = await self.request_timed(line)
+        return fields, ok_read
+
+    async def request_timed(self, line: str) -> tuple[dict[str, str], int, int]:
+        """Send ``line``; its OK fields, the link's send stamp and its read stamp of the
+        OK (monotonic ns)."""
         from decoder import protocol as p
 
         reply = await self.link.request(line)
@@ -319,7 +335,7 @@ class MotionClient:
             raise MeasurementError(f"{line!r} -> {p.format_reply(reply)}")
         for rt in reversed(self.link.rtts):
             if rt.seq == reply.seq:
-                return dict(reply.fields), rt.sent_ns + rt.rtt_ns
+                return dict(reply.fields), rt.sent_ns, rt.sent_ns + rt.rtt_ns
         raise MeasurementError(f"{line!r}: no round trip recorded for seq {reply.seq}")
 
     async def wait_end(self, motion: str, timeout: float) -> Any:
@@ -351,25 +367,27 @@ class RunResult:
     motions: list[MotionResult] = field(default_factory=list)
     unsettled: int = 0
     """Motions started although the drives had not settled within 1 s."""
+    speed: float = float("nan")
+    """The speed override, from STATE."""
     error: str | None = None
 
 
-async def measure(plan: Plan, decoder: Any, probe: SetpointProbe, plan_tap: TimedTap,
+async def measure(plan: Plan, rig: DecoderRig, probe: SetpointProbe,
                   result: RunResult) -> None:
     from decoder.can.frames import POSITION_UNIT
 
-    robot = decoder.robot
-    arms = robot.arm_names
+    arms = rig.arm_names
     if len(arms) != 2:
         raise MeasurementError(f"robot {plan.robot} has arms {arms}; the bimanual primitives "
                                "need two")
-    nodes = {a: arm_nodes(a, robot.model.arm_drive_indices, arms) for a in arms}
-    client = MotionClient(decoder.port)
+    nodes = {a: arm_nodes(a, rig.model.arm_drive_indices, arms) for a in arms}
+    client = MotionClient(rig.port)
     await client.link.start()
     try:
         if plan.speed is not None:
             await client.request_ok(f"SPEED {plan.speed:g}")
         st, _ = await client.request_ok("STATE")
+        result.speed = float(st.get("speed", "nan"))
         home = [float(v) for v in st[f"{MOVE_ARM}.tcp"].split(",")[:3]]
         there, back = move_lines(home)
         lines = [line for pair in PAIRS for line in pair]
@@ -382,25 +400,25 @@ async def measure(plan: Plan, decoder: Any, probe: SetpointProbe, plan_tap: Time
                 verb = line.split()[0]
                 if not await await_settled(probe, 1.0):
                     result.unsettled += 1
+                count = await asyncio.to_thread(rig.tick_count)
                 probe.begin()
-                n_tap = len(plan_tap.records)
-                fields, ok_read = await client.request_ok(line)
+                fields, sent, ok_read = await client.request_timed(line)
                 motion = fields.get("motion", "")
                 duration = float(fields.get("duration", "nan"))
-                written, due = next(((t, d) for t, (m, d) in plan_tap.records[n_tap:]
-                                     if m == motion), (None, None))
                 ended = await client.wait_end(motion, 2.0 * duration + 5.0)
                 if ended.name != "DONE":
                     raise MeasurementError(f"{line!r}: {ended.name} "
                                            f"{ended.get('reason', '')}".rstrip())
                 await await_settled(probe, 1.0)
-                await asyncio.sleep(4 * robot.period)  # the last TPDO1 set after settling
+                await asyncio.sleep(4 * rig.period)  # the last TPDO1 set after settling
                 cap = probe.end()
+                ticks = await asyncio.to_thread(rig.ticks, count)
+                tick = next((t for t, _ in moving_ticks_of(ticks) if t >= sent), None)
                 plan_arms = arms if verb in BIMANUAL else (MOVE_ARM,)
                 result.motions.append(analyse_capture(
-                    verb, line, duration, ok_read, written, due, cap, plan_arms,
+                    verb, line, duration, ok_read, sent, tick, cap, plan_arms,
                     nodes.__getitem__,
-                    robot.model.tcp_pose_drive if verb in BIMANUAL else None, POSITION_UNIT))
+                    rig.model.tcp_pose_drive if verb in BIMANUAL else None, POSITION_UNIT))
     finally:
         await client.link.close()
 
@@ -411,19 +429,18 @@ def build_rows(motions: Sequence[MotionResult], period: float) -> list[Row]:
 
     def lat(ms: list[float], name: str, judged: bool) -> None:
         s = Summary.of(ms)
-        met = bool(s.max <= goal_ms) if (judged and s.n) else None
-        rows.append(Row(name, s, f"max<={goal_ms:g} (1 tick)" if judged else "-", met))
+        met = bool(s.max <= goal_ms and s.p99 <= goal_ms) if (judged and s.n) else None
+        rows.append(Row(name, s, f"p99,max<={goal_ms:g} (1 tick)" if judged else "-", met))
 
     lat([(m.first_move_ns - m.ok_read_ns) / 1e6 for m in motions],
         "start: OK read by the client -> first moving RPDO1", True)
-    lat([(m.first_move_ns - m.ok_written_ns) / 1e6 for m in motions
-         if m.ok_written_ns is not None],
-        "start: OK written by the server -> first moving RPDO1", False)
-    due = [m for m in motions if m.ok_written_ns is not None and m.tick_due_ns is not None]
-    lat([max(0, m.tick_due_ns - m.ok_written_ns) / 1e6 for m in due],
-        "  of which: OK written -> next servo tick due", False)
-    lat([(m.first_move_ns - max(m.tick_due_ns, m.ok_written_ns)) / 1e6 for m in due],
-        "  of which: that tick due -> first moving RPDO1", False)
+    lat([(m.first_move_ns - m.sent_ns) / 1e6 for m in motions if m.sent_ns is not None],
+        "start: request written -> first moving RPDO1", False)
+    tk = [m for m in motions if m.sent_ns is not None and m.tick_ns is not None]
+    lat([(m.tick_ns - m.sent_ns) / 1e6 for m in tk],
+        "  of which: written -> start of the servo tick that moved", False)
+    lat([(m.first_move_ns - m.tick_ns) / 1e6 for m in tk],
+        "  of which: that tick's start -> its moving RPDO1", False)
     for verb in dict.fromkeys(m.verb for m in motions):
         lat([(m.first_move_ns - m.ok_read_ns) / 1e6 for m in motions if m.verb == verb],
             f"  {verb}: OK read -> first moving RPDO1", False)
@@ -456,92 +473,105 @@ def geometry_table(motions: Sequence[MotionResult]) -> tuple[str, bool, bool]:
     return format_grid(head, lines, frozenset({1, 2, 3, 5, 7, 8})), pose_ok, sync_ok
 
 
-def report(plan: Plan, run: RunResult, period: float, elapsed: float, clock: ClockMap,
-           speed: float) -> str:
+def report(plan: Plan, mode: str, transport: str, run: RunResult, period: float,
+           clock: ClockMap | None) -> str:
     m = run.motions
+    head = [f"--- drives {mode}: {transport}"]
+    if clock is None or not m:
+        return "\n".join([*head, f"FAILED: {run.error or 'no motion measured'}"])
     rows = build_rows(m, period)
     start = rows[0].summary
     ticks = [(x.first_move_ns - x.ok_read_ns) / 1e9 / period for x in m]
-    written = [(x.first_move_ns - x.ok_written_ns) / 1e9 / period for x in m
-               if x.ok_written_ns is not None]
+    written = [(x.first_move_ns - x.sent_ns) / 1e9 / period for x in m
+               if x.sent_ns is not None]
     geo, pose_ok, sync_ok = geometry_table(m)
     bim = [x for x in m if x.pose_error_m is not None]
-    head = [
-        (f"primitive benchmark: robot {plan.robot}, speed override {speed:g}, {plan.repeats} "
-        f"repetition(s) of {len(PAIRS)} pairs, {len(m)} motions, servo period "
-        f"{period * 1e3:g} ms, python {sys.version.split()[0]}, {os.cpu_count()} cores, "
-        f"load average {os.getloadavg()[0]:.2f}, {elapsed:.0f} s"),
-        ("clocks: monotonic_ns; RPDO1 bus stamps (time.time() at send) mapped with an offset "
-        f"measured at start (+-{clock.uncertainty_ns / 1e3:.2f} us); OK read = DecoderLink's "
-        "read stamp; OK written = Robot.run_plan returned (tap on the live robot)"),
+    head += [
+        (f"speed override {run.speed:g}, {plan.repeats} repetition(s) of {len(PAIRS)} pairs, "
+         f"{len(m)} motions, servo period {period * 1e3:g} ms"),
+        ("clocks: monotonic_ns; RPDO1 bus stamps (time.time()) mapped with an offset "
+         f"measured at start (+-{clock.uncertainty_ns / 1e3:.2f} us); OK read / written = "
+         "DecoderLink's stamps; tick = the servo's TickRecorder (observer hook)"),
         (f"motions started before the drives settled: {run.unsettled}; incomplete TPDO1 sets "
-        f"skipped: {sum(x.incomplete_sets for x in m)}"),
+         f"skipped: {sum(x.incomplete_sets for x in m)}"),
     ]
     if plan.quick:
         head.append("NOTE: --quick smoke run")
     t = np.asarray(ticks)
     tw = np.asarray(written)
+    ok_start = (bool(start.max <= GOAL_START_TICKS * period * 1e3
+                     and start.p99 <= GOAL_START_TICKS * period * 1e3) if start.n else None)
     lines = [
         "\n".join(head), "", format_table(rows), "",
         (f"start latency in ticks: vs OK read p50 {np.percentile(t, 50):.2f}  p99 "
-         f"{np.percentile(t, 99):.2f}  max {t.max():.2f}; vs OK written p50 "
+         f"{np.percentile(t, 99):.2f}  max {t.max():.2f}; vs written p50 "
          f"{np.percentile(tw, 50):.2f}  max {tw.max():.2f}" if t.size and tw.size else
          "start latency in ticks: -"),
         "", geo, "",
-        (f"goal start latency <= {GOAL_START_TICKS:g} tick (max, vs OK read): "
-        f"{_yes(bool(start.max <= GOAL_START_TICKS * period * 1e3) if start.n else None)}"),
+        (f"goal start latency <= {GOAL_START_TICKS:g} tick (p99 and max, OK read -> first "
+         f"moving setpoint, drives {mode}): {_yes(ok_start)}"),
         (f"goal relative pose error <= {GOAL_POSITION_MM:g} mm / {GOAL_ANGLE_DEG:g} deg over "
-        f"{sum(x.sets for x in bim)} TPDO sets of {len(bim)} bimanual motions: "
-        f"{_yes(pose_ok if bim else None)}"),
+         f"{sum(x.sets for x in bim)} TPDO sets of {len(bim)} bimanual motions: "
+         f"{_yes(pose_ok if bim else None)}"),
         (f"goal both arms start in the same tick and finish within {GOAL_FINISH_TICKS}: "
-        f"{_yes(sync_ok if bim else None)}"),
+         f"{_yes(sync_ok if bim else None)}"),
     ]
     if run.error:
         lines.append(f"FAILED after {len(m)} motions: {run.error}")
     return "\n".join(lines)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    plan = parse_args(argv)
+def run_mode(plan: Plan, mode: str) -> tuple[str, RunResult, float, ClockMap | None]:
+    """Measure the primitives against a decoder with its drives ``mode``:
+    (transport, result, servo period, clock map)."""
     import can
 
-    t0 = time.monotonic()
-    dec_thread = LoopThread("decoder").start()
-    decoder = notifier = bus = tap = None
+    print(f"== drives {mode}", file=sys.stderr, flush=True)
     result = RunResult()
     try:
-        try:
-            decoder = dec_thread.call(start_decoder(plan.robot), timeout=120.0)
-        except Exception as e:  # noqa: BLE001 - any start-up failure: nothing measured
-            print(f"bench_primitives: cannot start the decoder: {type(e).__name__}: {e}",
-                  file=sys.stderr)
-            return 1
-        clock = ClockMap.measure()
-        probe = SetpointProbe(decoder.bus.node_ids, clock)
-        bus = can.Bus(interface=decoder.options.can_interface, channel=decoder.channel)
+        rig = DecoderRig(plan.robot, mode)
+    except Exception as e:  # noqa: BLE001 - any start-up failure: nothing measured
+        result.error = f"cannot start the decoder: {type(e).__name__}: {e}"
+        return "-", result, float("nan"), None
+    bus = notifier = None
+    clock = ClockMap.measure()
+    try:
+        probe = SetpointProbe(rig.node_ids, clock)
+        bus = rig.open_bus()  # RPDO1, TPDO1 and SYNC: all the PDO traffic
         notifier = can.Notifier(bus, [probe], timeout=0.1)
-        robot = decoder.robot
-        tap = TimedTap(robot, "run_plan",
-                       key=lambda args, kw, motion_id: (motion_id, next_tick_due_ns(
-                           decoder.ticks, robot.period)))
         try:
-            asyncio.run(measure(plan, decoder, probe, tap, result))
+            asyncio.run(measure(plan, rig, probe, result))
         except (MeasurementError, OSError) as e:
             result.error = str(e)
         except Exception as e:  # noqa: BLE001 - LinkError and the like: report, exit 1
             result.error = f"{type(e).__name__}: {e}"
         if notifier.exception is not None:
             result.error = (result.error or "") + f" (bus listener died: {notifier.exception!r})"
-        period = decoder.robot.period
-        speed = decoder.robot.speed
     finally:
-        close_rig(dec_thread, decoder, bus, notifier, tap)
-    print(report(plan, result, period, time.monotonic() - t0, clock, speed), flush=True)
-    if result.error or not result.motions:
-        print(f"bench_primitives: measurement failed: {result.error or 'no motion measured'}",
-              file=sys.stderr)
-        return 1
-    return 0
+        if notifier is not None:
+            notifier.stop(timeout=2.0)
+        if bus is not None:
+            bus.shutdown()
+        rig.close()
+    return rig.transport, result, rig.period, clock
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    plan = parse_args(argv)
+    t0 = time.monotonic()
+    runs = [(mode, *run_mode(plan, mode)) for mode in drives_modes(plan.drives)]
+    print(f"primitive benchmark: robot {plan.robot}, drives {plan.drives}, python "
+          f"{sys.version.split()[0]}, {os.cpu_count()} cores, load average "
+          f"{os.getloadavg()[0]:.2f}, {time.monotonic() - t0:.0f} s\n\n"
+          + "\n\n".join(report(plan, mode, transport, run, period, clock)
+                        for mode, transport, run, period, clock in runs), flush=True)
+    rc = 0
+    for mode, _, run, _, _ in runs:
+        if run.error or not run.motions:
+            print(f"bench_primitives: drives {mode}: measurement failed: "
+                  f"{run.error or 'no motion measured'}", file=sys.stderr)
+            rc = 1
+    return rc
 
 
 if __name__ == "__main__":
