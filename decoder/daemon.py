@@ -171,7 +171,7 @@ class Decoder:
     def _drive_process_exited(self, message: str) -> None:
         """The child playing the drives ended on its own (watcher thread)."""
         self.drive_process_exit = message
-        log.error("%s", message)
+        log.info("%s", message)  # printed: the user must see it whatever the log level
         print(f"decoder: {message}", flush=True)
 
     async def restart_drives(self) -> None:

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import logging
 import os
 import signal
 import socket
@@ -45,6 +46,8 @@ from decoder.can.drive_sim import SimulatedDriveRack
 
 if TYPE_CHECKING:
     from can_remote.server import RemoteServer
+
+log = logging.getLogger("gesture_bridge.drives")
 
 READY = "drives: ready"
 """The ready line starts with this (then robot, drive count, transport, pid)."""
@@ -97,6 +100,13 @@ def serve_remote(virtual_channel: str, host: str = "127.0.0.1", port: int = 0) -
         server = RemoteServer(host, port, interface="virtual", channel=virtual_channel)
     except OSError as exc:
         raise DrivesError(f"cannot serve the drive bus on {host}:{port}: {exc}") from exc
+
+    def client_gone(request: object, client_address: tuple[str, int]) -> None:
+        # socketserver prints a traceback for a handler that raised; a master that went
+        # away (closed, killed) makes can_remote's handler raise on its dead socket.
+        log.info("drive bus client %s:%s gone: %s", *client_address[:2], sys.exc_info()[1])
+
+    server.handle_error = client_gone  # type: ignore[method-assign]
     threading.Thread(target=server.serve_forever, name="can-remote-server", daemon=True).start()
     return server
 
@@ -156,6 +166,15 @@ class DriveRackHost:
             server.server_close()
 
 
+def _quiet_thread_errors(args: threading.ExceptHookArgs) -> None:
+    """One line, not a traceback, for a server thread whose client socket died."""
+    if isinstance(args.exc_value, OSError) or type(args.exc_value).__name__ == "WebsocketClosed":
+        name = args.thread.name if args.thread is not None else "?"
+        log.info("thread %s ended: %s: %s", name, type(args.exc_value).__name__, args.exc_value)
+        return
+    threading.__excepthook__(args)
+
+
 def _exit_when_stdin_closes(stop: threading.Event) -> None:
     with contextlib.suppress(OSError, ValueError):
         while sys.stdin.buffer.read(4096):
@@ -165,10 +184,9 @@ def _exit_when_stdin_closes(stop: threading.Event) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """``gesture-bridge drives``: serve the drives until SIGTERM/SIGINT (or stdin EOF)."""
-    import logging
-
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    threading.excepthook = _quiet_thread_errors
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
