@@ -443,3 +443,34 @@ async def test_decoder_with_a_wrong_eds_in_its_robot_config_does_not_start(
     finally:
         if d.rack is not None:
             d.rack.close()
+
+
+def test_bringup_writes_the_following_error_window_and_the_drive_faults_beyond_it(
+    channel: str, tool: canopen.Network
+) -> None:
+    with SimulatedDriveRack([DriveParams(1, following_error_window=0.5), DriveParams(2)],
+                            channel=channel) as rack:
+        bus = DriveBus([1, 2], channel=channel)
+        bus.bringup = BringUpSettings(following_error_window=0.005)
+        with bus as master:
+            assert remote(tool, 1).sdo[0x6065].raw == 5000  # counts of 1e-6 rad
+            assert rack.drives[1].params.following_error_window == pytest.approx(0.005)
+            master.enable(timeout=WAIT)
+            setpoints = master.actual_positions()
+            setpoints[0] += 0.05  # 10 windows away: within the old 0.5 rad, beyond the new
+            for _ in range(3):
+                master.write_setpoints(setpoints)
+                master.sync()
+                time.sleep(0.01)
+            assert eventually(lambda: master.faults().get(1) == frames.EMCY_FOLLOWING_ERROR)
+
+
+def test_apply_robot_config_takes_the_drives_section() -> None:
+    from decoder.can.bringup import apply_robot_config
+
+    cfg = load_robot_config("ur5")
+    bus = DriveBus([1])
+    apply_robot_config(bus, cfg.drives)
+    assert bus.bringup == BringUpSettings(eds=DEFAULT_EDS, sdo_timeout=0.3,
+                                          following_error_window=0.1)
+    assert bus.heartbeat_period == pytest.approx(0.1)

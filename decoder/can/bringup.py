@@ -17,7 +17,10 @@ this order:
    count, validate the PDO. The layout is :data:`decoder.can.frames.RPDO1_MAPPING` /
    :data:`~decoder.can.frames.TPDO1_MAPPING`, the COB-IDs those of the predefined
    connection set (0x200 + n, 0x180 + n).
-4. write the producer heartbeat time 0x1017, ms (the master's heartbeat consumer period).
+4. with a ``following_error_window`` setting, write it to 0x6065 (counts of 1e-6 rad or
+   m): the drive faults beyond it (EMCY 0x8611), the robot config's
+   ``drives.following_error_window``.
+5. write the producer heartbeat time 0x1017, ms (the master's heartbeat consumer period).
 
 The nodes are configured in parallel, one thread each (an SDO channel serves one
 transfer at a time, so a node's steps stay in order), with canopen's ``SdoClient`` of a
@@ -71,23 +74,30 @@ class BringUpSettings:
 
     - ``eds``: the EDS the drives must match (default the shipped simulated drive's).
     - ``sdo_timeout``: s to wait for each SDO response (> 0).
+    - ``following_error_window``: rad or m written to every drive's 0x6065 (> 0, at least
+      one count); None: leave the drive's own.
     """
 
     eds: Path = DEFAULT_EDS
     sdo_timeout: float = DEFAULT_SDO_TIMEOUT
+    following_error_window: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "eds", Path(self.eds))
         if not self.sdo_timeout > 0:
             raise ValueError(f"sdo_timeout must be > 0 s, got {self.sdo_timeout!r}")
+        window = self.following_error_window
+        if window is not None and not 1 <= round(window * frames.COUNTS_PER_UNIT) < 2**32:
+            raise ValueError(f"following_error_window must be 1e-6..4294 rad or m, got {window!r}")
 
 
 def apply_robot_config(bus: DriveBus, drives: DrivesConfig) -> None:
     """Take a robot config's ``drives:`` bring-up keys into a DriveBus, before its start:
-    ``eds`` (None: the shipped one) and ``sdo_timeout`` into ``bus.bringup``,
-    ``heartbeat_ms`` into ``bus.heartbeat_period`` (what the bring-up writes to 0x1017
-    and the heartbeat consumer checks, s)."""
-    bus.bringup = BringUpSettings(eds=drives.eds or DEFAULT_EDS, sdo_timeout=drives.sdo_timeout)
+    ``eds`` (None: the shipped one), ``sdo_timeout`` and ``following_error_window`` into
+    ``bus.bringup``, ``heartbeat_ms`` into ``bus.heartbeat_period`` (what the bring-up
+    writes to 0x1017 and the heartbeat consumer checks, s)."""
+    bus.bringup = BringUpSettings(eds=drives.eds or DEFAULT_EDS, sdo_timeout=drives.sdo_timeout,
+                                  following_error_window=drives.following_error_window)
     bus.heartbeat_period = drives.heartbeat_ms / 1000.0
 
 
@@ -265,6 +275,11 @@ class BringUp:
                 sdo[mapping][0].raw = len(entries)
                 step = f"{name}: validate 0x{comm:04X}:1 = 0x{cob:03X}"
                 sdo[comm][1].raw = cob
+            window = self.settings.following_error_window
+            if window is not None:
+                counts = round(window * frames.COUNTS_PER_UNIT)
+                step = f"following error window 0x6065 = {counts} counts"
+                sdo[0x6065].raw = counts
             step = f"producer heartbeat time 0x1017 = {self.heartbeat_ms} ms"
             sdo[0x1017].raw = self.heartbeat_ms
         except SdoAbortedError as exc:
