@@ -111,6 +111,8 @@ def test_shipped_eds_parses_and_describes_the_pdo_layout_of_frames_py() -> None:
     assert od[0x6007].default == 2  # abort connection: disable voltage, as drive_sim does
     assert od[0x1017].default == 100
     assert od[0x6502].default & 0x80  # supports cyclic synchronous position
+    pyproject = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text()
+    assert '"can/*.eds"' in pyproject and DEFAULT_EDS.parent.name == "can"  # package data
 
 
 # the simulated drive's SDO server -------------------------------------------------------
