@@ -22,8 +22,14 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
+# The four benchmarks, each against the deployed shape (drives in their own process) and,
+# where it has one, the in-process mode; `make bench BENCH_ARGS=--quick` for a smoke run.
+BENCH_ARGS ?=
 bench: $(STAMP)
-	$(BIN)/python tools/bench_latency.py
+	$(BIN)/python tools/bench_latency.py $(BENCH_ARGS)
+	$(BIN)/python tools/bench_gesture_motion.py $(BENCH_ARGS)
+	$(BIN)/python tools/bench_primitives.py $(BENCH_ARGS)
+	$(BIN)/python tools/bench_scale.py $(BENCH_ARGS)
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -1,19 +1,18 @@
 """gesture→motion latency benchmark: frame that completed a gesture → first moving setpoint.
 
-Measures DESIGN.md §7 ``gesture→motion`` on loopback (goal from issue 3: p99 ≤ 5 ms,
-beyond the hold time), in one process:
+Measures DESIGN.md §7 ``gesture→motion`` on loopback (goal from issues 3 and 8: p99 ≤ 5
+ms, beyond the hold time), per drives mode (``--drives process|inproc|both``, see
+:class:`bench_latency.DecoderRig`: ``process`` is the deployed shape, the decoder in a
+process of its own and its simulated drives in theirs over python-can-remote):
 
-- a decoder (:class:`decoder.daemon.Decoder`, simulated drives on a fresh python-can
-  ``virtual`` channel) runs on its own thread with its own event loop
-  (:class:`bench_latency.LoopThread`);
-- the real controller (:class:`gesture_bridge.controller.Controller`) runs in the main
-  thread's loop with ``vocabularies/body_jog.yaml`` and a ``synthetic:`` source: K
-  performers (random bodies, noise, tremor, dropouts: ``random_performer_params``), each
-  doing UP, DOWN, LEFT, RIGHT, FORWARD, BACKWARD in turn (opposite pairs, so the tool
-  comes back), held ``--hold`` s with ``--idle`` s of neutral standing between, paced at
-  the sensor's 30 Hz;
-- a python-can listener (:class:`SetpointProbe`, on a ``can.Notifier`` thread) on the
-  decoder's channel sees every RPDO1 (target position) the decoder sends.
+- the real controller (:class:`gesture_bridge.controller.Controller`) runs in this
+  process (``--controller-process``: in one of its own) with
+  ``vocabularies/body_jog.yaml`` and a ``synthetic:`` source: K performers (random
+  bodies, noise, tremor, dropouts: ``random_performer_params``), each doing UP, DOWN,
+  LEFT, RIGHT, FORWARD, BACKWARD in turn (opposite pairs, so the tool comes back), held
+  ``--hold`` s with ``--idle`` s of neutral standing between, paced at the sensor's 30 Hz;
+- a python-can listener (:class:`SetpointProbe`, on a ``can.Notifier`` thread), one more
+  client on the decoder's bus, sees every RPDO1 (target position) and SYNC.
 
 For each command of kind ``motion`` (the JOG that a gesture's start sends; refreshes
 and HALTs are not samples) with an OK reply::
@@ -30,23 +29,20 @@ that began it. A sample counts only when every drive of the arm was at rest at
 ``written`` (its last RPDO1 repeated the target before), so the motion found is the
 one this command started; others are counted, not used.
 
-Clocks: everything is ``time.monotonic_ns``. python-can's virtual bus stamps a frame
-with ``time.time()`` in the sender's thread at send; :class:`ClockMap` maps it to
-monotonic with an offset measured at start and checked at the end (the drift is
-printed). The listener's own ``monotonic_ns`` at its callback is kept as well: the
-difference (the listener delay) is printed and is not part of the latency.
+Clocks: everything is ``time.monotonic_ns`` (CLOCK_MONOTONIC, one clock for every
+process of the host). Bus stamps are ``time.time()`` (python-can's virtual bus stamps a
+frame at send; over python-can-remote the stamp is taken in the drive process and
+carried to every client); :class:`ClockMap` maps them to monotonic with an offset
+measured at start and checked at the end (the drift is printed). The listener's own
+``monotonic_ns`` at its callback is kept as well: the difference (the listener delay)
+is printed and is not part of the latency.
 
-Diagnostic split of the decoder side (in-process taps, no decoder code changed):
-``accepted`` is ``monotonic_ns`` just after ``Robot.jog`` returned for that arm (the
-request parsed, admitted and handed to the servo), so moved − written =
-(accepted − written) + (moved − accepted), the second part being the wait for the next
-servo tick plus that tick's computation and RPDO writes; it is split again at ``due``,
-when that tick was due (the servo's last tick start + period, read from its ring at
-``accepted``): (due − accepted) is the wait for the period, (moved − due) how late the
-tick's moving RPDO1 came (the tick's own work, a late tick, or a first step that rounds
-to the same count). ``--controller-process`` runs the controller in a process of its own
-(the deployed layout: two daemons), so the decoder's interpreter is not shared with
-the controller and the performer; the default keeps it in this process.
+The decoder side is split without touching the decoder: by the link's read stamp of the
+JOG's OK, and by the servo's own record of its ticks (:class:`decoder.robot.TickRecorder`
+on its observer hook): written → start of the first tick whose setpoint left rest
+(a JOG from rest wakes the servo: ``woken``), then that tick's start → its moving RPDO1
+on the bus. Goal also judged: OK read → first moving setpoint ≤ 1 servo tick at p99 and
+max.
 
 Statistics: ``numpy.percentile`` (linear interpolation) via :class:`bench_latency.Summary`.
 Exit status: 0 when measured (a missed goal is a "no"), 1 when it could not be
@@ -729,8 +725,14 @@ def report(plan: Plan, m: ModeRun) -> str:
     rows = build_rows(a)
     total = rows[0].summary
     verdict = ("-" if total.n == 0 else "yes" if total.p99 <= GOAL_P99_MS else "no")
+    tick_ms = m.period * 1e3
+    ok_mv = rows[4].summary
+    ok_verdict = ("-" if ok_mv.n == 0 else
+                  "yes" if ok_mv.p99 <= tick_ms and ok_mv.max <= tick_ms else "no")
     out = ("\n".join(head) + "\n\n" + format_table(rows)
-           + f"\n\ngoal gesture->motion p99 <= {GOAL_P99_MS:g} ms (drives {m.mode}): {verdict}")
+           + f"\n\ngoal gesture->motion p99 <= {GOAL_P99_MS:g} ms (drives {m.mode}): {verdict}"
+           + f"\ngoal JOG OK read -> first moving RPDO1 <= 1 tick ({tick_ms:g} ms) at p99 and "
+           f"max (drives {m.mode}): {ok_verdict} (p99 {ok_mv.p99:.3f}, max {ok_mv.max:.3f} ms)")
     if m.servo:
         out += "\n" + m.servo
     if m.error:

@@ -1,29 +1,40 @@
 """Decoder latency benchmark: rtt, stop and servo jitter beside an asyncio echo floor.
 
-Measures, in one process and one run (DESIGN.md §7; goals from issue 2):
+Measures, per drives mode and in one run (DESIGN.md §7; goals from issue 8):
 
 - ``rtt`` (command written by the client → its OK read by the client) for ``PING``
   and ``JOG``, over raw asyncio streams (identical code against a plain asyncio echo
-  server: the floor), and for ``PING`` through :class:`gesture_bridge.link.DecoderLink`,
-  the controller's own client (its ``rtts``: written by the link → OK read by the link).
+  server in a process of its own: the floor), and for ``PING`` through
+  :class:`gesture_bridge.link.DecoderLink`, the controller's own client (its ``rtts``).
   The four series run interleaved in blocks, so a drift in machine load hits all alike.
 - ``stop``: ``STOP`` written → every drive reports a disabled CiA 402 state on the bus,
-  read by a python-can listener on the decoder's (in-process, virtual) channel.
-- under load (8 client processes, 200 commands/s each): the servo loop's period and
-  its jitter, and the CPU share of this process (the decoder with its simulated drives).
+  read by one more client on the decoder's bus (TPDO1 frames only); STOP's own reply
+  (``OK drives=disabled``, sent once the decoder has seen them all) is timed too.
+- a ``STOP`` pipelined right behind ``BI_APPROACH`` on one connection (one write):
+  STOP's reply time (goal 2 ms) and which reply came first.
+- under load (8 client processes, 200 commands/s each): the servo loop's rate and
+  period jitter, from the SYNC frames' bus stamps (the period the drives see) and from
+  the servo thread's tick starts (its TickRecorder), the tick cost, and the CPU share of
+  each process the decoder and its drives run in; then again on a copy of the robot
+  config with ``servo_rate_hz: 1000``.
 
-Layout: the decoder runs on its own thread with its own asyncio loop (so the bus
-listener can be in-process: python-can's ``virtual`` bus is in-process only), the echo
-server likewise; the measuring clients run in the main thread's loop.
+Drives modes (``--drives``, default ``both``): ``process``, the deployed shape (the
+decoder in a process of its own built as ``gesture-bridge decoder --drives process``
+builds it, its simulated drives in a child ``gesture-bridge drives``, python-can-remote
+on 127.0.0.1 between them; this process only talks TCP to it and watches the bus), and
+``inproc`` (decoder and drives on python-can's virtual bus on a thread of this process).
+See :class:`DecoderRig`. Nothing in the decoder is patched.
 
 Statistics: for samples x (ms), p50/p99/p99.9 are ``numpy.percentile`` (linear
 interpolation), max is ``max(x)``. Period jitter of tick k is
-``j_k = (t_{k+1} - t_k) - T`` with ``t`` the servo tick start times (``time.monotonic``)
-and ``T`` the configured period; the table shows percentiles of ``|j_k|``.
+``j_k = (t_{k+1} - t_k) - T`` with ``t`` the tick start times or SYNC stamps and ``T``
+the configured period; the table shows percentiles of ``|j_k|``. A tick pulled forward
+by a JOG from rest (``woken``) makes one short and one long period by design; they
+count in the jitter.
 
 Exit status: 0 when every measurement was taken (a missed goal is a "no" in the table),
 1 when one could not be (too few samples, timeouts, a client that never ran), 2 on bad
-arguments. ``--quick`` is a ~20 s smoke run: fewer samples, and it fails only when a
+arguments. ``--quick`` is a smoke run: fewer samples, and it fails only when a
 measurement could not be taken at all.
 """
 
@@ -623,6 +634,26 @@ def link_sampler(link: Any) -> Sampler:
     return sample
 
 
+def recovering(sample: Sampler, client: LineClient, log: list[str],
+               limit: int = 20) -> Sampler:
+    """``sample``, but an ``ERR STATE`` reply (the robot faulted or stopped, e.g. a drive
+    heartbeat lost on a starved host) is logged, answered with ENABLE and the sample
+    taken again; more than ``limit`` of them end the series."""
+
+    async def again(k: int) -> int:
+        try:
+            return await sample(k)
+        except MeasurementError as e:
+            if "ERR STATE" not in str(e) or len(log) >= limit:
+                raise
+            log.append(str(e))
+            await client.request_ok("ENABLE")
+            await asyncio.sleep(0.05)
+            return await sample(k)
+
+    return again
+
+
 @dataclass
 class Series:
     name: str
@@ -632,6 +663,8 @@ class Series:
     error: str | None = None
     samples: int | None = None
     """Samples of this series (None: the run's ``samples``)."""
+    recovered: list[str] = field(default_factory=list)
+    """ERR STATE replies answered with ENABLE (see :func:`recovering`)."""
 
 
 async def run_interleaved(series: Sequence[Series], samples: int, warmup: int, block: int,
@@ -672,8 +705,9 @@ class DisableProbe:
     """python-can listener: per node, the first TPDO1 reporting a disabled state after arming.
 
     Records for each node the bus timestamp of that TPDO1 (``msg.timestamp``: python-can's
-    virtual bus stamps a frame with ``time.time()`` when the sender sends it, unless
-    ``preserve_timestamps``) and ``time.perf_counter()`` when this callback saw it. When
+    virtual bus stamps a frame with ``time.time()`` when the sender sends it; over
+    python-can-remote that stamp is taken in the drive process and carried to every
+    client) and ``time.perf_counter()`` when this callback saw it. When
     every node has been recorded it calls the ``done`` callback once (listener thread).
     """
 
@@ -734,7 +768,8 @@ class StopResult:
     stuck_enables: int = 0
     """ENABLEs answered OK after which the drives stayed disabled (each retried)."""
     unconfirmed: int = 0
-    """STOP replies without ``drives=disabled``."""
+    """STOP replies without ``drives=disabled`` (ERR INTERNAL: not confirmed in time)."""
+    unconfirmed_replies: list[str] = field(default_factory=list)
     error: str | None = None
 
 
@@ -757,7 +792,8 @@ async def measure_stop(client: LineClient, rig: DecoderRig, samples: int, warmup
     total = warmup + samples
     step = max(1, total // 20)
     try:
-        await _await_enabled(probe, max(timeout, 5.0), client)
+        await _enable(client, probe, settle, max(timeout, 5.0), result)  # whatever came before
+        result.stuck_enables = 0
         for k in range(total):
             fut: asyncio.Future[None] = loop.create_future()
 
@@ -769,9 +805,15 @@ async def measure_stop(client: LineClient, rig: DecoderRig, samples: int, warmup
             perf = time.perf_counter()
             probe.arm(wall, done)
             ok_ns, reply = await client.exchange(b"%d STOP\n" % seq)
-            if not reply.startswith(b"%d OK" % seq):
+            if reply.startswith(b"%d ERR INTERNAL" % seq):
+                # the decoder gave up waiting for the drives' confirmation (its bound); the
+                # bus still shows when they did disable: a sample like any other
+                result.unconfirmed += 1
+                if len(result.unconfirmed_replies) < 3:
+                    result.unconfirmed_replies.append(reply.decode(errors="replace")[:300])
+            elif not reply.startswith(b"%d OK" % seq):
                 raise MeasurementError(f"STOP -> {reply.decode(errors='replace').strip()!r}")
-            if b"drives=disabled" not in reply:
+            elif b"drives=disabled" not in reply:
                 result.unconfirmed += 1
             try:
                 await asyncio.wait_for(fut, timeout)
@@ -1211,12 +1253,14 @@ async def measure_rtt_and_stop(plan: Plan, echo_port: int, rig: DecoderRig) -> d
         def jog_line(seq: int, k: int) -> bytes:
             return b"%d %s\n" % (seq, jog[k % 2])
 
+        jog_faults: list[str] = []
         series = [
             Series("echo floor (asyncio streams, own process)",
                    raw_sampler(echo, ping_line, echo=True)),
             Series("rtt PING (raw streams)", raw_sampler(ping, ping_line, echo=False)),
-            Series("rtt JOG (raw streams)", raw_sampler(ctl, jog_line, echo=False),
-                   samples=plan.other_samples),
+            Series("rtt JOG (raw streams)",
+                   recovering(raw_sampler(ctl, jog_line, echo=False), ctl, jog_faults),
+                   samples=plan.other_samples, recovered=jog_faults),
             Series("rtt PING (DecoderLink)", link_sampler(link), samples=plan.other_samples),
         ]
         print(f"rtt: {len(series)} series, {plan.warmup} warm-up + {plan.samples} / "
@@ -1367,11 +1411,17 @@ def report(plan: Plan, m: ModeResult) -> str:
     for r in rows:
         if r.error and (not m.loads or r.error != m.loads[0].error):
             lines.append(f"FAILED {r.metric}: {r.error}")
+    for sr in m.series:
+        if sr.recovered:
+            lines.append(f"{sr.name}: {len(sr.recovered)} ERR STATE replies answered with "
+                         f"ENABLE and retried; first: {sr.recovered[0][:300]}")
     if m.stop.stuck_enables:
         lines.append(f"stop: {m.stop.stuck_enables} ENABLE replies were OK but the drives "
                      "stayed disabled on the bus (retried)")
     if m.stop.unconfirmed:
-        lines.append(f"stop: {m.stop.unconfirmed} STOP replies without drives=disabled")
+        lines.append(f"stop: {m.stop.unconfirmed} STOP replies without drives=disabled"
+                     + (f", e.g. {m.stop.unconfirmed_replies[0]!r}"
+                        if m.stop.unconfirmed_replies else ""))
     b = m.behind
     if b.stop_ms:
         lines.append(f"STOP behind {BEHIND_MOTION}: STOP answered first in {b.stop_first} of "
