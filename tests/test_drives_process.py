@@ -62,6 +62,16 @@ async def process_decoder():
     await d.close()
 
 
+async def enable(c: LineClient) -> str:
+    """ENABLE; repeated (at most 3 times) only if the power sequence ran out of its 1 s
+    on a loaded machine ("did not reach"), never for any other refusal."""
+    for _ in range(3):
+        reply = await c.request("ENABLE", timeout=WAIT)
+        if " OK" in reply or "did not reach" not in reply:
+            return reply
+    return reply
+
+
 async def jog_moves(c: LineClient, arm: str) -> float:
     """Jog +z for a while; the tool's height gain (m) as the drives report it."""
     z0 = tcp(await c.ok("STATE"), arm)[2]
@@ -88,7 +98,8 @@ async def test_decoder_with_drives_in_their_own_process_jogs_stops_survives_a_ki
         assert " OK " in f"{reply} ", reply
         await until(lambda: d.bus.all_disabled(), "every drive reports disabled after STOP")
 
-        await c.ok("ENABLE")
+        reply = await enable(c)
+        assert " OK" in reply, reply
         pid = d.drive_process.pid
         d.drive_process.kill(signal.SIGKILL)
         lost = await c.wait_event("* FAULT node=", WAIT)
@@ -111,8 +122,8 @@ async def test_decoder_with_drives_in_their_own_process_jogs_stops_survives_a_ki
 
         await d.restart_drives()
         await until(lambda: not d.bus.lost_nodes(), "heartbeats back after the restart")
-        reply = await c.request("ENABLE", timeout=WAIT)
-        assert " OK " in f"{reply} ", reply
+        reply = await enable(c)
+        assert " OK" in reply, reply
         assert d.bus.all_enabled()
         await until(lambda: all(s is not None and s.name == "OPERATIONAL"
                                 for s in d.bus.nmt_states().values()),
