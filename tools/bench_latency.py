@@ -770,6 +770,9 @@ class StopResult:
     unconfirmed: int = 0
     """STOP replies without ``drives=disabled`` (ERR INTERNAL: not confirmed in time)."""
     unconfirmed_replies: list[str] = field(default_factory=list)
+    enable_errors: int = 0
+    """ENABLEs between samples answered with an error (retried)."""
+    enable_error_replies: list[str] = field(default_factory=list)
     error: str | None = None
 
 
@@ -890,7 +893,14 @@ async def measure_stop_behind_plan(client: LineClient, motion: str, samples: int
             res.stop_first += t_stop <= t_plan
             kind = " ".join(plan_line.decode(errors="replace").split()[1:3])
             res.plan_replies[kind] = res.plan_replies.get(kind, 0) + 1
-            await client.request_ok("ENABLE")
+            for attempt in range(3):  # a starved host can make the bring-up miss its bounds
+                try:
+                    await client.request_ok("ENABLE")
+                    break
+                except MeasurementError:
+                    if attempt == 2:
+                        raise
+                    await asyncio.sleep(0.2)
             await asyncio.sleep(0.02)
     except MeasurementError as e:
         res.error = str(e)
@@ -898,17 +908,29 @@ async def measure_stop_behind_plan(client: LineClient, motion: str, samples: int
 
 
 async def _enable(client: LineClient, probe: DisableProbe, settle: float, timeout: float,
-                  result: StopResult, attempts: int = 3) -> None:
-    """ENABLE until the bus shows every drive enabled; counts OKs that did not enable."""
+                  result: StopResult, attempts: int = 4) -> None:
+    """ENABLE until the bus shows every drive enabled. Counts OKs after which the bus did
+    not show them enabled (``stuck_enables``) and ENABLEs refused (``enable_errors``: on a
+    starved host the drives can miss the bring-up's bounds); each is retried."""
     for attempt in range(attempts):
-        await client.request_ok("ENABLE")
+        last = attempt == attempts - 1
+        try:
+            await client.request_ok("ENABLE")
+        except MeasurementError as e:
+            if "no reply" in str(e) or last:
+                raise
+            result.enable_errors += 1
+            if len(result.enable_error_replies) < 3:
+                result.enable_error_replies.append(str(e)[:300])
+            await asyncio.sleep(0.2)
+            continue
         await asyncio.sleep(settle)
         try:
-            await _await_enabled(probe, 0.2 if attempt < attempts - 1 else timeout, client)
+            await _await_enabled(probe, timeout if last else 0.2, client)
             return
         except MeasurementError:
             result.stuck_enables += 1
-            if attempt == attempts - 1:
+            if last:
                 raise
 
 
@@ -1181,7 +1203,7 @@ class Plan:
     robot: str
     json: str | None = None
     drives: str = "both"
-    other_samples: int = 2000
+    other_samples: int = 1000
     """Samples of the JOG and DecoderLink rtt series (the PING series: ``samples``)."""
     behind_samples: int = 200
     fast_rate_hz: float = 1000.0
@@ -1195,7 +1217,7 @@ def parse_args(argv: Sequence[str] | None) -> Plan:
                     help=f"rtt samples of the echo floor and of PING (default "
                          f"{REQUIRED_SAMPLES}; 500 with --quick)")
     ap.add_argument("--other-samples", type=int, default=None,
-                    help="rtt samples of JOG and of PING through DecoderLink (default 2000; "
+                    help="rtt samples of JOG and of PING through DecoderLink (default 1000; "
                          "200 with --quick)")
     ap.add_argument("--stop-samples", type=int, default=None,
                     help=f"stop samples (default {REQUIRED_SAMPLES}; 100 with --quick)")
@@ -1213,7 +1235,7 @@ def parse_args(argv: Sequence[str] | None) -> Plan:
     ap.add_argument("--json", metavar="FILE", help="also write the figures to FILE as JSON")
     a = ap.parse_args(argv)
     samples = a.samples if a.samples is not None else (500 if a.quick else REQUIRED_SAMPLES)
-    other = a.other_samples if a.other_samples is not None else (200 if a.quick else 2000)
+    other = a.other_samples if a.other_samples is not None else (200 if a.quick else 1000)
     stop = a.stop_samples if a.stop_samples is not None else (
         100 if a.quick else REQUIRED_SAMPLES)
     behind = a.behind_samples if a.behind_samples is not None else (10 if a.quick else 200)
@@ -1418,6 +1440,9 @@ def report(plan: Plan, m: ModeResult) -> str:
     if m.stop.stuck_enables:
         lines.append(f"stop: {m.stop.stuck_enables} ENABLE replies were OK but the drives "
                      "stayed disabled on the bus (retried)")
+    if m.stop.enable_errors:
+        lines.append(f"stop: {m.stop.enable_errors} ENABLEs between samples refused (retried), "
+                     f"e.g. {m.stop.enable_error_replies[0]!r}")
     if m.stop.unconfirmed:
         lines.append(f"stop: {m.stop.unconfirmed} STOP replies without drives=disabled"
                      + (f", e.g. {m.stop.unconfirmed_replies[0]!r}"
