@@ -279,11 +279,10 @@ class DriveProcess:
             ready.wait(0.5)  # the pump may still hold the last lines
         if self.ready_line is None:
             self._closing = True
+            code = proc.poll()
+            how = (describe_exit(code) if code is not None
+                   else f"printed no ready line within {self.ready_timeout:g} s")
             self._terminate(proc)
-            how = (f"exited with status {proc.returncode}" if proc.returncode is not None
-                   and proc.returncode >= 0 else describe_exit(proc.returncode)
-                   if proc.returncode is not None else
-                   f"printed no ready line within {self.ready_timeout:g} s")
             tail = " | ".join(self._tail) or "no output"
             raise DrivesError(f"the drive process ({' '.join(self.argv)}) did not start: "
                               f"it {how}; its output: {tail}")
