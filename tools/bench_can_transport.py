@@ -338,6 +338,7 @@ def measure_deployed(mode: str, robot: str, seconds: float) -> dict:
     import asyncio
 
     from decoder.daemon import Decoder, DecoderOptions
+    from decoder.robot import RobotError
 
     async def run() -> dict:
         d = Decoder(DecoderOptions(robot=robot, port=0, drives=mode))
@@ -362,14 +363,20 @@ def measure_deployed(mode: str, robot: str, seconds: float) -> dict:
                       "stale": stale / max(samples, 1), "lost": d.bus.lost_nodes(),
                       "transport": f"{d.interface}:{d.channel}"}
             stops: list[float] = []
+            refused: list[str] = []
             for _ in range(STOP_SAMPLES):  # STOP sent -> every drive reports disabled
-                await asyncio.to_thread(d.robot.enable)
+                try:
+                    await asyncio.to_thread(d.robot.enable)
+                except RobotError as exc:  # e.g. the power sequence ran out of its 1 s
+                    refused.append(exc.message)
+                    continue
                 await asyncio.sleep(0.05)
                 began = time.monotonic()
                 d.robot.stop()
                 if await asyncio.to_thread(d.bus.wait_all_disabled, 5.0):
                     stops.append((time.monotonic() - began) * 1e6)
             result["stop_us"] = stops
+            result["enable_refused"] = refused
             return result
         finally:
             await d.close()
@@ -386,6 +393,9 @@ def report_deployed(r: dict) -> None:
           f"    STOP -> all disabled p50 {pct(stops, 50):.0f} µs  p99 {pct(stops, 99):.0f} µs"
           f"  max {max(stops, default=float('nan')):.0f} µs  (n={len(stops)} of "
           f"{STOP_SAMPLES})")
+    if r["enable_refused"]:
+        print(f"    ENABLE refused {len(r['enable_refused'])} times, e.g. "
+              f"{r['enable_refused'][0][:160]}")
 
 
 def pct(xs: list[float], q: float) -> float:
