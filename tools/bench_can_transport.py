@@ -44,19 +44,21 @@ Figures, per transport:
   feedback lags the last SYNC.
 
 The choice (decoder/drives.py), measured on the 2-core development VM with other work
-sharing the cores (load average 4-5), Baxter, 10 s each: python-can-remote served by
-the drive process costs the decoder's process the least, 1.19 ms of CPU per tick (32
-µs/frame; udp_multicast 1.89 ms, 51 µs/frame, since every process also reads its own
-datagrams back: 32.7 frames received per tick instead of 16.8; in-process virtual 1.57
-ms for master and drives together), needs neither root nor a namespace around the
-decoder and its TCP clients, and a drive process restarts under the same address. The
-hub layout costs a third process 2.7 ms per tick. What none of them did on that loaded
-machine is hold Baxter's 18 drives at 500 Hz in the drive process: python-can-remote
-then queues (one-way master→drives in seconds: every frame, STOP's included, waits its
-turn), udp_multicast drops (heartbeats lost). UR5's 6 drives kept up (feedback p50 1.5
-ms remote, 1.6 ms udp_multicast). The deployed decoder's own share fell from 83 % of a
-core (inproc) to 42 % (process, drives 48 %). Where the kernel has vcan, SocketCAN does
-all the copying in the kernel and stays the natural choice.
+sharing the cores (load average 1.5-7), Baxter, 10 s each: python-can-remote served by
+the drive process costs the decoder's process the least, 1.2-1.3 ms of CPU per tick
+(32-35 µs/frame), against 1.9-2.4 ms for udp_multicast, where every process also reads
+its own datagrams back (29-33 frames received per tick instead of 16-19), and 1.6-1.8 ms
+for master and drives together in one process (virtual). It needs neither root nor a
+namespace around the decoder and its TCP clients (udp_multicast does), and a restarted
+drive process serves the same address. The hub layout costs a third process 2.3-2.7 ms
+per tick. The drive side is the limit: python-can-remote's server is pure Python (~150
+µs of CPU per forwarded frame, ~7 500 frames/s here), so for Baxter (~18 500 frames/s)
+the drive process falls behind once the cores are shared: frames then queue in its
+receive socket (one-way master→drives 0.6-2 s, STOP's frames included), where
+udp_multicast drops instead (heartbeats lost). With UR5 (6 drives) the deployed decoder
+holds 500 Hz with its drives in a process of their own (decoder 44 % of a core, drive
+process 81 %; STOP → all disabled p50 7 ms, p99 64 ms, against 1.8 / 4.0 ms in-process).
+Where the kernel has vcan, SocketCAN moves frames in the kernel and is the choice.
 
 Usage::
 
