@@ -1163,6 +1163,12 @@ def load_lines(load: LoadResult) -> list[str]:
 
     c = load.tick_cost
     cpu = ", ".join(f"{k} {v * 100:.1f} %" for k, v in load.cpu_share.items())
+    keep_up = (f"  SYNCs stamped on the drives' bus per servo tick sent: "
+               f"{load.syncs / load.ticks:.3f}" + (
+                   " (below 1: the drives' side falls behind and its queue grows; every "
+                   "frame, STOP's included, waits its turn)"
+                   if load.syncs < 0.98 * load.ticks else " (the drives keep up)")
+               if load.ticks else "  SYNCs per servo tick: -")
     out = [f"servo loop at {rate:g} Hz under load ({LOAD_CLIENTS} clients x {LOAD_RATE_HZ:g}/s, "
            f"{load.seconds:.1f} s){' ' + load.label if load.label else ''}:",
            line("SYNC on the bus (as the drives see it)", load.sync_rate_hz, load.syncs,
@@ -1170,6 +1176,7 @@ def load_lines(load: LoadResult) -> list[str]:
            line("servo tick starts (TickRecorder)", load.rate_hz, load.ticks, load.jitter,
                 load.overruns)
            + f"; woken ticks {load.woken}",
+           keep_up,
            f"  servo tick cost: p50 {_ms(c.p50)}  p99 {_ms(c.p99)}  max {_ms(c.max)} ms (of a "
            f"{period * 1e3:g} ms period)",
            f"  CPU (user+sys / wall, % of one core, {os.cpu_count()} cores): {cpu}"]

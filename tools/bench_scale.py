@@ -17,14 +17,17 @@ joint; four Baxter decoders, each with its simulated drives in their own process
     - CPU of the decoder process and of the drive process (``/proc/PID/stat``, user +
       system) over the window: % of one core, per tick, per tick per joint, and for the
       drive process per frame on the wire (2 × joints + 1 frames a tick: RPDO1 each,
-      SYNC, TPDO1 each).
+      SYNC, TPDO1 each);
+    - SYNC/tick: SYNC frames stamped on the drives' bus (one more python-can-remote
+      client, SYNC only: 1 frame a tick) per servo tick sent; below 1 the drive process
+      falls behind and its queue grows (every frame, STOP's included, waits its turn).
 
 (b) Four Baxter decoders (each with its drive process: 8 processes), started one after
     the other and then measured together for ``--seconds``, each with one client jogging
     both arms as in (a). Per decoder: achieved servo rate and |period jitter| from its
-    TickRecorder (tick starts; no bus observer, which would load the drive processes),
-    periods > 2T, and the CPU share of its two processes. Goal: every one within 1 % of
-    500 Hz.
+    TickRecorder (tick starts), periods > 2T, SYNC/tick as in (a), and the CPU share of
+    its two processes. Goal: every one within 1 % of 500 Hz with its drives keeping up
+    (SYNC/tick ≥ 0.98).
 
 (c) Where the time goes (printed always; the answer when (b) misses): ``ServoLoop.step``
     timed in this process on the robot's own model (idle, one arm jogging, both), so per
@@ -56,6 +59,7 @@ from bench_latency import (
     LineClient,
     MeasurementError,
     Summary,
+    SyncRecorder,
     period_stats,
 )
 from bench_primitives import format_grid
@@ -153,6 +157,13 @@ class Window:
     cpu: dict[str, float] = field(default_factory=dict)
     """CPU seconds over the window per process (decoder, drives)."""
     jog: str = ""
+    syncs: int = 0
+    """SYNC frames stamped on the drives' bus in the window (one more client, SYNC only)."""
+
+    @property
+    def keep_up(self) -> float:
+        """SYNCs that reached the drives per servo tick sent (< 1: their side queues)."""
+        return self.syncs / self.ticks if self.ticks else float("nan")
 
     @property
     def frames_per_tick(self) -> int:
@@ -165,21 +176,44 @@ class Window:
         return self.cpu.get(name, float("nan")) / self.ticks * 1e6 if self.ticks else float("nan")
 
 
+class SyncWatch:
+    """One more client on a decoder's bus seeing SYNC only, counting what reaches the
+    drives' side (python-can-remote stamps a frame in the drive process)."""
+
+    def __init__(self, rig: DecoderRig) -> None:
+        import can
+
+        from decoder.can import frames
+
+        self.rec = SyncRecorder()
+        self.bus = rig.open_bus([frames.COB_SYNC])
+        self.notifier = can.Notifier(self.bus, [self.rec], timeout=0.1)
+
+    def close(self) -> None:
+        self.notifier.stop(timeout=2.0)
+        self.bus.shutdown()
+
+
 async def measure_window(rig: DecoderRig, state: str, seconds: float) -> Window:
     """One window on ``rig``: ``idle`` or ``jog`` (every arm jogging)."""
     w = Window(rig.robot, state, len(rig.node_ids), rig.period)
     jogger = None
+    watch = SyncWatch(rig)
     if state == "jog":
         jogger = await Jogger(rig.port).start()
         await asyncio.sleep(0.3)  # the arms up to jog speed
     try:
         c0, cpu0, t0 = rig.tick_count(), rig.cpu(), time.monotonic()
+        watch.rec.recording = True
         await asyncio.sleep(seconds)
+        watch.rec.recording = False
         c1, cpu1, t1 = rig.tick_count(), rig.cpu(), time.monotonic()
     finally:
+        watch.close()
         if jogger is not None:
             await jogger.stop()
     fill(w, rig.ticks(c0, c1), {k: cpu1[k] - cpu0[k] for k in cpu0}, t1 - t0)
+    w.syncs = len(watch.rec.stamps)
     if jogger is not None:
         w.jog = (f"JOG arm={jogger.arm} sent {jogger.sent}, OK {jogger.ok}"
                  + (f", ERR {jogger.errors}" if jogger.errors else "")
@@ -198,14 +232,15 @@ def fill(w: Window, ticks: dict[str, Any], cpu: dict[str, float], seconds: float
 
 
 def cost_table(windows: Sequence[Window]) -> str:
-    head = ("robot", "joints", "state", "servo Hz", "tick cost p50 ms", "p99 ms",
+    head = ("robot", "joints", "state", "servo Hz", "SYNC/tick", "tick cost p50 ms", "p99 ms",
             "p50 per joint us", "decoder CPU %", "per tick us", "per joint us",
             "drives CPU %", "per tick us", "per joint us", "per frame us")
     lines = []
     for w in windows:
         n = w.joints
         dec, drv = w.per_tick_us("decoder"), w.per_tick_us("drives")
-        lines.append((w.robot, str(n), w.state, f"{w.rate_hz:.1f}", f"{w.cost.p50:.3f}",
+        lines.append((w.robot, str(n), w.state, f"{w.rate_hz:.1f}", f"{w.keep_up:.3f}",
+                      f"{w.cost.p50:.3f}",
                       f"{w.cost.p99:.3f}", f"{w.cost.p50 * 1e3 / n:.1f}",
                       f"{w.share('decoder') * 100:.1f}", f"{dec:.0f}", f"{dec / n:.1f}",
                       f"{w.share('drives') * 100:.1f}", f"{drv:.0f}", f"{drv / n:.1f}",
@@ -219,22 +254,30 @@ def cost_table(windows: Sequence[Window]) -> str:
 async def side_by_side(rigs: Sequence[DecoderRig], seconds: float) -> list[Window]:
     """Every rig jogging both arms at once for ``seconds``; one window per rig."""
     joggers = [await Jogger(r.port).start() for r in rigs]
+    watches = [SyncWatch(r) for r in rigs]
     try:
         await asyncio.sleep(0.5)
         c0 = [r.tick_count() for r in rigs]
         cpu0 = [r.cpu() for r in rigs]
         t0 = time.monotonic()
+        for sw in watches:
+            sw.rec.recording = True
         await asyncio.sleep(seconds)
+        for sw in watches:
+            sw.rec.recording = False
         c1 = [r.tick_count() for r in rigs]
         cpu1 = [r.cpu() for r in rigs]
         t1 = time.monotonic()
     finally:
+        for sw in watches:
+            sw.close()
         for j in joggers:
             await j.stop()
     out = []
-    for r, j, a, b, p0, p1 in zip(rigs, joggers, c0, c1, cpu0, cpu1, strict=True):
+    for r, j, a, b, p0, p1, sw in zip(rigs, joggers, c0, c1, cpu0, cpu1, watches, strict=True):
         w = Window(r.robot, "jog", len(r.node_ids), r.period)
         fill(w, r.ticks(a, b), {k: p1[k] - p0[k] for k in p0}, t1 - t0)
+        w.syncs = len(sw.rec.stamps)
         w.jog = (f"sent {j.sent}, OK {j.ok}" + (f", ERR {j.errors}" if j.errors else "")
                  + (f", error: {j.error}" if j.error else "")
                  + (f", ENABLE failed {len(j.enable_failures)}x" if j.enable_failures else ""))
@@ -243,21 +286,26 @@ async def side_by_side(rigs: Sequence[DecoderRig], seconds: float) -> list[Windo
 
 
 def holds(w: Window) -> bool:
+    """The servo ticks within 1 % of its rate and the drives' side keeps up (≥ 98 % of
+    the SYNCs sent are stamped on their bus in the window)."""
     rate = 1.0 / w.period
-    return bool(w.ticks >= 2 and abs(w.rate_hz - rate) <= RATE_TOLERANCE * rate)
+    return bool(w.ticks >= 2 and abs(w.rate_hz - rate) <= RATE_TOLERANCE * rate
+                and w.keep_up >= 0.98)
 
 
 def side_table(windows: Sequence[Window]) -> str:
-    head = ("decoder", "servo Hz", "holds 500 Hz?", "|jitter| p50 ms", "p99 ms", "max ms",
+    head = ("decoder", "servo Hz", "SYNC/tick", "holds 500 Hz?", "|jitter| p50 ms", "p99 ms",
+            "max ms",
             "periods > 2T", "tick cost p99 ms", "decoder CPU %", "drives CPU %", "jogger")
     lines = []
     for k, w in enumerate(windows):
         j = w.jitter
-        lines.append((str(k + 1), f"{w.rate_hz:.1f}", "yes" if holds(w) else "no",
+        lines.append((str(k + 1), f"{w.rate_hz:.1f}", f"{w.keep_up:.3f}",
+                      "yes" if holds(w) else "no",
                       f"{j.p50:.3f}", f"{j.p99:.3f}", f"{j.max:.3f}", str(w.overruns),
                       f"{w.cost.p99:.3f}", f"{w.share('decoder') * 100:.1f}",
                       f"{w.share('drives') * 100:.1f}", w.jog))
-    return format_grid(head, lines, frozenset(range(1, 10)) - {2})
+    return format_grid(head, lines, frozenset(range(1, 11)) - {3})
 
 
 # --- (c) where the time goes: ServoLoop.step per arm -----------------------------------
@@ -375,7 +423,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         ok = all(holds(w) for w in side)
         total = sum(w.share("decoder") + w.share("drives") for w in side)
         out += [f"(b) {len(side)} Baxter decoders side by side, each jogging both arms "
-                f"({plan.seconds:g} s; rate and jitter from each servo's TickRecorder)",
+                f"({plan.seconds:g} s; rate and jitter from each servo's TickRecorder, "
+                "SYNC/tick from a SYNC-only client on each bus)",
                 side_table(side),
                 f"  all {len(side)} processes pairs: {total * 100:.0f} % of one core in all, "
                 f"of {os.cpu_count() * 100} %",
