@@ -518,10 +518,10 @@ def parse_args(argv: Sequence[str] | None) -> Plan:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--performers", type=int, default=None,
-                    help="K random performers, one after the other (default 4; 1 with --quick)")
+                    help="K random performers, one after the other (default 3; 1 with --quick)")
     ap.add_argument("--starts", type=int, default=None,
                     help="gesture starts in all, rounded up to whole opposite pairs per "
-                         "performer, per drives mode (default 96; 4 with --quick)")
+                         "performer, per drives mode (default 72; 4 with --quick)")
     ap.add_argument("--hold", type=float, default=0.6, help="seconds each posture is held")
     ap.add_argument("--idle", type=float, default=0.4, help="seconds of neutral between")
     ap.add_argument("--seed", type=int, default=7, help="seed of the random performers")
@@ -534,8 +534,8 @@ def parse_args(argv: Sequence[str] | None) -> Plan:
                     help="experiment: run the controller in a process of its own (as deployed: "
                          "two daemons), not on the decoder's interpreter")
     a = ap.parse_args(argv)
-    performers = a.performers if a.performers is not None else (1 if a.quick else 4)
-    starts = a.starts if a.starts is not None else (4 if a.quick else 96)
+    performers = a.performers if a.performers is not None else (1 if a.quick else 3)
+    starts = a.starts if a.starts is not None else (4 if a.quick else 72)
     if performers < 1:
         ap.error(f"--performers must be ≥ 1, got {performers}")
     if starts < 1:

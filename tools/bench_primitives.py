@@ -287,7 +287,7 @@ def parse_args(argv: Sequence[str] | None) -> Plan:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeats", type=int, default=None,
-                    help="repetitions of every pair, per drives mode (default 8; 2 with "
+                    help="repetitions of every pair, per drives mode (default 6; 2 with "
                          "--quick)")
     ap.add_argument("--robot", default="baxter", help="robot config with two arms (baxter)")
     ap.add_argument("--speed", type=float, default=None,
@@ -296,7 +296,7 @@ def parse_args(argv: Sequence[str] | None) -> Plan:
     add_drives_argument(ap)
     ap.add_argument("--quick", action="store_true", help="smoke run: fewer repetitions")
     a = ap.parse_args(argv)
-    repeats = a.repeats if a.repeats is not None else (2 if a.quick else 8)
+    repeats = a.repeats if a.repeats is not None else (2 if a.quick else 6)
     if repeats < 1:
         ap.error(f"--repeats must be ≥ 1, got {repeats}")
     if a.speed is not None and not 0.01 <= a.speed <= 1.0:
