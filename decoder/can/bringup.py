@@ -33,13 +33,13 @@ drive disables on leaving OPERATIONAL, so configuring never races a moving joint
 
 from __future__ import annotations
 
-import functools
 import logging
 import threading
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import can
 import canopen
@@ -49,6 +49,10 @@ from canopen.sdo import SdoAbortedError, SdoCommunicationError
 from decoder.can import frames
 from decoder.can.cia402 import MODE_CSP
 from decoder.can.drive_od import DEFAULT_EDS, PDO_INVALID, load_eds
+
+if TYPE_CHECKING:  # master imports this module
+    from decoder.can.master import DriveBus
+    from decoder.robot_config import DriveParams as DrivesConfig
 
 log = logging.getLogger(__name__)
 
@@ -78,6 +82,15 @@ class BringUpSettings:
             raise ValueError(f"sdo_timeout must be > 0 s, got {self.sdo_timeout!r}")
 
 
+def apply_robot_config(bus: DriveBus, drives: DrivesConfig) -> None:
+    """Take a robot config's ``drives:`` bring-up keys into a DriveBus, before its start:
+    ``eds`` (None: the shipped one) and ``sdo_timeout`` into ``bus.bringup``,
+    ``heartbeat_ms`` into ``bus.heartbeat_period`` (what the bring-up writes to 0x1017
+    and the heartbeat consumer checks, s)."""
+    bus.bringup = BringUpSettings(eds=drives.eds or DEFAULT_EDS, sdo_timeout=drives.sdo_timeout)
+    bus.heartbeat_period = drives.heartbeat_ms / 1000.0
+
+
 @dataclass(frozen=True)
 class Identity:
     """What a node says it is: device type 0x1000 and identity 0x1018 sub 1..4."""
@@ -89,19 +102,9 @@ class Identity:
     serial: int
 
 
-@functools.lru_cache(maxsize=8)
-def _cached_eds(path: str, mtime_ns: int) -> ObjectDictionary:
-    return load_eds(path)
-
-
 def eds_dictionary(path: str | Path) -> ObjectDictionary:
     """The parsed EDS (cached per file and modification time; treat as read-only)."""
-    p = Path(path)
-    try:
-        mtime = p.stat().st_mtime_ns
-    except OSError as exc:
-        raise ValueError(f"cannot load EDS {p}: {exc}") from exc
-    return _cached_eds(str(p), mtime)
+    return load_eds(path)
 
 
 def expected_identity(od: ObjectDictionary) -> Identity:

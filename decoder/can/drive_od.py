@@ -43,7 +43,9 @@ called there too, on NMT reset. The rack's heartbeat thread only reads
 
 from __future__ import annotations
 
+import configparser
 import dataclasses
+import functools
 import logging
 from collections.abc import Callable
 from pathlib import Path
@@ -83,11 +85,20 @@ _FAULT_REGISTER = frames.ERROR_REGISTER_GENERIC | frames.ERROR_REGISTER_DEVICE_P
 
 def load_eds(path: str | Path = DEFAULT_EDS) -> ObjectDictionary:
     """The object dictionary of an EDS, parsed by canopen (node id not substituted: the
-    node-relative objects are served live). Raises ValueError naming the file."""
+    node-relative objects are served live). Cached per file, modification time and size (a
+    parse takes ~8 ms): treat it as read-only, as LocalNode and RemoteNode do. Raises
+    ValueError naming the file."""
+    p = Path(path)
     try:
-        return canopen.objectdictionary.import_od(str(path))
-    except (OSError, ValueError, KeyError) as exc:
+        st = p.stat()
+        return _load_eds(str(p), st.st_mtime_ns, st.st_size)
+    except (OSError, ValueError, KeyError, configparser.Error) as exc:
         raise ValueError(f"cannot load EDS {path}: {exc}") from exc
+
+
+@functools.lru_cache(maxsize=8)
+def _load_eds(path: str, mtime_ns: int, size: int) -> ObjectDictionary:
+    return canopen.objectdictionary.import_od(path)
 
 
 class _Pdo:
@@ -166,7 +177,8 @@ class DriveNode:
     - ``heartbeat_ms``: the power-on producer heartbeat time, ms (0x1017).
     - ``controlword``: ``controlword(node, word)`` applies an SDO-written controlword the
       way the rack applies an RPDO1's (EMCY, TPDO on a change).
-    - ``emcy``: ``emcy(frame)`` sends an EMCY (a mode change that faults the drive).
+    - ``emcy``: ``emcy(frame)`` sends an EMCY and the new statusword (a mode change that
+      faulted the drive).
     - ``pdo_changed``: ``pdo_changed(node, rpdo_valid, tpdo_valid)`` after a COB-ID write
       or a reset, so the rack's hot path knows which PDOs are live.
     """
