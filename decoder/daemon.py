@@ -32,6 +32,7 @@ import logging
 import signal
 import sys
 import uuid
+from collections.abc import Callable, Coroutine
 from dataclasses import dataclass
 
 from decoder.can.bringup import apply_robot_config
@@ -235,6 +236,37 @@ async def serve(options: DecoderOptions, *, ready: asyncio.Event | None = None) 
     return 0
 
 
+EVENT_LOOPS = ("auto", "uvloop", "asyncio")
+
+
+def event_loop_factory(name: str = "auto") -> Callable[[], asyncio.AbstractEventLoop] | None:
+    """The decoder's event loop: uvloop (libuv) where installed, asyncio's otherwise.
+
+    uvloop runs the socket events in libuv's C instead of asyncio's Python, which is what
+    a PING round trip mostly costs; ``auto`` takes it when it imports, ``uvloop`` insists
+    on it (ValueError if absent), ``asyncio`` never uses it.
+    Returns None for asyncio's default loop.
+    """
+    if name not in EVENT_LOOPS:
+        raise ValueError(f"--event-loop {name!r}: expected one of {', '.join(EVENT_LOOPS)}")
+    if name == "asyncio":
+        return None
+    try:
+        import uvloop
+    except ImportError:
+        if name == "uvloop":
+            raise ValueError("--event-loop uvloop: uvloop is not installed "
+                             "(pip install uvloop)") from None
+        return None
+    return uvloop.new_event_loop
+
+
+def run(main: Coroutine[object, object, int], event_loop: str = "auto") -> int:
+    """``asyncio.run`` on the chosen event loop."""
+    with asyncio.Runner(loop_factory=event_loop_factory(event_loop)) as runner:
+        return runner.run(main)
+
+
 def main(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
@@ -246,7 +278,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"gesture-bridge decoder: --drives {args.drives} contradicts --no-sim-drives")
         return 2
     try:
-        return asyncio.run(serve(options))
+        return run(serve(options), getattr(args, "event_loop", "auto"))
     except (ValueError, OSError, DrivesError, DriveError) as e:
         print(f"gesture-bridge decoder: {e}")
         return 2

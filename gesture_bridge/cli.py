@@ -38,6 +38,9 @@ def _decoder_arguments(ap: argparse.ArgumentParser) -> None:
                          "none (= --no-sim-drives)")
     ap.add_argument("--start-disabled", dest="enable", action="store_false",
                     help="leave the drives switched off at start-up until ENABLE")
+    ap.add_argument("--event-loop", choices=["auto", "uvloop", "asyncio"], default="auto",
+                    help="the server's event loop: uvloop where installed (auto, the "
+                         "default), or asyncio's own")
     ap.add_argument("-v", "--verbose", action="store_true")
 
 
