@@ -392,14 +392,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         except Exception as e:  # noqa: BLE001 - reported, exit 1
             failed.append(f"{robot}: {type(e).__name__}: {e}")
     side: list[Window] = []
+    not_started: list[str] = []
     if plan.side_by_side:
         print(f"== {plan.side_by_side} Baxter decoders side by side, {plan.seconds:g} s",
               file=sys.stderr, flush=True)
         rigs: list[DecoderRig] = []
         try:
-            for _ in range(plan.side_by_side):
-                rigs.append(DecoderRig("baxter", "process"))
-            side = asyncio.run(side_by_side(rigs, plan.seconds))
+            for k in range(plan.side_by_side):
+                try:
+                    rigs.append(DecoderRig("baxter", "process"))
+                except Exception as e:  # noqa: BLE001 - one that cannot start: said, not fatal
+                    not_started.append(f"decoder {k + 1}: {type(e).__name__}: {str(e)[:300]}")
+            if rigs:
+                side = asyncio.run(side_by_side(rigs, plan.seconds))
         except Exception as e:  # noqa: BLE001 - reported, exit 1
             failed.append(f"side by side ({len(rigs)} started): {type(e).__name__}: {e}")
         finally:
@@ -419,19 +424,21 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "SYNC sent, TickRecorder)", cost_table(windows)]
         out += [f"  {w.robot} jog: {w.jog}" for w in windows if w.jog]
         out.append("")
-    if side:
-        ok = all(holds(w) for w in side)
+    if side or not_started:
+        ok = all(holds(w) for w in side) and not not_started
         total = sum(w.share("decoder") + w.share("drives") for w in side)
-        out += [f"(b) {len(side)} Baxter decoders side by side, each jogging both arms "
+        out += [f"(b) {plan.side_by_side} Baxter decoders side by side, each jogging both arms "
                 f"({plan.seconds:g} s; rate and jitter from each servo's TickRecorder, "
                 "SYNC/tick from a SYNC-only client on each bus)",
-                side_table(side),
+                side_table(side) if side else "(none started)",
+                *(f"  did not start (the others ran without it): {m}" for m in not_started),
                 f"  all {len(side)} processes pairs: {total * 100:.0f} % of one core in all, "
                 f"of {os.cpu_count() * 100} %",
-                f"goal {len(side)} Baxter decoders hold 500 Hz side by side: "
+                f"goal {plan.side_by_side} Baxter decoders hold 500 Hz side by side: "
                 f"{'yes' if ok else 'no'}"
-                + ("" if len(side) == SIDE_BY_SIDE else
-                   f" (NOTE: {len(side)}, not {SIDE_BY_SIDE}: --quick or --side-by-side)"), ""]
+                + ("" if plan.side_by_side == SIDE_BY_SIDE else
+                   f" (NOTE: {plan.side_by_side}, not {SIDE_BY_SIDE}: --quick or "
+                   "--side-by-side)"), ""]
     out.append("(c) where the time goes")
     for robot, prof in profile.items():
         out.append(f"  {robot}: ServoLoop.step (this process, {plan.steps} steps): "
