@@ -766,14 +766,18 @@ def run_mode(plan: Plan, mode: str) -> ModeRun:
         probe = SetpointProbe(rig.node_ids, m.clock)
         sync = SyncRecorder()
         sync.recording = True
-        bus = rig.open_bus([frames.COB_RPDO1 + n for n in rig.node_ids] + [frames.COB_SYNC])
+        nodes = {a: arm_nodes(a, rig.model.arm_drive_indices, arms) for a in (*arms, "both")}
+        # Only the jogged arm's RPDO1 and SYNC reach this client: over python-can-remote
+        # every frame it sees is one more websocket send in the drive process.
+        watched = sorted(nodes[plan.arm])
+        bus = rig.open_bus([frames.COB_RPDO1 + rig.node_ids[i] for i in watched]
+                           + [frames.COB_SYNC])
         notifier = can.Notifier(bus, [probe, sync], timeout=0.1)
         moving: list[tuple[int, bool]] = []
         tick_log: list[dict[str, Any]] = []
         with tempfile.TemporaryDirectory(prefix="bench-gm-") as tmp:
             m.run = measure(plan, rig, Path(tmp), moving, tick_log)
         m.drift_ns = ClockMap.measure().offset_ns - m.clock.offset_ns
-        nodes = {a: arm_nodes(a, rig.model.arm_drive_indices, arms) for a in (*arms, "both")}
         m.analysis = analyse(m.run.commands, list(probe.transitions), nodes.__getitem__,
                              moving)
         m.ticks_seen, m.rpdos_seen = probe.ticks, probe.rpdos
@@ -806,8 +810,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             "origin = arrival (monotonic_ns) of the frame that completed the gesture, i.e. after "
             "its hold time (excluded by construction); moved = bus stamp of the first RPDO1 of "
             "the arm whose target changed, seen by one more client on the decoder's bus "
-            "(RPDO1 and SYNC only); the decoder's side split by the link's OK and by the "
-            "servo's TickRecorder (its observer hook); no decoder code is patched")
+            "(the jogged arm's RPDO1 and SYNC only); the decoder's side split by the link's "
+            "OK and by the servo's TickRecorder (its observer hook); no decoder code is "
+            "patched")
     print(head + "\n\n" + "\n\n".join(report(plan, m) for m in runs), flush=True)
     rc = 0
     for m in runs:
