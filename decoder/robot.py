@@ -219,12 +219,16 @@ class Robot:
         """Halt, switch every drive off, stop the servo thread and close the bus."""
         if self._thread is None:
             return
-        self.stop()
-        self._running = False
-        self._wake.set()
-        self._thread.join(timeout=2.0)
-        self._thread = None
-        self.bus.close()
+        try:
+            self.stop()
+        except RobotError as e:  # the bus is gone: the drives' comm-loss reaction stops them
+            log.warning("close: %s", e.message)
+        finally:
+            self._running = False
+            self._wake.set()
+            self._thread.join(timeout=2.0)
+            self._thread = None
+            self.bus.close()
 
     # --- commands (any thread) ----------------------------------------------------
 
@@ -488,6 +492,11 @@ class Robot:
             start_ns = time.monotonic_ns()
             try:
                 started_moving = self._tick(start)
+            except DriveError as e:  # the bus refuses frames: link to the drives down
+                started_moving = False
+                if self._fault is None:
+                    log.warning("servo tick: %s; drives off", e)
+                    self._fail(f"drive bus down: {e}", {"reason": "bus_down"})
             except Exception as e:  # never leave the robot moving on a bug
                 started_moving = False
                 if self._fault is None:

@@ -269,7 +269,10 @@ class DecoderServer:
 
     async def close(self) -> None:
         """Halt, switch the drives off, close every connection."""
-        self.robot.stop()
+        try:
+            self.robot.stop()
+        except RobotError as e:  # still close every connection
+            log.warning("close: %s", e.message)
         if self._watchdog:
             self._watchdog.cancel()
         if self._server:

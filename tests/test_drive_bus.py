@@ -533,3 +533,19 @@ def test_bus_log_decodes_with_the_shipped_dbc(
         assert tpdos[-1]["SW_SwitchOnDisabled"] == 1
         assert tpdos[0]["PositionActual"] == pytest.approx(0.1 * n, abs=1e-6)
         assert any(str(d["NmtState"]) == "OPERATIONAL" for d in names.get(f"HEARTBEAT_{n}", []))
+
+
+def test_enable_right_after_a_fault_resets_it_and_enables(master: DriveBus) -> None:
+    master.enable(timeout=WAIT)
+    setpoints = master.actual_positions()
+    setpoints[1] += 1.0  # node 2: following error
+    for _ in range(3):
+        master.write_setpoints(setpoints)
+        master.sync()
+        time.sleep(0.01)
+    assert eventually(lambda: master.states()[1] is S.FAULT)
+    master.write_setpoints(master.actual_positions())
+    # The cached state is FAULT when the reset goes out: the wait must not take that
+    # for the drive's answer.
+    master.enable(timeout=WAIT)
+    assert master.all_enabled() and master.faults() == {}

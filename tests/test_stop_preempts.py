@@ -12,7 +12,6 @@ from conftest import LineClient, tcp
 
 from decoder import protocol as p
 from decoder.can import frames
-from decoder.robot import TickRecorder
 
 
 async def owner(decoder) -> LineClient:
@@ -178,33 +177,41 @@ async def test_a_drive_that_falls_silent_faults_the_robot_and_motion_is_refused(
     await c.close()
 
 
+class Starts:
+    """Observer: every tick whose setpoint left rest, and whether it was woken."""
+
+    def __init__(self) -> None:
+        self.woken: list[bool] = []
+        self.ticks = 0
+
+    def on_tick(self, tick) -> None:
+        self.ticks += 1
+        if tick.started_moving:
+            self.woken.append(tick.woken)
+
+
 async def test_a_jog_from_rest_wakes_the_servo_instead_of_waiting_for_its_slot(decoder):
-    ticks = TickRecorder()
-    decoder.robot.add_observer(ticks)
+    starts = Starts()
+    decoder.robot.add_observer(starts)
     c = await owner(decoder)
-    woken_starts = 0
-    for _ in range(5):
+    for n in range(1, 6):
         while (await c.ok("STATE"))["mode"] != "idle":  # at rest: the next JOG starts it
             await asyncio.sleep(0.02)
-        moved_before = ticks.first_move_ns
         await c.ok("JOG arm=left axis=+y ttl=0.05")
         for _ in range(400):
-            if ticks.first_move_ns != moved_before:
+            if len(starts.woken) >= n:
                 break
             await asyncio.sleep(0.005)
         else:
             raise AssertionError("a JOG from rest never moved the arm")
-        k = ticks.count
-        first = next(i for i in range(k - 1, max(k - 1000, 0), -1)
-                     if ticks.started_moving[i % len(ticks.started_moving)])
-        woken_starts += bool(ticks.woken[first % len(ticks.woken)])
     # On an idle machine every start is woken; a loaded one may overrun a slot now and then.
-    assert woken_starts >= 1
+    assert any(starts.woken), starts.woken
     # and wakes never add ticks: the loop keeps its rate
-    n0, t0 = ticks.count, asyncio.get_running_loop().time()
+    loop = asyncio.get_running_loop()
+    n0, t0 = starts.ticks, loop.time()
     for _ in range(10):
         await c.ok("JOG arm=left axis=-y ttl=0.02")
         await asyncio.sleep(0.05)
-    rate = (ticks.count - n0) / (asyncio.get_running_loop().time() - t0)
+    rate = (starts.ticks - n0) / (loop.time() - t0)
     assert rate <= 1.02 / decoder.robot.period, rate
     await c.close()

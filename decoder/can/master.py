@@ -560,11 +560,18 @@ class DriveBus:
     def _await(
         self, indices: list[int], goal: Cia402State, step: str, epoch: int, deadline: float
     ) -> None:
+        # A drive that faults on a power step ends the wait early; but while a fault is
+        # being reset, FAULT is the state it starts from (the cache may not have heard
+        # the reset yet), so only the goal ends that wait.
+        stops_on_fault = goal is not Cia402State.SWITCH_ON_DISABLED
+
         def settled() -> bool:
             if epoch != self._power_epoch:
                 return True
             return all(
-                self._states[i] is goal or self._states[i] is Cia402State.FAULT for i in indices
+                self._states[i] is goal
+                or (stops_on_fault and self._states[i] is Cia402State.FAULT)
+                for i in indices
             )
 
         with self._rx:
