@@ -32,7 +32,10 @@ joint; four Baxter decoders, each with its simulated drives in their own process
 (c) Where the time goes (printed always; the answer when (b) misses): ``ServoLoop.step``
     timed in this process on the robot's own model (idle, one arm jogging, both), so per
     arm; the rest of a tick (the bus sends) per frame = (tick cost − step) / frames sent;
-    the drive process per frame from (a).
+    the drive process per frame from (a), and split into the rack's own hot path (the
+    simulated drives alone, in this process, no transport: ``tools/bench_rack_frames.py``)
+    and the rest (the python-can-remote transport: websocket frames, virtual-bus copies,
+    thread hand-overs).
 
 Exit status: 0 when measured (a missed goal is a "no"), 1 when something could not be
 measured, 2 on bad arguments. ``--quick``: short windows, two decoders side by side.
@@ -341,6 +344,16 @@ def step_profile(robot: str, steps: int) -> dict[str, float]:
     return out
 
 
+def rack_profile(drives: int, ticks: int, repeat: int = 3) -> float:
+    """µs of CPU per servo tick (``drives`` RPDO1 + SYNC in, ``drives`` TPDO1 out) of the
+    simulated drive rack's own hot path, in this process without any transport
+    (:func:`bench_rack_frames.run`: best of ``repeat``)."""
+    from bench_rack_frames import run
+
+    best = max(run(drives, ticks)[0] for _ in range(repeat))  # frames per CPU second
+    return (drives + 1) / best * 1e6
+
+
 # --- the run ----------------------------------------------------------------------------
 
 
@@ -412,6 +425,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 r.close()
     print("== ServoLoop.step profile", file=sys.stderr, flush=True)
     profile = {r: step_profile(r, plan.steps) for r in plan.robots}
+    racks = {w.joints: rack_profile(w.joints, plan.steps // 2) for w in windows
+             if w.state == "idle"}
 
     out = [f"scale benchmark: python {sys.version.split()[0]}, {os.cpu_count()} cores, load "
            f"average {os.getloadavg()[0]:.2f}, {time.monotonic() - t0:.0f} s; every decoder "
@@ -459,6 +474,17 @@ def main(argv: Sequence[str] | None = None) -> int:
                        f"{w.per_tick_us('drives') / w.frames_per_tick:.1f} us CPU per frame on "
                        f"the wire ({w.frames_per_tick} a tick), decoder process "
                        f"{w.per_tick_us('decoder') / w.frames_per_tick:.1f} us")
+        for w in windows:
+            if w.robot == robot and w.state == "idle" and w.joints in racks:
+                rack = racks[w.joints]
+                drv = w.per_tick_us("drives")
+                out.append(f"    drive process per tick: {drv:.0f} us CPU, of which the rack's "
+                           f"own hot path (its {w.joints} drives, no transport; "
+                           f"tools/bench_rack_frames.py) {rack:.0f} us and the transport "
+                           f"(python-can-remote: websocket frames in and out, virtual-bus "
+                           f"copies, threads) ~{drv - rack:.0f} us; at "
+                           f"{1 / w.period:g} Hz that process needs "
+                           f"{drv * 1e-6 / w.period * 100:.0f} % of a core")
     print("\n".join(out), flush=True)
     for f in failed:
         print(f"bench_scale: measurement failed: {f}", file=sys.stderr)
