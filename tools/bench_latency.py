@@ -902,14 +902,15 @@ async def measure_stop_behind_plan(client: LineClient, motion: str, samples: int
             res.stop_first += t_stop <= t_plan
             kind = " ".join(plan_line.decode(errors="replace").split()[1:3])
             res.plan_replies[kind] = res.plan_replies.get(kind, 0) + 1
-            for attempt in range(3):  # a starved host can make the bring-up miss its bounds
+            give_up = time.monotonic() + 15.0  # a starved host: bring-up misses its bounds
+            while True:
                 try:
                     await client.request_ok("ENABLE")
                     break
                 except MeasurementError:
-                    if attempt == 2:
+                    if time.monotonic() > give_up:
                         raise
-                    await asyncio.sleep(0.2)
+                    await asyncio.sleep(0.3)
             await asyncio.sleep(0.02)
     except MeasurementError as e:
         res.error = str(e)
@@ -917,12 +918,14 @@ async def measure_stop_behind_plan(client: LineClient, motion: str, samples: int
 
 
 async def _enable(client: LineClient, probe: DisableProbe, settle: float, timeout: float,
-                  result: StopResult, attempts: int = 4) -> None:
-    """ENABLE until the bus shows every drive enabled. Counts OKs after which the bus did
-    not show them enabled (``stuck_enables``) and ENABLEs refused (``enable_errors``: on a
-    starved host the drives can miss the bring-up's bounds); each is retried."""
-    for attempt in range(attempts):
-        last = attempt == attempts - 1
+                  result: StopResult, patience: float = 15.0) -> None:
+    """ENABLE until the bus shows every drive enabled, for up to ``patience`` s. Counts
+    OKs after which the bus did not show them enabled (``stuck_enables``) and ENABLEs
+    refused (``enable_errors``: on a starved host the drives miss the bring-up's and the
+    state machine's bounds); each is retried after a pause."""
+    give_up = time.monotonic() + patience
+    while True:
+        last = time.monotonic() > give_up
         try:
             await client.request_ok("ENABLE")
         except MeasurementError as e:
@@ -931,7 +934,7 @@ async def _enable(client: LineClient, probe: DisableProbe, settle: float, timeou
             result.enable_errors += 1
             if len(result.enable_error_replies) < 3:
                 result.enable_error_replies.append(str(e)[:300])
-            await asyncio.sleep(0.2)
+            await asyncio.sleep(0.3)
             continue
         await asyncio.sleep(settle)
         try:
@@ -1001,9 +1004,14 @@ def load_client(index: int, port: int, role: str, rate_hz: float, seconds: float
         arm = fields.get(b"arms", b"left").split(b",")[0].decode()
         if role == "control":  # drives on, whatever an earlier phase left them as
             sock.settimeout(10.0)
-            reply, _ = request("ENABLE")
-            if reply is None or b" OK" not in reply:
-                raise ConnectionError(f"ENABLE -> {reply!r}")
+            give_up = time.monotonic() + 15.0
+            while True:
+                reply, _ = request("ENABLE")
+                if reply is not None and b" OK" in reply:
+                    break
+                if time.monotonic() > give_up:
+                    raise ConnectionError(f"ENABLE -> {reply!r}")
+                time.sleep(0.3)
             sock.settimeout(1.0)
         results.put(("ready", index))
         go.wait()

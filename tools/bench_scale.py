@@ -87,21 +87,22 @@ class Jogger:
         self.errors: dict[str, int] = {}
         self.error: str | None = None
         self.enable_failures: list[str] = []
-        """ENABLE replies that were errors (each retried, up to 3 in all)."""
+        """ENABLE replies that were errors (retried for up to 15 s)."""
         self._task: asyncio.Task[None] | None = None
         self._client: LineClient | None = None
 
     async def start(self) -> Jogger:
         self._client = await LineClient.connect("jogger", self.port, timeout=10.0)
         hello = await self._client.request_ok("HELLO role=control")
-        for attempt in range(3):  # a starved drive process can miss its bring-up: retry
+        give_up = time.monotonic() + 15.0  # a starved drive process misses its bring-up
+        while True:
             try:
                 await self._client.request_ok("ENABLE")
                 break
             except MeasurementError as e:
                 self.enable_failures.append(str(e))
-                if "no reply" in str(e):
-                    raise
+                if "no reply" in str(e) or time.monotonic() > give_up:
+                    break  # measured anyway: its JOGs are then refused, and counted
                 await asyncio.sleep(0.5)
         arms = hello.get("arms", "left").split(",")
         self.arm = "both" if len(arms) > 1 else arms[0]
