@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -71,6 +72,16 @@ log = logging.getLogger("gesture_bridge.decoder")
 
 EventSink = Callable[[str, dict[str, str]], None]
 """Receives ``(event name, fields)`` from the servo or bus threads; must not block."""
+
+FEEDBACK_LATE_S = 0.3
+"""Drives whose answers to SYNC are this far behind (in servo periods: 150 at 500 Hz) fault
+the robot: the setpoints reach them that late, so they would move on stale commands. A
+bus that keeps up answers every SYNC within the period. The bound is the heartbeat
+consumer's (3 heartbeat periods): a node must be heard and answer SYNC alike. It catches
+what the heartbeat cannot: a node that heartbeats but sends no PDO (NMT stopped), and a
+link that queues the master's frames while the drives' own still flow (a drive process
+that cannot keep up). On a host so loaded that an in-process rack falls 0.1 s behind
+(seen on this project's 2-core VM with four other jobs), it still holds."""
 
 _AXIS_INDEX = {"x": 0, "y": 1, "z": 2, "rx": 3, "ry": 4, "rz": 5}
 _MOTION_EVENTS = frozenset({"DONE", "ABORTED", "PROGRESS"})
@@ -179,6 +190,7 @@ class Robot:
         self.model = model if model is not None else RobotModel(config)
         self.servo = ServoLoop(self.model, config)
         self.period = self.servo.period
+        self._late_ticks = math.ceil(FEEDBACK_LATE_S / self.period)
         self.frames: dict[str, tuple[np.ndarray, np.ndarray]] = {
             name: (f.rotation, np.asarray(f.xyz, dtype=float))
             for name, f in config.user_frames.items()
@@ -527,6 +539,12 @@ class Robot:
     def _tick(self, now: float) -> bool:
         """One servo tick; True if its setpoint is the first to leave rest."""
         started_moving = False
+        if self._enabled and self._fault is None:  # plain reads: stale by a tick at most
+            late = self.bus.unanswered_syncs()
+            if late > self._late_ticks:
+                self._fail(f"drive feedback {late} servo periods late: the drives, or the link "
+                           "to them, do not keep up", {"reason": "feedback_late",
+                                                        "periods": str(late)})
         with self._lock:
             if self._enabled and self.bus.all_enabled():
                 step = self.servo.step(now)

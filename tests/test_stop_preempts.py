@@ -164,6 +164,26 @@ async def test_stop_that_a_drive_does_not_confirm_is_an_internal_error_naming_it
     await c.close()
 
 
+async def test_a_drive_that_stops_answering_sync_faults_the_robot_within_the_bound(decoder):
+    """NMT stop: the node keeps its heartbeat but sends no PDO, so its position and
+    state are no longer known; the robot must not go on commanding it."""
+    c = await owner(decoder)
+    await c.ok("JOG arm=left axis=+x ttl=2")
+    node = decoder.robot.model.node_ids[0]
+    side = can.Bus(interface="virtual", channel=decoder.channel)
+    try:
+        side.send(frames.encode_nmt(frames.NmtCommand.STOP, int(node)))
+        event = await c.wait_event("* FAULT reason=feedback_late", timeout=5.0)
+    finally:
+        side.shutdown()
+    assert int(event.split("periods=")[1]) > 0
+    st = await c.ok("STATE")
+    assert st["mode"] == "fault"
+    reply = await c.request("JOG arm=left axis=+x")
+    assert reply.startswith("- ERR STATE JOG: drive fault (drive feedback "), reply
+    await c.close()
+
+
 async def test_a_drive_that_falls_silent_faults_the_robot_and_motion_is_refused(decoder):
     c = await owner(decoder)
     await c.ok("JOG arm=left axis=+x ttl=2")

@@ -182,6 +182,8 @@ class DriveBus:
         self._states: list[Cia402State | None] = [None] * n
         self._positions = [math.nan] * n  # rad or m
         self._tpdo_seq = [-1] * n  # value of _sync_seq when the last TPDO arrived
+        self._tpdo_count = [0] * n  # TPDO1s heard per node (unanswered_syncs)
+        self._answer_base: tuple[int, list[int]] = (0, [0] * n)
         self._heartbeat_at: list[float | None] = [None] * n
         self._nmt: list[NmtState | None] = [None] * n
         self._faults: dict[int, int] = {}
@@ -384,6 +386,7 @@ class DriveBus:
         with self._tx_lock:  # every node, even those enabled before, now runs on 0x0F
             if epoch == self._power_epoch:
                 self._controlwords = [CW_ENABLE_OPERATION] * len(self.node_ids)
+        self.count_answers_from_now()
 
     def disable_all(self) -> None:
         """STOP (category 0): send "disable voltage" (controlword 0x0000) to every node
@@ -466,6 +469,26 @@ class DriveBus:
                 bus.send(self._sync_message)
             except _SEND_ERRORS as exc:
                 raise DriveError(f"SYNC not sent on {self._where()}: {exc}") from exc
+
+    def count_answers_from_now(self) -> None:
+        """Start :meth:`unanswered_syncs` from zero (done by every successful enable)."""
+        with self._rx:
+            self._answer_base = (self._sync_seq, list(self._tpdo_count))
+
+    def unanswered_syncs(self) -> int:
+        """SYNCs sent (since :meth:`count_answers_from_now`) that the most behind node has
+        not answered with a TPDO1 yet: 0-1 on a bus that keeps up; a growing number when
+        the drives (or the link to them) fall behind, so that setpoints reach them late.
+
+        Counts answers, not arrival times: a TPDO1 late by 50 ticks arrives as steadily as
+        one on time. A drive's extra TPDO1s (sent on a statusword change) count as
+        answers, so the figure can only err low by those few. Any thread; no waiting.
+        """
+        with self._rx:
+            base_sync, base_counts = self._answer_base
+            syncs = self._sync_seq - base_sync
+            return max(0, max(syncs - (c - b) for c, b in
+                              zip(self._tpdo_count, base_counts, strict=True)))
 
     def wait_feedback(self, timeout: float) -> bool:
         """Wait up to ``timeout`` s until every node has sent a TPDO1 since the last SYNC."""
@@ -713,6 +736,7 @@ class DriveBus:
             self._states[i] = state
             self._positions[i] = counts * frames.POSITION_UNIT
             self._tpdo_seq[i] = self._sync_seq
+            self._tpdo_count[i] += 1
             self._rx.notify_all()
         callback = self.on_state_change
         if old is not None and state is not old and callback is not None:
