@@ -1325,8 +1325,10 @@ async def measure_rtt_and_stop(plan: Plan, echo_port: int, rig: DecoderRig) -> d
         await asyncio.sleep(0.3)  # the last JOG's ttl runs out: the arm at rest
         print(f"stop: {plan.stop_samples} samples (+{min(plan.warmup, 100)} warm-up)",
               file=sys.stderr, flush=True)
+        # 10 s: when the drive process queues, a STOP waits its turn for seconds; that is
+        # a sample (the truth about the layout), not a failed measurement
         stop = await measure_stop(ctl, rig, plan.stop_samples, min(plan.warmup, 100),
-                                  settle=0.0, timeout=1.0, budget=plan.stop_seconds)
+                                  settle=0.0, timeout=10.0, budget=plan.stop_seconds)
         print(f"stop behind a plan: {plan.behind_samples} samples", file=sys.stderr,
               flush=True)
         behind = await measure_stop_behind_plan(ctl, BEHIND_MOTION, plan.behind_samples,
