@@ -72,7 +72,8 @@ JITTER_P99_MS = 0.5
 SERVO_RATE_TOLERANCE = 0.01
 """The measured servo rate must be within 1 % of the configured one."""
 STOP_METRICS = frozenset({"stop: STOP written -> all drives disabled (bus stamp)",
-                          "stop, as seen by the bus observer", "rtt STOP (OK drives=disabled)"})
+                          "stop, as seen by the bus observer",
+                          "stop upper bound: rtt STOP (OK drives=disabled)"})
 BEHIND_MOTION = "BI_APPROACH"
 BEHIND_MAX_MS = 2.0
 """Goal: a STOP pipelined right behind a planned motion is answered within 2 ms."""
@@ -781,13 +782,17 @@ class StopResult:
 
 
 async def measure_stop(client: LineClient, rig: DecoderRig, samples: int, warmup: int,
-                       settle: float, timeout: float, budget: float = math.inf) -> StopResult:
+                       settle: float, timeout: float, budget: float = math.inf,
+                       observed: int | None = None) -> StopResult:
     """STOP, wait until every drive is disabled on the bus, ENABLE, settle; repeat.
 
-    The bus is watched by one more client on it (:meth:`DecoderRig.open_bus`, TPDO1
-    frames only). STOP's own reply now comes once the decoder has seen every drive
-    disabled (``OK drives=disabled``); it is checked, and timed as ``rtt STOP``. After
-    ``budget`` s the series ends where it is (``budget_hit``)."""
+    For the first ``observed`` samples (None: all) the bus is watched by one more client
+    on it (:meth:`DecoderRig.open_bus`, TPDO1 frames only: 18 a tick for Baxter, each
+    one more websocket send in the drive process and a parse here). STOP's own reply
+    comes once the decoder has seen every drive disabled (``OK drives=disabled``): it is
+    checked and timed as ``rtt STOP`` for every sample, an upper bound of the bus figure;
+    after the observed samples only that is taken, and ENABLE's ``drives=enabled`` is
+    trusted. After ``budget`` s the series ends where it is (``budget_hit``)."""
     import can
 
     from decoder.can import frames
@@ -803,10 +808,20 @@ async def measure_stop(client: LineClient, rig: DecoderRig, samples: int, warmup
         await _enable(client, probe, settle, max(timeout, 5.0), result)  # whatever came before
         result.stuck_enables = 0
         end = time.monotonic() + budget
+        watching = True
         for k in range(total):
             if time.monotonic() > end:
                 result.budget_hit = budget
                 break
+            if watching and observed is not None and k >= warmup + observed:
+                watching = False
+                notifier.stop(timeout=2.0)
+                bus.shutdown()
+            if not watching:
+                await _stop_unobserved(client, result, k >= warmup)
+                if (k + 1) % step == 0:
+                    print(f"  stop: {k + 1}/{total}", file=sys.stderr, flush=True)
+                continue
             fut: asyncio.Future[None] = loop.create_future()
 
             def done(fut: asyncio.Future[None] = fut) -> None:
@@ -852,6 +867,35 @@ async def measure_stop(client: LineClient, rig: DecoderRig, samples: int, warmup
         with contextlib.suppress(MeasurementError):
             await client.request_ok("ENABLE")
     return result
+
+
+async def _stop_unobserved(client: LineClient, result: StopResult, keep: bool) -> None:
+    """One STOP timed by its reply alone, then ENABLE (retried for up to 15 s) until the
+    decoder answers ``drives=enabled``."""
+    seq = client.next_seq()
+    ok_ns, reply = await client.exchange(b"%d STOP\n" % seq)
+    if reply.startswith(b"%d ERR INTERNAL" % seq):
+        result.unconfirmed += 1
+        if len(result.unconfirmed_replies) < 3:
+            result.unconfirmed_replies.append(reply.decode(errors="replace")[:300])
+    elif not reply.startswith(b"%d OK" % seq):
+        raise MeasurementError(f"STOP -> {reply.decode(errors='replace').strip()!r}")
+    if keep:
+        result.ok_ms.append(ok_ns / 1e6)
+    give_up = time.monotonic() + 15.0
+    while True:
+        try:
+            fields = await client.request_ok("ENABLE")
+            if fields.get("drives") == "enabled":
+                return
+            result.stuck_enables += 1
+        except MeasurementError as e:
+            if "no reply" in str(e) or time.monotonic() > give_up:
+                raise
+            result.enable_errors += 1
+            if len(result.enable_error_replies) < 3:
+                result.enable_error_replies.append(str(e)[:300])
+        await asyncio.sleep(0.3)
 
 
 @dataclass
@@ -1232,6 +1276,8 @@ class Plan:
     behind_samples: int = 200
     stop_seconds: float = 100.0
     """Time budget of the stop series, per mode."""
+    stop_observed: int = 1000
+    """Stop samples taken with the bus observer (the rest: STOP's reply only)."""
     fast_rate_hz: float = 1000.0
     """The servo loop's second run, on a config copy with this ``servo_rate_hz``."""
 
@@ -1253,6 +1299,11 @@ def parse_args(argv: Sequence[str] | None) -> Plan:
                     help="time budget of the stop series per mode, s (default 100; 20 with "
                          "--quick): a STOP + ENABLE cycle takes ~10 ms on a quiet host, far "
                          "more when the drive process queues")
+    ap.add_argument("--stop-observed", type=int, default=1000,
+                    help="stop samples taken with the bus observer (default 1000); the rest "
+                         "are timed by STOP's own reply (OK drives=disabled, sent once the "
+                         "decoder saw every drive disabled: an upper bound), sparing the "
+                         "drive process the observer's 18 frames a tick")
     ap.add_argument("--load-seconds", type=float, default=None,
                     help="length of each load window, s (default 10; 2 with --quick)")
     ap.add_argument("--robot", default="baxter", help="robot config: baxter, ur5 or a YAML path")
@@ -1282,8 +1333,10 @@ def parse_args(argv: Sequence[str] | None) -> Plan:
     stop_s = a.stop_seconds if a.stop_seconds is not None else (20.0 if a.quick else 100.0)
     if not stop_s > 0:
         ap.error(f"--stop-seconds must be > 0, got {stop_s}")
+    if a.stop_observed < 1:
+        ap.error(f"--stop-observed must be ≥ 1, got {a.stop_observed}")
     return Plan(samples, stop, warmup, load, a.interval, 100, a.quick, a.robot, a.json,
-                a.drives, other, behind, stop_s)
+                a.drives, other, behind, stop_s, a.stop_observed)
 
 
 async def measure_rtt_and_stop(plan: Plan, echo_port: int, rig: DecoderRig) -> dict[str, Any]:
@@ -1318,21 +1371,24 @@ async def measure_rtt_and_stop(plan: Plan, echo_port: int, rig: DecoderRig) -> d
                    samples=plan.other_samples, recovered=jog_faults),
             Series("rtt PING (DecoderLink)", link_sampler(link), samples=plan.other_samples),
         ]
-        print(f"rtt: {len(series)} series, {plan.warmup} warm-up + {plan.samples} / "
-              f"{plan.other_samples} samples, interleaved in blocks of {plan.block}",
-              file=sys.stderr, flush=True)
-        await run_interleaved(series, plan.samples, plan.warmup, plan.block, plan.interval)
-        await asyncio.sleep(0.3)  # the last JOG's ttl runs out: the arm at rest
+        # The STOP phases first, from a robot at rest: jogging at 400 commands/s can put
+        # a drive process that barely keeps up behind for good (its queue then never
+        # drains, see the SYNC/tick line), and the stop figure would measure that queue.
         print(f"stop: {plan.stop_samples} samples (+{min(plan.warmup, 100)} warm-up)",
               file=sys.stderr, flush=True)
         # 10 s: when the drive process queues, a STOP waits its turn for seconds; that is
         # a sample (the truth about the layout), not a failed measurement
         stop = await measure_stop(ctl, rig, plan.stop_samples, min(plan.warmup, 100),
-                                  settle=0.0, timeout=10.0, budget=plan.stop_seconds)
+                                  settle=0.0, timeout=10.0, budget=plan.stop_seconds,
+                                  observed=plan.stop_observed)
         print(f"stop behind a plan: {plan.behind_samples} samples", file=sys.stderr,
               flush=True)
         behind = await measure_stop_behind_plan(ctl, BEHIND_MOTION, plan.behind_samples,
                                                 timeout=2.0)
+        print(f"rtt: {len(series)} series, {plan.warmup} warm-up + {plan.samples} / "
+              f"{plan.other_samples} samples, interleaved in blocks of {plan.block}",
+              file=sys.stderr, flush=True)
+        await run_interleaved(series, plan.samples, plan.warmup, plan.block, plan.interval)
     finally:
         await link.close()
         for c in (echo, ping, ctl):
@@ -1400,13 +1456,17 @@ def build_rows(plan: Plan, m: ModeResult) -> list[Row]:
         rows.append(rtt_row(s.name, Summary.of(np.asarray(s.values_ns) / 1e6), echo,
                             wanted, s.error))
     st = Summary.of(m.stop.bus_ms)
+    observed = min(plan.stop_observed, plan.stop_samples)
     rows.append(Row("stop: STOP written -> all drives disabled (bus stamp)", st,
                     f"p99<={STOP_P99_MS:g}", bool(st.p99 <= STOP_P99_MS) if st.n else None,
-                    plan.stop_samples, m.stop.error))
+                    observed, m.stop.error))
     rows.append(Row("stop, as seen by the bus observer", Summary.of(m.stop.seen_ms), "-", None,
-                    plan.stop_samples, m.stop.error))
-    rows.append(Row("rtt STOP (OK drives=disabled)", Summary.of(m.stop.ok_ms), "-", None,
-                    plan.stop_samples, m.stop.error))
+                    observed, m.stop.error))
+    ok = Summary.of(m.stop.ok_ms)
+    rows.append(Row("stop upper bound: rtt STOP (OK drives=disabled)", ok,
+                    f"p99<={STOP_P99_MS:g} (bound)",
+                    bool(ok.p99 <= STOP_P99_MS) if ok.n else None, plan.stop_samples,
+                    m.stop.error))
     bh = Summary.of(m.behind.stop_ms)
     rows.append(Row(f"STOP behind {BEHIND_MOTION} (one write) -> STOP's OK", bh,
                     f"max<={BEHIND_MAX_MS:g}", bool(bh.max <= BEHIND_MAX_MS) if bh.n else None,
@@ -1526,7 +1586,10 @@ def main(argv: Sequence[str] | None = None) -> int:
          f"{plan.warmup} warm-up samples dropped"),
         ("stop clock: bus stamp of each drive's disabled TPDO1 (python-can-remote: time.time() "
          "when the drive process sent it; virtual: at the drive's send) - time.time() just "
-         "before the STOP write; the observer row uses time.perf_counter() on both sides"),
+         "before the STOP write, over the first --stop-observed samples (bus observer on: "
+         "TPDO1 only); the observer row uses time.perf_counter() on both sides; the upper "
+         "bound is STOP's reply (the decoder replies once it saw every drive disabled) over "
+         "all samples; STOP phases run first, from rest, then the rtt series"),
         ("servo jitter: from the SYNC frames' bus stamps (over python-can-remote stamped in "
          "the drive process as it receives them: the period the drives see) and from the "
          "servo thread's own tick starts (decoder.robot.TickRecorder, its observer hook)"),
