@@ -46,7 +46,7 @@ from decoder.drives import (
     remote_url,
 )
 from decoder.kinematics import RobotModel
-from decoder.robot import Robot, RobotError
+from decoder.robot import FEEDBACK_LATE_S, Robot, RobotError
 from decoder.robot_config import load_robot_config
 from decoder.server import DEFAULT_PORT, DecoderServer, ServerLimits
 
@@ -75,8 +75,15 @@ SWITCH_INTERVAL = 0.0005
 """Seconds between forced GIL hand-overs in the decoder process (Python's default: 0.005)."""
 
 PROCESS_SDO_TIMEOUT = 1.0
-"""s per SDO answer from a drive process: it answers behind the servo's PDO traffic, in an
-interpreter of its own that shares the cores (canopen's default, 0.3 s, is for a real bus)."""
+"""s per SDO answer from simulated drives: they answer behind the servo's PDO traffic, in
+an interpreter that shares the cores (canopen's default, 0.3 s, is for a real bus)."""
+
+INPROC_FEEDBACK_LATE_S = 2.0
+"""Feedback lag that faults a robot whose simulated drives share its interpreter. There,
+a host short of CPU slows the simulation itself (the drives *are* the servo's peers in one
+process, so no stale setpoint can reach real hardware), and 0.3 s
+(:data:`decoder.robot.FEEDBACK_LATE_S`, for real drives and a drive process) would fault
+it whenever the machine is busy."""
 
 DRIVE_VELOCITY_HEADROOM = 1.5
 """A drive can move this much faster than the servo loop ever asks (so it can catch up a lag)."""
@@ -141,10 +148,12 @@ class Decoder:
                             channel=channel, log_path=options.can_log)
         apply_robot_config(self.bus, self.config.drives)  # drives: eds, heartbeat, SDO timeout
         settings = getattr(self.bus, "bringup", None)
-        if mode == "process" and settings is not None:
+        if mode != "none" and settings is not None:
             self.bus.bringup = dataclasses.replace(
                 settings, sdo_timeout=max(settings.sdo_timeout, PROCESS_SDO_TIMEOUT))
-        self.robot = Robot(self.config, self.bus, model=model)
+        self.robot = Robot(self.config, self.bus, model=model,
+                           feedback_late_s=(INPROC_FEEDBACK_LATE_S if mode == "inproc"
+                                            else FEEDBACK_LATE_S))
         self.server = DecoderServer(self.robot, host=options.host, port=options.port,
                                     token=options.token, limits=options.limits,
                                     robot_name=self.config.name)

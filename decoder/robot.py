@@ -181,6 +181,7 @@ class Robot:
         model: RobotModel | None = None,
         on_event: EventSink | None = None,
         clock: Callable[[], float] = time.monotonic,
+        feedback_late_s: float = FEEDBACK_LATE_S,
     ) -> None:
         self.config = config
         self.bus = bus
@@ -190,7 +191,8 @@ class Robot:
         self.model = model if model is not None else RobotModel(config)
         self.servo = ServoLoop(self.model, config)
         self.period = self.servo.period
-        self._late_ticks = math.ceil(FEEDBACK_LATE_S / self.period)
+        self._late_ticks = math.ceil(feedback_late_s / self.period)
+        """SYNCs the drives may leave unanswered before the robot faults (feedback_late)."""
         self.frames: dict[str, tuple[np.ndarray, np.ndarray]] = {
             name: (f.rotation, np.asarray(f.xyz, dtype=float))
             for name, f in config.user_frames.items()

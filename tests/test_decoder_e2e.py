@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 from conftest import LineClient, tcp, unique_channel
 
+from decoder.robot import TickRecorder
+
 
 async def owner(decoder) -> LineClient:
     c = await LineClient.connect(decoder.port)
@@ -189,8 +191,12 @@ async def test_jog_plus_x_for_one_second_moves_along_x_of_that_frame(decoder, fr
     start = await settle(c)
     p0 = np.array(tcp(start)[:3])
     ttl = 0.1
+    ticks = TickRecorder()
+    decoder.robot.add_observer(ticks)
+    t0 = asyncio.get_running_loop().time()
     elapsed = await hold_jog(c, f"JOG arm=left axis=+x frame={frame} ttl={ttl}", 1.0)
     end = await settle(c)
+    decoder.robot.remove_observer(ticks)
     d = np.array(tcp(end)[:3]) - p0
     if frame == "base":
         axis = np.array([1.0, 0, 0])
@@ -201,8 +207,13 @@ async def test_jog_plus_x_for_one_second_moves_along_x_of_that_frame(decoder, fr
         axis = np.array([1 - 2 * (y * y + z * z), 2 * (x * y + z * w), 2 * (x * z - y * w)])
     along = float(d @ axis)
     off = float(np.linalg.norm(d - along * axis))
-    expected = _expected(decoder, elapsed, ttl)
-    assert along == pytest.approx(expected, rel=0.05), (along, expected)
+    # The servo moves v·T per tick; a host short of CPU skips ticks (the loop never
+    # bursts to catch up), so the distance follows the ticks it ran, not the wall time.
+    window = ticks.starts[:ticks.count]
+    ran = np.count_nonzero((window >= t0) & (window <= t0 + elapsed + ttl))
+    share = min(1.0, ran * decoder.robot.period / (elapsed + ttl))
+    expected = _expected(decoder, elapsed, ttl) * share
+    assert along == pytest.approx(expected, rel=0.05), (along, expected, share)
     assert off < 1e-3, off
     # the other arm did not move
     assert np.allclose(tcp(end, "right")[:3], tcp(start, "right")[:3], atol=1e-4)

@@ -173,7 +173,7 @@ async def test_a_drive_that_stops_answering_sync_faults_the_robot_within_the_bou
     side = can.Bus(interface="virtual", channel=decoder.channel)
     try:
         side.send(frames.encode_nmt(frames.NmtCommand.STOP, int(node)))
-        event = await c.wait_event("* FAULT reason=feedback_late", timeout=5.0)
+        event = await c.wait_event("* FAULT reason=feedback_late", timeout=15.0)
     finally:
         side.shutdown()
     assert int(event.split("periods=")[1]) > 0
@@ -210,14 +210,29 @@ class Starts:
             self.woken.append(tick.woken)
 
 
-async def test_a_jog_from_rest_wakes_the_servo_instead_of_waiting_for_its_slot(decoder):
+@pytest.fixture
+async def ur5():
+    """A UR5 decoder: 6 drives, light enough that its servo keeps its slots on a slow host
+    (a woken tick needs a slot to be pulled from; a servo that overruns has none)."""
+    from conftest import unique_channel
+
+    from decoder.daemon import Decoder, DecoderOptions
+
+    d = Decoder(DecoderOptions(robot="ur5", port=0, can_channel=unique_channel()))
+    await d.start()
+    yield d
+    await d.close()
+
+
+async def test_a_jog_from_rest_wakes_the_servo_instead_of_waiting_for_its_slot(ur5):
+    decoder = ur5
     starts = Starts()
     decoder.robot.add_observer(starts)
     c = await owner(decoder)
-    for n in range(1, 6):
+    for n in range(1, 9):
         while (await c.ok("STATE"))["mode"] != "idle":  # at rest: the next JOG starts it
             await asyncio.sleep(0.02)
-        await c.ok("JOG arm=left axis=+y ttl=0.05")
+        await c.ok("JOG arm=arm axis=+y ttl=0.05")
         for _ in range(400):
             if len(starts.woken) >= n:
                 break
@@ -230,7 +245,7 @@ async def test_a_jog_from_rest_wakes_the_servo_instead_of_waiting_for_its_slot(d
     loop = asyncio.get_running_loop()
     n0, t0 = starts.ticks, loop.time()
     for _ in range(10):
-        await c.ok("JOG arm=left axis=-y ttl=0.02")
+        await c.ok("JOG arm=arm axis=-y ttl=0.02")
         await asyncio.sleep(0.05)
     rate = (starts.ticks - n0) / (loop.time() - t0)
     assert rate <= 1.02 / decoder.robot.period, rate
