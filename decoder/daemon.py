@@ -83,7 +83,7 @@ INPROC_FEEDBACK_LATE_S = 2.0
 a host short of CPU slows the simulation itself (the drives *are* the servo's peers in one
 process, so no stale setpoint can reach real hardware), and 0.3 s
 (:data:`decoder.robot.FEEDBACK_LATE_S`, for real drives and a drive process) would fault
-it whenever the machine is busy."""
+it whenever the machine is busy. The heartbeat consumer's timeout is raised to it too."""
 
 DRIVE_VELOCITY_HEADROOM = 1.5
 """A drive can move this much faster than the servo loop ever asks (so it can catch up a lag)."""
@@ -151,6 +151,9 @@ class Decoder:
         if mode != "none" and settings is not None:
             self.bus.bringup = dataclasses.replace(
                 settings, sdo_timeout=max(settings.sdo_timeout, PROCESS_SDO_TIMEOUT))
+        if mode == "inproc":  # see INPROC_FEEDBACK_LATE_S: the same holds for heartbeats
+            self.bus.heartbeat_timeout = max(self.bus.heartbeat_timeout,
+                                             INPROC_FEEDBACK_LATE_S)
         self.robot = Robot(self.config, self.bus, model=model,
                            feedback_late_s=(INPROC_FEEDBACK_LATE_S if mode == "inproc"
                                             else FEEDBACK_LATE_S))

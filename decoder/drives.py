@@ -279,6 +279,8 @@ class DriveProcess:
             ready.wait(0.5)  # the pump may still hold the last lines
         if self.ready_line is None:
             self._closing = True
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                proc.wait(timeout=2.0)  # its output ended: it is exiting; take its status
             code = proc.poll()
             how = (describe_exit(code) if code is not None
                    else f"printed no ready line within {self.ready_timeout:g} s")

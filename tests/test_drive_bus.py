@@ -354,12 +354,13 @@ def test_disable_all_switches_every_drive_off_as_an_independent_listener_sees_it
     assert master.all_disabled() and master.states() == [S.SWITCH_ON_DISABLED] * 3
     # The servo thread keeps writing: every later frame carries disable voltage.
     tap.messages.clear()
-    for _ in range(5):
-        master.write_setpoints(master.actual_positions() + 0.01)
+    for k in range(5):  # new targets each tick: each is sent (unchanged ones are not)
+        master.write_setpoints(master.actual_positions() + 0.01 * (k + 1))
         master.sync()
         assert master.wait_feedback(WAIT)
+    assert eventually(lambda: sum(isinstance(f, frames.Rpdo1) for f in tap.frames()) >= 15)
     rpdos = [f for f in tap.frames() if isinstance(f, frames.Rpdo1)]
-    assert len(rpdos) >= 15 and all(f.controlword == CW_DISABLE_VOLTAGE for f in rpdos)
+    assert all(f.controlword == CW_DISABLE_VOLTAGE for f in rpdos)
     assert master.states() == [S.SWITCH_ON_DISABLED] * 3
     np.testing.assert_allclose(master.actual_positions(), [0.1, 0.2, 0.3], atol=1e-6)
     master.disable_all()  # idempotent
@@ -549,3 +550,28 @@ def test_enable_right_after_a_fault_resets_it_and_enables(master: DriveBus) -> N
     # for the drive's answer.
     master.enable(timeout=WAIT)
     assert master.all_enabled() and master.faults() == {}
+
+
+def test_an_unchanged_setpoint_is_sent_again_only_after_rpdo_refresh_ticks(
+    channel: str, rack: SimulatedDriveRack, tap: Tap
+) -> None:
+    with DriveBus(NODES, channel=channel, rpdo_refresh=4) as m:
+        m.enable(timeout=WAIT)
+        hold = m.actual_positions()
+        tap.messages.clear()
+        for _ in range(10):
+            m.write_setpoints(hold)
+            m.sync()
+            assert m.wait_feedback(WAIT)
+        per_node = [sum(1 for f in tap.frames() if isinstance(f, frames.Rpdo1)
+                        and f.node_id == node) for node in NODES]
+        assert per_node == [2, 2, 2]  # ticks 5 and 10 (refresh), not all ten
+        moved = hold.copy()
+        moved[0] += 0.001
+        tap.messages.clear()
+        m.write_setpoints(moved)
+        m.sync()
+        assert m.wait_feedback(WAIT)
+        assert eventually(lambda: any(isinstance(f, frames.Tpdo1) for f in tap.frames()))
+        rpdos = [f for f in tap.frames() if isinstance(f, frames.Rpdo1)]
+        assert [f.node_id for f in rpdos] == [1]  # a change goes out at once

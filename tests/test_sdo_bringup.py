@@ -191,7 +191,7 @@ def test_heartbeat_time_written_over_sdo_changes_the_racks_heartbeat(
         assert counts.get(1, 0) >= 15, counts  # every 20 ms: ~30 in 0.6 s
         assert 2 <= counts.get(2, 0) <= 4, counts  # still every 200 ms
         remote(tool, 1).sdo[0x1017].raw = 0
-        time.sleep(0.05)
+        time.sleep(0.3)  # a beat already on its way when the write landed is not the point
         counts = heartbeats_during(bus, 0.5)
         assert 1 not in counts and counts.get(2, 0) >= 2, counts  # 0 = no heartbeat
 

@@ -188,7 +188,7 @@ async def test_a_drive_that_falls_silent_faults_the_robot_and_motion_is_refused(
     c = await owner(decoder)
     await c.ok("JOG arm=left axis=+x ttl=2")
     decoder.rack.close()  # every drive falls silent at once (as a killed drive process)
-    event = await c.wait_event("* FAULT node=", timeout=5.0)
+    event = await c.wait_event("* FAULT node=", timeout=15.0)
     assert "reason=heartbeat_lost" in event
     st = await c.ok("STATE")
     assert st["mode"] == "fault" and st["drives"] == "fault"

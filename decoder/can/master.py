@@ -109,8 +109,13 @@ class DriveBus:
       ``can.Logger`` (format by suffix: ``.log`` candump, ``.asc``, ``.blf``, ...). The bus
       is then opened with ``receive_own_messages=True`` so the log has both directions.
     - ``heartbeat_period``: the drives' heartbeat producer period, s; a node silent for
-      more than ``3 * heartbeat_period`` is reported lost.
+      more than ``heartbeat_timeout`` (default ``3 * heartbeat_period``) is reported lost.
     - ``clock``: monotonic seconds, for arrival stamps and heartbeat ages.
+    - ``rpdo_refresh``: :meth:`write_setpoints` sends a node's RPDO1 only when its
+      controlword or target changed, or after this many ticks without one (50: 0.1 s at
+      500 Hz), so that a robot holding still does not fill the bus with repeats while a
+      lost frame still heals. RPDO1 is event-driven (transmission type 0xFF, no event
+      timer, in the EDS): a CiA 402 drive in CSP holds the last target it latched.
     - ``on_emcy``, ``on_state_change``, ``on_node_lost``: callbacks, also settable as
       attributes. They run in the bus threads: keep them short and never block.
 
@@ -132,6 +137,8 @@ class DriveBus:
         log_path: str | Path | None = None,
         *,
         heartbeat_period: float = 0.1,
+        heartbeat_timeout: float | None = None,
+        rpdo_refresh: int = 50,
         clock: Callable[[], float] = time.monotonic,
         on_emcy: EmcyCallback | None = None,
         on_state_change: StateChangeCallback | None = None,
@@ -153,6 +160,9 @@ class DriveBus:
         self.channel = channel
         self.log_path = Path(log_path) if log_path is not None else None
         self.heartbeat_period = heartbeat_period
+        self.heartbeat_timeout = (3.0 * heartbeat_period if heartbeat_timeout is None
+                                  else heartbeat_timeout)
+        """Seconds of silence after which the heartbeat consumer reports a node lost."""
         self.on_emcy = on_emcy
         self.on_state_change = on_state_change
         self.on_node_lost = on_node_lost
@@ -172,6 +182,9 @@ class DriveBus:
         self._controlwords = [CW_DISABLE_VOLTAGE] * n
         self._targets = [0] * n  # counts
         self._rpdo_ids = [frames.COB_RPDO1 + node for node in ids]
+        self._rpdo_refresh = rpdo_refresh
+        self._last_rpdo: list[tuple[int, int] | None] = [None] * n  # (controlword, counts)
+        self._rpdo_age = [0] * n  # ticks since that was sent
         self._power_epoch = 0  # bumped by disable_all(); aborts a running enable()
         self._sync_seq = 0
         self._sync_message = frames.encode_sync()
@@ -410,6 +423,8 @@ class DriveBus:
                 controlwords[i] = CW_DISABLE_VOLTAGE
                 try:
                     bus.send(frame(ids[i], _PDO1.pack(CW_DISABLE_VOLTAGE, targets[i])))
+                    self._last_rpdo[i] = (CW_DISABLE_VOLTAGE, targets[i])
+                    self._rpdo_age[i] = 0
                 except _SEND_ERRORS as exc:
                     failed.append(f"node {self.node_ids[i]}: {exc}")
         with self._rx:
@@ -425,7 +440,8 @@ class DriveBus:
     # servo tick ------------------------------------------------------------------------
 
     def write_setpoints(self, positions: np.ndarray | Sequence[float]) -> None:
-        """Send one RPDO1 per node: its commanded controlword and target position.
+        """Send each node the RPDO1 with its commanded controlword and target position, when
+        either changed or ``rpdo_refresh`` ticks passed without one.
 
         ``positions``: rad or m, one per node in ``node_ids`` order. The drives latch the
         targets and take them at the next :meth:`sync`. Raises ValueError for a wrong
@@ -454,9 +470,16 @@ class DriveBus:
             self._targets = counts
             controlwords = self._controlwords
             ids = self._rpdo_ids
+            last, age, refresh = self._last_rpdo, self._rpdo_age, self._rpdo_refresh
             try:
                 for i in range(n):
-                    bus.send(frame(ids[i], pack(controlwords[i], counts[i])))
+                    word = (controlwords[i], counts[i])
+                    if word == last[i] and age[i] < refresh:
+                        age[i] += 1
+                        continue
+                    bus.send(frame(ids[i], pack(*word)))
+                    last[i] = word
+                    age[i] = 0
             except _SEND_ERRORS as exc:
                 raise DriveError(f"RPDO1 to node {self.node_ids[i]} not sent: {exc}") from exc
 
@@ -542,8 +565,8 @@ class DriveBus:
             }
 
     def lost_nodes(self) -> list[int]:
-        """Nodes silent for more than 3 heartbeat periods (heartbeat consumer)."""
-        limit = 3.0 * self.heartbeat_period
+        """Nodes silent for more than ``heartbeat_timeout`` (heartbeat consumer)."""
+        limit = self.heartbeat_timeout
         return [node for node, age in self.heartbeat_ages().items() if age > limit]
 
     @property
@@ -579,6 +602,8 @@ class DriveBus:
                 self._send(
                     frames.message(self._rpdo_ids[i], _PDO1.pack(controlword, self._targets[i]))
                 )
+                self._last_rpdo[i] = (controlword, self._targets[i])
+                self._rpdo_age[i] = 0
 
     def _await(
         self, indices: list[int], goal: Cia402State, step: str, epoch: int, deadline: float
@@ -801,6 +826,7 @@ class DriveBus:
         listeners = [x for x in failed.listeners if not isinstance(x, _LinkWatch)]
         with self._tx_lock:
             self._bus = bus
+            self._last_rpdo = [None] * len(self.node_ids)  # the drives may have rebooted
         notifier = can.Notifier(bus, listeners, timeout=0.1)
         notifier.add_listener(_LinkWatch(notifier))
         self._notifier = notifier
@@ -825,7 +851,7 @@ class DriveBus:
         if lost:
             raise DriveError(
                 f"enable: nodes {lost} lost: no heartbeat for more than "
-                f"{3 * self.heartbeat_period:g} s on {self._where()} (drive gone or bus down)"
+                f"{self.heartbeat_timeout:g} s on {self._where()} (drive gone or bus down)"
             )
         with self._rx:
             indices = [i for i, node in enumerate(self.node_ids) if node in self._rejoin_pending]
