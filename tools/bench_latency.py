@@ -296,7 +296,8 @@ def tick_slice(rec: Any, count0: int, count1: int | None = None) -> dict[str, An
 
 def _decoder_child(robot: str, conn: Any) -> None:
     """``--drives process``: the decoder as ``gesture-bridge decoder --drives process``
-    builds it (:class:`decoder.daemon.Decoder`, plain asyncio), in this process of its own,
+    builds it (:class:`decoder.daemon.Decoder`, on the daemon's event loop: uvloop where
+    installed), in this process of its own,
     its drives in a child ``gesture-bridge drives``; a TickRecorder attached (the servo's
     observer hook), read over ``conn`` on request. Ends on EOF or ``close``."""
     sys.stdout = sys.stderr  # the decoder's and the drive process's lines: not the table
@@ -331,7 +332,9 @@ def _decoder_child(robot: str, conn: Any) -> None:
         finally:
             await d.close()
 
-    asyncio.run(run())
+    from decoder.daemon import run as run_daemon
+
+    run_daemon(run())
 
 
 class DecoderRig:
