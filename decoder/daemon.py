@@ -83,7 +83,9 @@ INPROC_FEEDBACK_LATE_S = 2.0
 a host short of CPU slows the simulation itself (the drives *are* the servo's peers in one
 process, so no stale setpoint can reach real hardware), and 0.3 s
 (:data:`decoder.robot.FEEDBACK_LATE_S`, for real drives and a drive process) would fault
-it whenever the machine is busy. The heartbeat consumer's timeout is raised to it too."""
+it whenever the machine is busy. The heartbeat consumer's timeout, ENABLE's wait for the
+power sequence and STOP's wait for the drives' confirmation are raised to it too: those
+bounds name a *drive* as faulty, and a simulation that lags behind its own servo is not."""
 
 DRIVE_VELOCITY_HEADROOM = 1.5
 """A drive can move this much faster than the servo loop ever asks (so it can catch up a lag)."""
@@ -154,11 +156,15 @@ class Decoder:
         if mode == "inproc":  # see INPROC_FEEDBACK_LATE_S: the same holds for heartbeats
             self.bus.heartbeat_timeout = max(self.bus.heartbeat_timeout,
                                              INPROC_FEEDBACK_LATE_S)
+        inproc = mode == "inproc"
         self.robot = Robot(self.config, self.bus, model=model,
-                           feedback_late_s=(INPROC_FEEDBACK_LATE_S if mode == "inproc"
-                                            else FEEDBACK_LATE_S))
+                           feedback_late_s=INPROC_FEEDBACK_LATE_S if inproc else FEEDBACK_LATE_S,
+                           enable_timeout=INPROC_FEEDBACK_LATE_S if inproc else 1.0)
+        limits = options.limits
+        if inproc and limits is None:
+            limits = ServerLimits(stop_confirm_s=INPROC_FEEDBACK_LATE_S)
         self.server = DecoderServer(self.robot, host=options.host, port=options.port,
-                                    token=options.token, limits=options.limits,
+                                    token=options.token, limits=limits,
                                     robot_name=self.config.name)
 
     async def start(self) -> None:

@@ -182,6 +182,7 @@ class Robot:
         on_event: EventSink | None = None,
         clock: Callable[[], float] = time.monotonic,
         feedback_late_s: float = FEEDBACK_LATE_S,
+        enable_timeout: float = 1.0,
     ) -> None:
         self.config = config
         self.bus = bus
@@ -191,6 +192,8 @@ class Robot:
         self.model = model if model is not None else RobotModel(config)
         self.servo = ServoLoop(self.model, config)
         self.period = self.servo.period
+        self.enable_timeout = enable_timeout
+        """Seconds ENABLE waits for every drive to step through the CiA 402 power sequence."""
         self._late_ticks = math.ceil(feedback_late_s / self.period)
         """SYNCs the drives may leave unanswered before the robot faults (feedback_late)."""
         self.frames: dict[str, tuple[np.ndarray, np.ndarray]] = {
@@ -335,7 +338,7 @@ class Robot:
         with self._lock:
             stops = self._stops
         try:
-            self.bus.enable()
+            self.bus.enable(timeout=self.enable_timeout)
         except DriveError as e:
             raise RobotError(ErrorCode.STATE, f"ENABLE failed: {e}") from None
         with self._lock:
