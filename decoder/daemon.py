@@ -78,7 +78,7 @@ PROCESS_SDO_TIMEOUT = 1.0
 """s per SDO answer from simulated drives: they answer behind the servo's PDO traffic, in
 an interpreter that shares the cores (canopen's default, 0.3 s, is for a real bus)."""
 
-INPROC_FEEDBACK_LATE_S = 2.0
+INPROC_FEEDBACK_LATE_S = 10.0
 """Feedback lag that faults a robot whose simulated drives share its interpreter. There,
 a host short of CPU slows the simulation itself (the drives *are* the servo's peers in one
 process, so no stale setpoint can reach real hardware), and 0.3 s
