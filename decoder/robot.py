@@ -5,7 +5,8 @@ Every servo tick (``1 / servo_rate_hz``, 2 ms at 500 Hz) the thread
 1. asks the :class:`~decoder.servo.ServoLoop` for the next joint setpoint
    (pure maths: jogs, ramps, limits, singularity handling),
 2. writes it to every drive (one RPDO each) and sends SYNC, on which the
-   drives move and answer with their actual positions (TPDO),
+   drives move and answer with their actual positions (TPDO); while every drive has
+   left the SYNC before last unanswered, the tick is withheld instead (:meth:`Robot._withhold`),
 3. records the tick's start time, so the benchmark can report period jitter.
 
 The controller learns positions only from the drives' TPDOs: :meth:`Robot.snapshot`
@@ -72,6 +73,11 @@ log = logging.getLogger("gesture_bridge.decoder")
 
 EventSink = Callable[[str, dict[str, str]], None]
 """Receives ``(event name, fields)`` from the servo or bus threads; must not block."""
+
+SYNC_BACKLOG = 2
+"""A servo tick is withheld while this many SYNCs are unanswered by every drive: frames
+are queueing between master and drives (a simulation or link short of CPU, a saturated
+bus), and more setpoints would only reach them later and later."""
 
 FEEDBACK_LATE_S = 0.3
 """Drives whose answers to SYNC are this far behind (in servo periods: 150 at 500 Hz) fault
@@ -217,6 +223,9 @@ class Robot:
         self._wake = threading.Event()
         self._observers: tuple[TickObserver, ...] = ()
         self.tick_count = 0
+        self.withheld_ticks = 0
+        """Slots withheld because the drives were behind (see :meth:`_withhold`)."""
+        self._withheld_run = 0  # withheld slots in a row (servo thread only)
         bus.on_emcy = self._on_emcy
         bus.on_node_lost = self._on_node_lost
 
@@ -508,6 +517,10 @@ class Robot:
             start = clock()
             start_ns = time.monotonic_ns()
             try:
+                if self._withhold():
+                    next_slot = self._next_slot(next_slot, period)
+                    woken = False
+                    continue
                 started_moving = self._tick(start)
             except DriveError as e:  # the bus refuses frames: link to the drives down
                 started_moving = False
@@ -541,15 +554,44 @@ class Robot:
             else:
                 woken = wake.wait(delay)
 
-    def _tick(self, now: float) -> bool:
-        """One servo tick; True if its setpoint is the first to leave rest."""
-        started_moving = False
+    def _next_slot(self, next_slot: float, period: float) -> float:
+        """After a withheld slot: wait for the next one (wakes do not pull it in: the
+        drives are behind, a setpoint sooner would only queue)."""
+        next_slot += period
+        delay = next_slot - self.clock()
+        if delay < -period:
+            return self.clock()
+        if delay > 0:
+            time.sleep(delay)
+        return next_slot
+
+    def _withhold(self) -> bool:
+        """True if this slot's tick is withheld: the drives have not answered the SYNC
+        before last (:data:`SYNC_BACKLOG`). The servo does not step (motion stretches in
+        time, as on an overrun) and no setpoint or SYNC is sent, so frames never queue
+        towards drives that cannot keep up and the ones that reach them are current.
+        Counted in :attr:`withheld_ticks`; withheld slots in a row add to the feedback
+        lag that faults the robot (see :data:`FEEDBACK_LATE_S`)."""
+        if self.bus.sync_backlog() < SYNC_BACKLOG:
+            self._withheld_run = 0
+            return False
+        self._withheld_run += 1
+        self.withheld_ticks += 1
+        self._check_feedback()
+        return True
+
+    def _check_feedback(self) -> None:
         if self._enabled and self._fault is None:  # plain reads: stale by a tick at most
-            late = self.bus.unanswered_syncs()
+            late = self.bus.unanswered_syncs() + self._withheld_run
             if late > self._late_ticks:
                 self._fail(f"drive feedback {late} servo periods late: the drives, or the link "
                            "to them, do not keep up", {"reason": "feedback_late",
                                                         "periods": str(late)})
+
+    def _tick(self, now: float) -> bool:
+        """One servo tick; True if its setpoint is the first to leave rest."""
+        started_moving = False
+        self._check_feedback()
         with self._lock:
             if self._enabled and self.bus.all_enabled():
                 step = self.servo.step(now)

@@ -184,6 +184,34 @@ async def test_a_drive_that_stops_answering_sync_faults_the_robot_within_the_bou
     await c.close()
 
 
+async def test_no_sync_queues_towards_drives_that_do_not_answer_and_the_robot_faults(ur5):
+    # Regression: an in-process Baxter whose simulation fell behind its servo kept being
+    # sent a SYNC (and setpoints) every period; the backlog grew without bound (70 SYNCs/s
+    # at idle on a 2-core host) until ENABLE timed out waiting behind it. The servo now
+    # withholds its tick while the drives have not answered the SYNC before last.
+    decoder = ur5
+    c = await owner(decoder)
+    await c.ok("JOG arm=arm axis=+y ttl=2")
+    side = can.Bus(interface="virtual", channel=decoder.channel)
+    try:
+        side.send(frames.encode_nmt(frames.NmtCommand.STOP, 0))  # every node: no more PDOs
+        await asyncio.sleep(0.1)
+        while side.recv(timeout=0) is not None:  # what was in flight before they stopped
+            pass
+        withheld = decoder.robot.withheld_ticks
+        await asyncio.sleep(0.5)
+        syncs = 0
+        while (m := side.recv(timeout=0)) is not None:
+            syncs += m.arbitration_id == frames.COB_SYNC
+        assert syncs <= 1, f"{syncs} SYNCs sent to drives that answered none"
+        assert decoder.robot.withheld_ticks - withheld >= 100
+        event = await c.wait_event("* FAULT reason=feedback_late", timeout=30.0)
+    finally:
+        side.shutdown()
+    assert int(event.split("periods=")[1]) > decoder.robot._late_ticks
+    await c.close()
+
+
 async def test_a_drive_that_falls_silent_faults_the_robot_and_motion_is_refused(decoder):
     c = await owner(decoder)
     await c.ok("JOG arm=left axis=+x ttl=2")

@@ -513,6 +513,18 @@ class DriveBus:
             return max(0, max(syncs - (c - b) for c, b in
                               zip(self._tpdo_count, base_counts, strict=True)))
 
+    def sync_backlog(self) -> int:
+        """SYNCs sent (since :meth:`count_answers_from_now`) that even the most advanced
+        node has not answered yet: 0-1 while the bus and the drives keep up. Unlike
+        :meth:`unanswered_syncs` (the most behind node), one dead node does not raise it;
+        it grows when the link or the drives as a whole fall behind, i.e. when frames
+        queue between the master and the drives. Any thread; no waiting."""
+        with self._rx:
+            base_sync, base_counts = self._answer_base
+            syncs = self._sync_seq - base_sync
+            return max(0, syncs - max(c - b for c, b in
+                                      zip(self._tpdo_count, base_counts, strict=True)))
+
     def wait_feedback(self, timeout: float) -> bool:
         """Wait up to ``timeout`` s until every node has sent a TPDO1 since the last SYNC."""
         with self._rx:
