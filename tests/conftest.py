@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
-"""Real sensor recordings (../shared/data beside the repository)."""
+SHARED_DATA = Path(__file__).resolve().parent / "data"
+"""Real sensor recordings shipped with the tests (tests/data; provenance in its PROVENANCE.md)."""
 
 
 def unique_channel() -> str:

@@ -5,10 +5,10 @@ from __future__ import annotations
 import asyncio
 import json
 import socket
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import SHARED_DATA
 from websockets.asyncio.server import serve
 
 from gesture_bridge.filters import FrameFilter
@@ -16,7 +16,7 @@ from gesture_bridge.frames import frame_to_dict
 from gesture_bridge.sources import SourceConnectionError, SourceFormatError, open_source
 from gesture_bridge.sources.leap import LeapStreamDecoder, LeapWebSocketSource, parse_ws_spec
 
-GRAB = Path(__file__).resolve().parents[2] / "shared" / "data" / "leap_v6" / "grab.json"
+GRAB = SHARED_DATA / "leap_v6" / "grab.json"
 HANDSHAKE = {"serviceVersion": "2.3.1+33747", "version": 6}
 
 

@@ -1,12 +1,12 @@
-"""Real Leap v6 and Kinect v2 recordings (../shared/data) parse exactly, in SI units and in G."""
+"""Real Leap v6 and Kinect v2 recordings (tests/data) parse exactly, in SI units and in G."""
 
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import SHARED_DATA
 
 from gesture_bridge.calibration import (
     KINECT_TO_G,
@@ -20,7 +20,7 @@ from gesture_bridge.sources import SourceFormatError, SourceSpecError, open_sour
 from gesture_bridge.sources.kinect import KinectCsvSource, parse_kinect_line
 from gesture_bridge.sources.leap import LeapFileSource, parse_leap_frame
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+DATA = SHARED_DATA
 LEAP = DATA / "leap_v6"
 KINECT = DATA / "kinect_v2"
 
