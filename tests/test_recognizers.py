@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import SHARED_DATA
 
 from gesture_bridge.frames import (
     CANONICAL_JOINTS,
@@ -606,10 +607,9 @@ def test_recognition_cost_is_modest(body_vocab, hand_vocab):
     assert per_body < 1e-3 and per_hand < 1e-3
 
 
-LEAP_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "leap_v6"
+LEAP_DATA = SHARED_DATA / "leap_v6"
 
 
-@pytest.mark.skipif(not (LEAP_DATA / "grab.json").is_file(), reason="shared recordings absent")
 def test_a_real_leap_recording_of_two_grabs_gives_two_fists_and_no_swipe(hand_vocab):
     """grab.json: grab strength 0 -> 1 -> 0 -> 0.95 (the hand poses need no calibration)."""
     from gesture_bridge.sources.leap import load_leap_recording, parse_leap_frame

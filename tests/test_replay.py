@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import SHARED_DATA
 
 from gesture_bridge.filters import FrameFilter
 from gesture_bridge.frames import (
@@ -30,7 +31,7 @@ from gesture_bridge.sources import (
     source_schemes,
 )
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+DATA = SHARED_DATA
 GRAB = DATA / "leap_v6" / "grab.json"
 KINECT = DATA / "kinect_v2" / "KinectReader_joints_sample.csv"
 
