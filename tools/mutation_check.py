@@ -1,0 +1,482 @@
+"""Mutation check of the decoder's safety claims: each claim is pinned by a test that a
+plausible one-line bug makes fail.
+
+Each :class:`Mutant` below is one such bug: a file, an exact source snippet (it must occur
+exactly once), its replacement, the claim it breaks and the tests that must catch it. For
+each, the checker copies the repository (the files git knows of, as they are on disk; or
+a commit with ``--rev``) to a temporary directory, applies the mutant there (never in the
+working tree: others work in it), runs the named tests (``pytest -x -q``, with a timeout)
+and reports the mutant *killed* (a test failed, or the run timed out) or *survived* (every
+test passed: the claim is not pinned). A snippet that no longer matches is reported as
+*snippet not found*: a failure, not a skip, so that the list is kept true as the code
+changes. Before the mutants, the named tests run once unmutated: a test that fails
+without a mutant would kill every mutant and prove nothing.
+
+    .venv/bin/python tools/mutation_check.py            # every mutant; exit 1 unless all killed
+    .venv/bin/python tools/mutation_check.py --list     # the mutants, their claims, whether
+                                                        # each snippet is found
+    .venv/bin/python tools/mutation_check.py --only halt_noop --only watchdog_3s
+
+The tests run one mutant at a time, with the interpreter running this script (the
+project's ``.venv``), the copy first on ``PYTHONPATH`` (checked: ``decoder`` must import
+from the copy) and no bytecode written (a mutant and its original can share a size and a
+second of mtime).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+PINS = "tests/test_safety_pins.py"
+E2E = "tests/test_decoder_e2e.py"
+PREEMPTS = "tests/test_stop_preempts.py"
+
+
+@dataclass(frozen=True)
+class Mutant:
+    name: str
+    file: str
+    """Path relative to the repository."""
+    snippet: str
+    """Exact source text; must occur exactly once in ``file``."""
+    replacement: str
+    claim: str
+    """The safety claim the mutant breaks (what the README or DESIGN.md promises)."""
+    tests: tuple[str, ...]
+    """pytest node ids (``file`` or ``file::test``) that must fail on the mutant."""
+
+
+def pins(*names: str) -> tuple[str, ...]:
+    return tuple(f"{PINS}::{n}" for n in names)
+
+
+MUTANTS: tuple[Mutant, ...] = (
+    # --- STOP: every drive off, at once, ahead of everything ----------------------------
+    Mutant("stop_sends_no_disable", "decoder/robot.py",
+           "        try:\n            self.bus.disable_all()\n        except DriveError as e:\n",
+           "        try:\n            pass\n        except DriveError as e:\n",
+           "STOP switches every drive off (Robot.stop sends disable voltage)",
+           (f"{E2E}::test_stop_disables_every_drive_on_the_bus_and_refuses_motion",)),
+    Mutant("stop_keeps_commanded_enable", "decoder/robot.py",
+           "            self._stops += 1\n            self._enabled = False\n"
+           "            self.servo.halt()\n",
+           "            self._stops += 1\n            self.servo.halt()\n",
+           "after STOP the robot reads stopped (never enabled) until ENABLE",
+           (f"{E2E}::test_motion_when_stopped_is_refused_until_enable",
+            f"{PREEMPTS}::test_state_right_after_stop_never_reads_enabled")),
+    Mutant("disable_all_misses_last_node", "decoder/can/master.py",
+           "            for i in range(len(ids)):\n"
+           "                controlwords[i] = CW_DISABLE_VOLTAGE\n",
+           "            for i in range(len(ids) - 1):\n"
+           "                controlwords[i] = CW_DISABLE_VOLTAGE\n",
+           "STOP's broadcast reaches every drive on the bus",
+           ("tests/test_drive_bus.py::"
+            "test_disable_all_switches_every_drive_off_as_an_independent_listener_sees_it",)),
+    Mutant("preempt_skips_stop", "decoder/server.py",
+           "        try:\n            self.robot.stop()\n        except RobotError as e:\n"
+           "            conn.send(p.Err(req.seq, e.code, e.message))\n",
+           "        try:\n            pass\n        except RobotError as e:\n"
+           "            conn.send(p.Err(req.seq, e.code, e.message))\n",
+           "the server acts on a framed STOP at once (robot.stop from the reader)",
+           (f"{E2E}::test_motion_when_stopped_is_refused_until_enable",)),
+    Mutant("stop_rate_limited", "decoder/server.py",
+           "if not isinstance(req, p.Stop) and not conn.limiter.allow(now):",
+           "if not conn.limiter.allow(now):",
+           "STOP is never rate-limited",
+           (f"{E2E}::test_rate_limit_answers_rate_but_never_blocks_stop",)),
+    Mutant("preempt_cancels_nothing", "decoder/server.py",
+           "        kinds = _CANCELLED_BY_STOP if stop else _CANCELLED_BY_HALT\n",
+           "        kinds = ()\n",
+           "motion requests queued before a STOP or HALT are cancelled, never run",
+           (f"{PREEMPTS}::test_halt_cancels_what_was_queued_before_it_and_the_robot_holds",)),
+    Mutant("plan_survives_stop", "decoder/robot.py",
+           "            if epoch is not None and epoch != self._epoch:\n",
+           "            if False:\n",
+           "a plan being computed when STOP or HALT comes is discarded, never started",
+           (f"{PREEMPTS}::test_a_halt_while_a_move_is_planned_discards_the_plan_and_nothing_moves",)),
+    # --- HALT: decelerate within the halt distance and hold, drives on ------------------
+    Mutant("halt_noop", "decoder/robot.py",
+           "            self.servo.halt()\n            self._halting = self.servo.is_moving()\n",
+           "            self._halting = self.servo.is_moving()\n",
+           "HALT brings a jogging arm to rest at once, not when its ttl expires",
+           pins("test_halt_stops_a_long_jog_within_the_halt_distance_and_at_once")),
+    Mutant("preempt_skips_halt", "decoder/server.py",
+           "        if not stop:\n            self.robot.halt()\n",
+           "        if not stop:\n            pass\n",
+           "the server acts on a framed HALT at once (robot.halt from the reader)",
+           pins("test_halt_stops_a_long_jog_within_the_halt_distance_and_at_once")),
+    Mutant("servo_halt_keeps_jog", "decoder/servo.py",
+           "            arm.jog = None\n            if arm.at_rest:\n                continue\n"
+           "            arm.halting = True\n",
+           "            if arm.at_rest:\n                continue\n"
+           "            arm.halting = True\n",
+           "HALT ends the running jogs",
+           pins("test_halt_stops_a_long_jog_within_the_halt_distance_and_at_once")),
+    Mutant("halt_distance_ignored", "decoder/servo.py",
+           "v * v / (2.0 * _HALT_DISTANCE_SAFETY * self._halt_distance)",
+           "v * v / (2.0 * _HALT_DISTANCE_SAFETY * 100.0 * self._halt_distance)",
+           "HALT stops the TCP within limits.halt_distance",
+           ("tests/test_servo.py::test_halt_stops_within_the_halt_distance_and_holds",)),
+    # --- watchdog: a silent or departed owner halts the robot ---------------------------
+    Mutant("watchdog_3s", "decoder/server.py",
+           "    watchdog_s: float = 0.5\n",
+           "    watchdog_s: float = 3.0\n",
+           "a silent owner's jog is halted after 0.5 s of silence",
+           pins("test_watchdog_fires_after_half_a_second_of_silence_and_halts")),
+    Mutant("watchdog_does_not_halt", "decoder/server.py",
+           "                    self._watchdog_fired = True\n"
+           "                    self.robot.halt()\n",
+           "                    self._watchdog_fired = True\n",
+           "WATCHDOG halts the robot, not only reports",
+           pins("test_watchdog_fires_after_half_a_second_of_silence_and_halts")),
+    Mutant("watchdog_not_fed", "decoder/server.py",
+           "        if session.is_owner:\n            self._owner_seen = now\n",
+           "        if False:\n            self._owner_seen = now\n",
+           "an owner that keeps talking is never halted by the watchdog",
+           pins("test_an_owner_that_keeps_talking_is_not_halted_by_the_watchdog")),
+    Mutant("disconnect_does_not_halt", "decoder/server.py",
+           "        if conn.session.close(self.ownership) and self.robot.is_moving():\n"
+           "            self.robot.halt()\n",
+           "        if conn.session.close(self.ownership) and self.robot.is_moving():\n"
+           "            pass\n",
+           "the owner disconnecting while the robot moves halts it",
+           pins("test_owner_disconnect_halts_a_long_jog_at_once")),
+    # --- hold-to-run: a jog lasts its ttl, 0.1 s by default -----------------------------
+    Mutant("jog_never_expires", "decoder/servo.py",
+           "            if arm.jog is not None and now > arm.jog.deadline:\n",
+           "            if arm.jog is not None and now > arm.jog.deadline + 3600.0:\n",
+           "an unrefreshed jog stops after its ttl",
+           (f"{E2E}::test_unrefreshed_jog_stops_within_ttl_plus_deceleration",)),
+    Mutant("default_ttl_yaml_1s", "decoder/robots/baxter.yaml",
+           "default_jog_ttl: 0.1 ",
+           "default_jog_ttl: 1.0 ",
+           "a JOG without ttl= lasts 0.1 s (Baxter's config)",
+           pins("test_a_jog_without_ttl_lasts_the_default_tenth_of_a_second")),
+    Mutant("default_ttl_code_1s", "decoder/robot_config.py",
+           "        if \"default_jog_ttl\" in f\n        else 0.1\n",
+           "        if \"default_jog_ttl\" in f\n        else 1.0\n",
+           "a robot config without default_jog_ttl jogs for 0.1 s",
+           pins("test_a_robot_config_without_default_jog_ttl_gets_a_tenth_of_a_second")),
+    Mutant("default_ttl_not_used", "decoder/server.py",
+           "ttl = req.ttl if req.ttl is not None else robot.config.default_jog_ttl",
+           "ttl = req.ttl if req.ttl is not None else 1.0",
+           "a JOG without ttl= gets the robot's default_jog_ttl",
+           pins("test_a_jog_without_ttl_lasts_the_default_tenth_of_a_second")),
+    # --- rate limiter -------------------------------------------------------------------
+    Mutant("rate_bucket_uncapped", "decoder/session.py",
+           "self._tokens = min(self.burst, self._tokens + (now - self._last) * self.rate)",
+           "self._tokens = self._tokens + (now - self._last) * self.rate",
+           "the rate limiter's bucket holds at most one burst",
+           ("tests/test_session.py::test_rate_limiter_bursts_then_refills_with_time",)),
+    Mutant("rate_never_spends", "decoder/session.py",
+           "            self._tokens -= 1.0\n",
+           "            self._tokens -= 0.0\n",
+           "each request spends a token of the rate limiter",
+           ("tests/test_session.py::test_rate_limiter_bursts_then_refills_with_time",
+            f"{E2E}::test_rate_limit_answers_rate_but_never_blocks_stop")),
+    Mutant("rate_limiter_bypassed", "decoder/server.py",
+           "if not isinstance(req, p.Stop) and not conn.limiter.allow(now):",
+           "if not isinstance(req, p.Stop) and False:",
+           "a connection over 500 requests/s gets ERR RATE",
+           (f"{E2E}::test_rate_limit_answers_rate_but_never_blocks_stop",)),
+    # --- line limit: 512 bytes including the terminator ---------------------------------
+    Mutant("decode_line_rejects_512", "decoder/protocol.py",
+           "        if len(data) > MAX_LINE:\n",
+           "        if len(data) >= MAX_LINE:\n",
+           "a line of exactly 512 bytes is legal",
+           pins("test_a_line_of_exactly_512_bytes_is_legal_and_513_is_too_long")),
+    Mutant("decode_text_rejects_512", "decoder/protocol.py",
+           "        if len(text.encode(\"utf-8\", \"surrogatepass\")) > MAX_LINE:\n",
+           "        if len(text.encode(\"utf-8\", \"surrogatepass\")) >= MAX_LINE:\n",
+           "a text line of exactly 512 bytes is legal",
+           pins("test_a_line_of_exactly_512_bytes_is_legal_and_513_is_too_long")),
+    Mutant("framer_rejects_512", "decoder/protocol.py",
+           "            if len(line) > self.max_line:\n",
+           "            if len(line) >= self.max_line:\n",
+           "the framer passes a 512-byte line",
+           pins("test_a_512_byte_line_over_the_socket_is_answered_and_513_closes")),
+    Mutant("framer_waits_for_long_lines", "decoder/protocol.py",
+           "        if len(self._buf) > self.max_line:\n",
+           "        if len(self._buf) > 64 * self.max_line:\n",
+           "an oversized line is refused without waiting for its end",
+           ("tests/test_protocol.py::test_framer_flags_oversize_line_without_waiting_for_its_end",)),
+    Mutant("max_line_1024", "decoder/protocol.py",
+           "MAX_LINE = 512\n",
+           "MAX_LINE = 1024\n",
+           "a line over 512 bytes gets ERR TOO_LONG and the connection closes",
+           (f"{E2E}::test_oversized_line_gets_too_long_then_close",)),
+    # --- joint limits minus the margin --------------------------------------------------
+    Mutant("servo_margin_dropped", "decoder/servo.py",
+           "_Arm(name, model, lim.joint_position_margin)",
+           "_Arm(name, model, 0.0)",
+           "jogs keep every joint joint_position_margin inside its URDF limits",
+           pins("test_a_jog_into_a_joint_bound_stops_at_the_limit_minus_the_margin")),
+    Mutant("servo_upper_margin_dropped", "decoder/servo.py",
+           "        self.upper = model.upper[self.idx] - margin\n",
+           "        self.upper = model.upper[self.idx]\n",
+           "jogs keep every joint the margin below its upper limit",
+           ("tests/test_servo.py::test_random_jog_walk_never_crosses_limit_minus_margin",)),
+    Mutant("plan_margin_dropped", "decoder/motion.py",
+           "        margin = model.config.limits.joint_position_margin\n",
+           "        margin = 0.0\n",
+           "planned motions keep every joint the margin inside its limits",
+           ("tests/test_motion.py",)),
+    # --- token --------------------------------------------------------------------------
+    Mutant("token_any_accepted", "decoder/session.py",
+           "            if not hmac.compare_digest(given, self.token.encode()):\n",
+           "            if not given:\n",
+           "with --token, HELLO needs the right token",
+           ("tests/test_session.py::test_token_is_required_and_checked",)),
+    Mutant("token_prefix_accepted", "decoder/session.py",
+           "            if not hmac.compare_digest(given, self.token.encode()):\n",
+           "            if not (given and self.token.encode().startswith(given)):\n",
+           "with --token, HELLO needs the whole token, not a prefix of it",
+           pins("test_a_prefix_or_an_extension_of_the_token_is_refused")),
+    Mutant("token_never_checked", "decoder/session.py",
+           "        if self.token is not None:\n            given",
+           "        if False:\n            given",
+           "with --token, HELLO without the token is refused",
+           (f"{E2E}::test_token_is_required_when_configured",)),
+    # --- drive faults: EMCY, feedback_late, SYNC withholding ----------------------------
+    Mutant("emcy_ignored", "decoder/robot.py",
+           "        if code == 0:  # \"error reset / no error\"\n            return\n",
+           "        if True:\n            return\n",
+           "an EMCY faults the robot: FAULT event, drives off, motion refused until ENABLE",
+           pins("test_an_emcy_faults_the_robot_switches_the_drives_off_and_refuses_motion")),
+    Mutant("emcy_reset_faults", "decoder/robot.py",
+           "        if code == 0:  # \"error reset / no error\"\n            return\n",
+           "        if False:\n            return\n",
+           "an EMCY \"no error\" (a drive's fault cleared) does not fault the robot",
+           pins("test_an_emcy_faults_the_robot_switches_the_drives_off_and_refuses_motion")),
+    Mutant("fault_leaves_drives_on", "decoder/robot.py",
+           "        try:\n            self.bus.disable_all()\n        except DriveError:\n"
+           "            pass  # the bus itself is gone",
+           "        try:\n            pass\n        except DriveError:\n"
+           "            pass  # the bus itself is gone",
+           "a fault switches every drive off",
+           pins("test_an_emcy_faults_the_robot_switches_the_drives_off_and_refuses_motion")),
+    Mutant("fault_not_latched", "decoder/robot.py",
+           "        if self._fault is not None:\n            raise RobotError(ErrorCode.STATE, "
+           "f\"{verb}: drive fault",
+           "        if False:\n            raise RobotError(ErrorCode.STATE, "
+           "f\"{verb}: drive fault",
+           "after a fault, motion is refused naming the fault until ENABLE",
+           pins("test_an_emcy_faults_the_robot_switches_the_drives_off_and_refuses_motion")),
+    Mutant("feedback_late_never", "decoder/robot.py",
+           "            if late > self._late_ticks:\n",
+           "            if late > 1000 * self._late_ticks:\n",
+           "drives whose answers to SYNC fall behind the bound fault the robot (feedback_late)",
+           (f"{PREEMPTS}::test_a_drive_that_stops_answering_sync_faults_the_robot_within_the_bound",)),
+    Mutant("feedback_not_checked_per_tick", "decoder/robot.py",
+           "        started_moving = False\n        self._check_feedback()\n",
+           "        started_moving = False\n",
+           "a single drive that stops answering SYNC faults the robot",
+           (f"{PREEMPTS}::test_a_drive_that_stops_answering_sync_faults_the_robot_within_the_bound",)),
+    Mutant("withheld_slots_not_counted", "decoder/robot.py",
+           "            late = self.bus.unanswered_syncs() + self._withheld_run\n",
+           "            late = self.bus.unanswered_syncs()\n",
+           "withheld slots in a row count towards feedback_late",
+           (f"{PREEMPTS}::test_no_sync_queues_towards_drives_that_do_not_answer_and_the_robot_faults",)),
+    Mutant("never_withhold", "decoder/robot.py",
+           "        if self.bus.sync_backlog() < SYNC_BACKLOG:\n",
+           "        if True:\n",
+           "no SYNC or setpoint queues towards drives that have not answered",
+           (f"{PREEMPTS}::test_no_sync_queues_towards_drives_that_do_not_answer_and_the_robot_faults",)),
+    Mutant("withhold_skips_feedback_check", "decoder/robot.py",
+           "        self.withheld_ticks += 1\n        self._check_feedback()\n"
+           "        return True\n",
+           "        self.withheld_ticks += 1\n        return True\n",
+           "drives that answer no SYNC at all fault the robot",
+           (f"{PREEMPTS}::test_no_sync_queues_towards_drives_that_do_not_answer_and_the_robot_faults",)),
+    # --- a slow reader is dropped, never waited for -------------------------------------
+    Mutant("slow_reader_kept", "decoder/server.py",
+           "        if transport.get_write_buffer_size() > self.server.limits.max_write_buffer:\n",
+           "        if False:\n",
+           "a client that does not read its replies is dropped, never waited for",
+           pins("test_a_reader_that_does_not_read_is_dropped_and_others_are_served")),
+)
+
+
+# --- the run ----------------------------------------------------------------------------
+
+
+def copy_tree(src: Path, dst: Path, rev: str | None) -> None:
+    """The repository into ``dst``: the files git knows of as on disk, or commit ``rev``."""
+    if rev is not None:
+        archive = subprocess.run(["git", "-C", str(src), "archive", "--format=tar", rev],
+                                 check=True, capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(dst)], input=archive, check=True)
+        return
+    out = subprocess.run(["git", "-C", str(src), "ls-files", "-z", "--cached", "--others",
+                          "--exclude-standard"], check=True, capture_output=True).stdout
+    for name in sorted(set(out.decode().split("\0")) - {""}):
+        path = src / name
+        if not path.is_file():  # deleted in the working tree
+            continue
+        target = dst / name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(path, target)
+
+
+def test_env(repo: Path) -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(repo), *filter(None, [env.get("PYTHONPATH")])])
+    env["PYTHONDONTWRITEBYTECODE"] = "1"
+    return env
+
+
+def check_imports_from(repo: Path) -> None:
+    """The tests must see the copy's ``decoder``, not an installed one."""
+    where = subprocess.run([sys.executable, "-c", "import decoder; print(decoder.__file__)"],
+                           cwd=repo, env=test_env(repo), capture_output=True, text=True,
+                           check=True).stdout.strip()
+    if not Path(where).resolve().is_relative_to(repo.resolve()):
+        raise SystemExit(f"mutation_check: decoder imports from {where}, not from the copy "
+                         f"{repo}: the mutants would not be tested")
+
+
+def run_tests(repo: Path, tests: tuple[str, ...], timeout: float) -> tuple[str, float, str]:
+    """``("passed" | "failed" | "timeout" | "error", seconds, output tail)``."""
+    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests]
+    t0 = time.monotonic()
+    try:
+        proc = subprocess.run(cmd, cwd=repo, env=test_env(repo), capture_output=True,
+                              text=True, timeout=timeout)
+    except subprocess.TimeoutExpired as e:
+        out = e.stdout.decode(errors="replace") if isinstance(e.stdout, bytes) else e.stdout
+        return "timeout", time.monotonic() - t0, (out or "")[-2000:]
+    seconds = time.monotonic() - t0
+    tail = (proc.stdout + proc.stderr)[-3000:]
+    # pytest: 0 all passed, 1 some failed; 2-5 interrupted, internal error, usage, none run
+    status = {0: "passed", 1: "failed"}.get(proc.returncode, "error")
+    return status, seconds, tail
+
+
+def read_source(root: Path, file: str, rev: str | None = None) -> str | None:
+    """``file`` as in the tree at ``root`` (or at commit ``rev``); None if absent."""
+    if rev is None:
+        path = root / file
+        return path.read_text(encoding="utf-8") if path.is_file() else None
+    shown = subprocess.run(["git", "-C", str(root), "show", f"{rev}:{file}"],
+                           capture_output=True)
+    return shown.stdout.decode("utf-8") if shown.returncode == 0 else None
+
+
+def snippet_problem(m: Mutant, root: Path, rev: str | None = None) -> str | None:
+    text = read_source(root, m.file, rev)
+    if text is None:
+        return f"file not found: {m.file}"
+    n = text.count(m.snippet)
+    if n == 0:
+        return "snippet not found"
+    if n > 1:
+        return f"snippet ambiguous ({n} matches)"
+    return None
+
+
+def print_table(rows: list[tuple[Mutant, str, float]]) -> None:
+    w_name = max(len("mutant"), *(len(m.name) for m, _, _ in rows))
+    w_res = max(len("result"), *(len(r) for _, r, _ in rows))
+    print(f"\n{'mutant':<{w_name}}  {'result':<{w_res}}  {'s':>5}  claim")
+    print(f"{'-' * w_name}  {'-' * w_res}  {'-' * 5}  {'-' * 5}")
+    for m, result, seconds in rows:
+        print(f"{m.name:<{w_name}}  {result:<{w_res}}  {seconds:5.0f}  {m.claim}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--list", action="store_true", help="list the mutants and exit")
+    ap.add_argument("--only", action="append", metavar="NAME",
+                    help="run this mutant only (repeatable)")
+    ap.add_argument("--rev", help="mutate this commit instead of the working tree")
+    ap.add_argument("--timeout", type=float, default=300.0,
+                    help="seconds per mutant's test run; a timeout counts as killed")
+    ap.add_argument("--no-baseline", action="store_true",
+                    help="skip the unmutated run of the named tests")
+    ap.add_argument("--keep", action="store_true", help="keep the temporary copy")
+    args = ap.parse_args(argv)
+
+    names = [m.name for m in MUTANTS]
+    if len(set(names)) != len(names):
+        raise SystemExit("mutation_check: duplicate mutant names")
+    selected = list(MUTANTS)
+    if args.only:
+        unknown = sorted(set(args.only) - set(names))
+        if unknown:
+            print(f"mutation_check: unknown mutant(s) {', '.join(unknown)}; --list shows them")
+            return 2
+        selected = [m for m in MUTANTS if m.name in args.only]
+    if args.list:  # read only: the snippets are looked up in the working tree (or --rev)
+        missing = 0
+        for m in selected:
+            problem = snippet_problem(m, ROOT, args.rev)
+            missing += problem is not None
+            print(f"{m.name}  [{problem or 'snippet found'}]\n  {m.file}: {m.claim}\n"
+                  f"  tests: {' '.join(m.tests)}")
+        return 1 if missing else 0
+
+    tmp = Path(tempfile.mkdtemp(prefix="gb-mutants-"))
+    repo = tmp / "repo"
+    repo.mkdir()
+    try:
+        copy_tree(ROOT, repo, args.rev)
+        check_imports_from(repo)
+        rows: list[tuple[Mutant, str, float]] = []
+        runnable = []
+        for m in selected:
+            problem = snippet_problem(m, repo)
+            if problem is not None:
+                rows.append((m, problem, 0.0))
+            else:
+                runnable.append(m)
+        if runnable and not args.no_baseline:
+            tests = tuple(dict.fromkeys(t for m in runnable for t in m.tests))
+            print(f"baseline: {len(tests)} test selections, unmutated ...", flush=True)
+            status, seconds, tail = run_tests(repo, tests, args.timeout * 2)
+            if status != "passed":
+                print(tail)
+                print(f"mutation_check: the named tests do not pass unmutated ({status}, "
+                      f"{seconds:.0f} s): no mutant can be judged")
+                return 2
+            print(f"baseline: passed in {seconds:.0f} s", flush=True)
+        for m in runnable:
+            path = repo / m.file
+            original = path.read_text(encoding="utf-8")
+            path.write_text(original.replace(m.snippet, m.replacement, 1), encoding="utf-8")
+            try:
+                status, seconds, tail = run_tests(repo, m.tests, args.timeout)
+            finally:
+                path.write_text(original, encoding="utf-8")
+            result = {"failed": "killed", "timeout": "killed (timeout)",
+                      "passed": "SURVIVED"}.get(status, "error (pytest could not run)")
+            if status == "error":
+                print(tail)
+            print(f"{m.name}: {result} ({seconds:.0f} s)", flush=True)
+            rows.append((m, result, seconds))
+        order = {m.name: i for i, m in enumerate(MUTANTS)}
+        rows.sort(key=lambda r: order[r[0].name])
+        print_table(rows)
+        bad = [m.name for m, r, _ in rows if not r.startswith("killed")]
+        print(f"\n{len(rows) - len(bad)}/{len(rows)} mutants killed"
+              + (f"; not killed: {', '.join(bad)}" if bad else ""))
+        return 1 if bad else 0
+    finally:
+        if args.keep:
+            print(f"copy kept in {repo}")
+        else:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
