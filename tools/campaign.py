@@ -13,7 +13,7 @@ SIGKILL runs in another process (and on another core) than the one measuring:
   ``STATE``) 50 times per write as fast as the socket takes it, and reading (discarding)
   every reply so that the decoder never drops it as a slow reader. Prints ``flooding N``
   once connected, and the lines written per connection when stdin closes or on SIGTERM.
-- ``jogger HOST PORT ARM TTL``: ``HELLO role=control`` then ``JOG arm=ARM axis=+z ttl=TTL``
+- ``jogger HOST PORT ARM AXIS TTL``: ``HELLO role=control`` then ``JOG arm=ARM axis=AXIS ttl=TTL``
   every 50 ms until killed; prints ``jogging`` after the first OK.
 """
 
@@ -55,8 +55,11 @@ class DecoderProcess:
     banner)."""
 
     def __init__(self, robot: str = "baxter", extra: list[str] | None = None, port: int = 0,
-                 workdir: str | None = None) -> None:
+                 workdir: str | None = None, source: str | None = None) -> None:
         self.robot = robot
+        self.source = source
+        """A directory holding other ``decoder/`` and ``gesture_bridge/`` packages to run
+        (say an older commit's, from ``git archive``); None: the installed ones."""
         self.extra = list(extra or [])
         self.requested_port = port
         self.workdir = Path(workdir or tempfile.mkdtemp(prefix="gb-campaign-"))
@@ -73,9 +76,13 @@ class DecoderProcess:
         out = open(log_path, "wb")  # noqa: SIM115 - the child writes it until it ends
         cmd = [sys.executable, "-m", "gesture_bridge.cli", "decoder", "--port",
                str(self.port or self.requested_port), "--robot", self.robot, *self.extra]
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        if self.source:
+            env["PYTHONPATH"] = os.pathsep.join(
+                [self.source, *filter(None, [os.environ.get("PYTHONPATH")])])
         self.proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT,
-                                     stdin=subprocess.DEVNULL,
-                                     env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                                     stdin=subprocess.DEVNULL, env=env,
+                                     cwd=self.source or None)
         out.close()
         end = time.monotonic() + timeout
         while time.monotonic() < end:
@@ -152,6 +159,9 @@ def add_target_arguments(ap: argparse.ArgumentParser, default_robot: str = "baxt
     g.add_argument("--token", help="the decoder's token, carried by every HELLO")
     g.add_argument("--robot", default=default_robot,
                    help=f"robot of the decoder started here (default {default_robot})")
+    g.add_argument("--decoder-source", metavar="DIR",
+                   help="run the decoder from the packages in DIR (e.g. an older commit: "
+                        "git archive COMMIT decoder gesture_bridge | tar -x -C DIR)")
     g.add_argument("--decoder-arg", action="append", default=[], metavar="ARG",
                    help="extra argument for the decoder started here (repeatable, e.g. "
                         "--decoder-arg=--drives --decoder-arg=process)")
@@ -172,7 +182,8 @@ def decoder_target(args: argparse.Namespace, extra: list[str] | None = None):
         host, port = parse_endpoint(args.connect)
         yield Target(host, port, None, args.pid, args.token)
         return
-    dec = DecoderProcess(args.robot, [*args.decoder_arg, *(extra or [])])
+    dec = DecoderProcess(args.robot, [*args.decoder_arg, *(extra or [])],
+                         source=args.decoder_source)
     if args.token:
         dec.extra += ["--token", args.token]
     dec.start()
@@ -406,11 +417,13 @@ def end_helper(proc: subprocess.Popen) -> str:
     with contextlib.suppress(OSError):
         proc.stdin.close()
     try:
-        out, _ = proc.communicate(timeout=5)
+        proc.wait(5)
     except subprocess.TimeoutExpired:
         proc.kill()
-        out, _ = proc.communicate()
-    return out.decode(errors="replace")
+        proc.wait()
+    with contextlib.suppress(OSError, ValueError):
+        return proc.stdout.read().decode(errors="replace")
+    return ""
 
 
 @dataclass
@@ -465,7 +478,7 @@ def _flood(host: str, port: int, n: int, hello: bool, line: str) -> int:
     return 0
 
 
-def _jogger(host: str, port: int, arm: str, ttl: str) -> int:
+def _jogger(host: str, port: int, arm: str, axis: str, ttl: str) -> int:
     s = socket.create_connection((host, port))
     s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
     f = s.makefile("rb")
@@ -473,7 +486,7 @@ def _jogger(host: str, port: int, arm: str, ttl: str) -> int:
     if b" OK " not in f.readline():
         print("no control", flush=True)
         return 1
-    jog = f"JOG arm={arm} axis=+z ttl={ttl}\n".encode()
+    jog = f"JOG arm={arm} axis={axis} ttl={ttl}\n".encode()
     s.sendall(jog)
     while True:
         reply = f.readline()
@@ -502,11 +515,12 @@ def main(argv: list[str] | None = None) -> int:
     j.add_argument("host")
     j.add_argument("port", type=int)
     j.add_argument("arm")
+    j.add_argument("axis")
     j.add_argument("ttl")
     a = ap.parse_args(argv)
     if a.cmd == "flood":
         return _flood(a.host, a.port, a.n, a.hello == "hello", a.line)
-    return _jogger(a.host, a.port, a.arm, a.ttl)
+    return _jogger(a.host, a.port, a.arm, a.axis, a.ttl)
 
 
 if __name__ == "__main__":
