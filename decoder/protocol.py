@@ -36,7 +36,11 @@ MAX_LINE = 512
 MAX_SEQ = 2**63 - 1
 """Largest sequence number; anything above is a BAD_ARG, so both ends fit it in an int64."""
 MAX_TTL = 5.0
-"""Longest hold-to-run lifetime a JOG may ask for, seconds."""
+"""Longest hold-to-run lifetime a JOG may ask for, seconds (the owner's silence watchdog
+still bounds it: see the README, "Hold-to-run and the watchdog")."""
+MIN_SPEED = 0.01
+"""Slowest ``speed=`` of a JOG or MOVE (a fraction of the speed limit, like SPEED's
+override): slower, a motion would take hours, and one at 5e-324 cannot be planned at all."""
 MAX_SUBSCRIBE_RATE = 1000.0
 """Upper bound for ``SUBSCRIBE state rate=``; the server further caps it at its servo rate."""
 
@@ -91,6 +95,12 @@ class Request:
 
     VERB: ClassVar[str] = ""
     seq: int | None = field(default=None, kw_only=True)
+
+    @property
+    def needs_control(self) -> bool:
+        """Whether only the control owner may send it: it moves the robot or changes how it
+        will move (HALT and STOP do not: anyone may stop the robot)."""
+        return self.VERB in MOTION_VERBS
 
 
 @dataclass(frozen=True, slots=True)
@@ -162,6 +172,10 @@ class Speed(Request):
 
     VERB: ClassVar[str] = "SPEED"
     value: float | None = None
+
+    @property
+    def needs_control(self) -> bool:
+        return self.value is not None  # reading the override is for anyone greeted
 
 
 @dataclass(frozen=True, slots=True)
@@ -318,6 +332,26 @@ def decode_line(data: bytes | str) -> str:
     return text
 
 
+def is_blank(line: bytes) -> bool:
+    """A line of nothing but spaces (and its terminator): ignored, no reply. A tab or any
+    other control byte is not blank: it gets ``ERR PARSE``."""
+    return not line.rstrip(b"\n").removesuffix(b"\r").strip(b" ")
+
+
+_VERB_AT = re.compile(rb" *(?:([0-9]+) +)?([A-Za-z_]{1,16})(?= |\r?\n|$)")
+
+
+def peek_verb(line: bytes) -> tuple[int | None, str]:
+    """The seq and upper-case verb of a raw line, without parsing it: ``(None, "")`` when
+    the line does not start like a request. Never raises; costs a regular expression.
+    For the server's rate limiter (lines over the rate are dropped unparsed, a STOP never)."""
+    m = _VERB_AT.match(line)
+    if m is None:
+        return None, ""
+    seq = int(m[1]) if m[1] is not None else None
+    return (seq if seq is None or seq <= MAX_SEQ else None), m[2].decode().upper()
+
+
 def _split(text: str, seq: int | None) -> list[Token]:
     out: list[Token] = []
     for tok in text.split(" "):
@@ -454,7 +488,7 @@ def _p_jog(a: _Args) -> Request:
     frame_raw = a.pop("frame")
     frame = None if frame_raw is None else a.name("frame=", frame_raw)
     speed_raw = a.pop("speed")
-    speed = 1.0 if speed_raw is None else a.number("speed", speed_raw, 0.0, 1.0, lo_open=True)
+    speed = 1.0 if speed_raw is None else a.number("speed", speed_raw, MIN_SPEED, 1.0)
     ttl_raw = a.pop("ttl")
     ttl = None if ttl_raw is None else a.number("ttl", ttl_raw, 0.0, MAX_TTL, lo_open=True)
     a.done()
@@ -522,7 +556,7 @@ def _p_move(a: _Args) -> Request:
     approach_raw = a.pop("approach")
     approach = 0.0 if approach_raw is None else a.number("approach", approach_raw, 0.0, 1.0)
     speed_raw = a.pop("speed")
-    speed = 1.0 if speed_raw is None else a.number("speed", speed_raw, 0.0, 1.0, lo_open=True)
+    speed = 1.0 if speed_raw is None else a.number("speed", speed_raw, MIN_SPEED, 1.0)
     a.done()
     return Move(seq=a.seq, arm=arm, x=x, y=y, z=z, frame=frame, approach=approach, speed=speed)
 

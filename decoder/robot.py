@@ -74,6 +74,11 @@ log = logging.getLogger("gesture_bridge.decoder")
 EventSink = Callable[[str, dict[str, str]], None]
 """Receives ``(event name, fields)`` from the servo or bus threads; must not block."""
 
+MAX_MOTION_S = 120.0
+"""Longest planned motion (MOVE, GRIP, primitive) accepted, seconds: a slower one is
+``ERR LIMIT`` rather than an OK for something that will not happen (the slowest speed and
+override, 0.01 x 0.01, would make a 1 m MOVE take hours)."""
+
 SYNC_BACKLOG = 2
 """A servo tick is withheld while this many SYNCs are unanswered by every drive: frames
 are queueing between master and drives (a simulation or link short of CPU, a saturated
@@ -372,7 +377,16 @@ class Robot:
         """Plan a MOVE, GRIP or primitive from where the robot holds; RobotError if it cannot.
 
         Blocking (IK along the whole path): call it off the event loop. Nothing moves.
+        A plan longer than :data:`MAX_MOTION_S` is refused (LIMIT): it would not happen.
         """
+        plan = self._plan(req)
+        if not plan.duration <= MAX_MOTION_S:
+            raise RobotError(ErrorCode.LIMIT, f"{req.VERB}: would take {plan.duration:.4g} s at "
+                             f"speed override {self.servo.override:g}; the limit is "
+                             f"{MAX_MOTION_S:g} s (raise speed= or SPEED)")
+        return plan
+
+    def _plan(self, req: p.Request) -> MotionPlan:
         verb = req.VERB
         self._require_enabled(verb)
         if isinstance(req, (p.Move, p.Grip)) or (isinstance(req, p.Primitive) and req.arm):

@@ -37,8 +37,11 @@ and run to their end), or gone while anything moves → HALT and ``* WATCHDOG``)
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import itertools
 import logging
+import math
+import threading
 import time
 from collections import deque
 from collections.abc import Callable
@@ -47,7 +50,7 @@ from dataclasses import dataclass
 
 from decoder import protocol as p
 from decoder.robot import Robot, RobotError
-from decoder.session import Ownership, RateLimiter, Session
+from decoder.session import Ownership, RateLimiter, Session, SessionState
 
 log = logging.getLogger("gesture_bridge.decoder")
 
@@ -80,13 +83,38 @@ class ServerLimits:
     """Requests (and replies to send in their place) that may wait on one connection
     behind the one being executed: beyond, ``ERR BUSY``. Above ``burst``, so a burst is
     answered by the rate limiter; a 4 KiB read holds up to ~800 short lines."""
+    abuse_lines: int = 1000
+    """Lines dropped over the rate in one burst before the connection is closed: two
+    seconds of a client at twice the rate, or 30 ms of a flood at 38 000 lines/s."""
+    lines_per_turn: int = 64
+    """Lines one connection's reader frames before it lets the other connections run."""
+    hello_timeout_s: float = 5.0
+    """A connection that has not completed HELLO by then is closed: slots cannot be
+    squatted by sockets that never speak."""
+    max_auth_failures: int = 3
+    """Wrong tokens on one connection before it is closed."""
+    auth_delay_s: float = 0.5
+    """Each wrong token's reply waits this long: with the close, about 6 guesses per
+    second per connection (a 16-character token has ~10^31 values)."""
+    max_overflow: int = 4
+    """Connections past ``max_connections`` that are still read, for one line each: a
+    STOP or HALT there is honoured and answered; anything else gets ``ERR BUSY``."""
+    overflow_read_s: float = 1.0
+    """How long an overflow connection has to send its line."""
+
+
+MIN_TOKEN = 16
+"""Shortest token the server accepts (characters): a short one is guessed, an empty one is
+no token at all."""
 
 
 class Dispatcher:
     """Executes admitted requests on the robot and builds their replies."""
 
-    def __init__(self, robot: Robot) -> None:
+    def __init__(self, robot: Robot, *, watchdog_s: float | None = None) -> None:
         self.robot = robot
+        self.watchdog_s = watchdog_s
+        """The owner's silence watchdog: a JOG whose ttl exceeds it is told so."""
 
     async def execute(self, req: p.Request, session: Session) -> p.Ok | p.Err:
         try:
@@ -104,6 +132,9 @@ class Dispatcher:
                 frame = req.frame if req.frame is not None else session.frame
                 ttl = req.ttl if req.ttl is not None else robot.config.default_jog_ttl
                 robot.jog(req.arm, req.axis, frame, req.speed, ttl)
+                if self.watchdog_s is not None and ttl > self.watchdog_s:
+                    # The jog lives its ttl only while its owner keeps talking (PING).
+                    return ok(req.seq, (("watchdog", f"{self.watchdog_s:g}"),))
                 return ok(req.seq)
             # STOP and HALT are acted on by the server as they are framed (preempt()).
             case p.Enable():
@@ -114,15 +145,19 @@ class Dispatcher:
                     robot.set_speed(req.value)
                 return ok(req.seq, (("speed", f"{robot.speed:g}"),))
             case p.Frame():
+                extra: p.Fields = ()
                 if req.pose is not None:
-                    robot.define_frame(req.name, req.pose)
+                    qn = math.sqrt(sum(v * v for v in req.pose[3:]))
+                    robot.define_frame(req.name, (*req.pose[:3], *(v / qn for v in req.pose[3:])))
+                    if abs(qn - 1.0) > 1e-9:  # within the parser's 1e-3: normalized, said so
+                        extra = (("qnorm", f"{qn:.6f}"), ("normalized", "1"))
                 elif req.name not in ("base", "tool") and req.name not in robot.frames:
                     return p.Err(req.seq, p.ErrorCode.BAD_ARG,
                                  f"FRAME: unknown frame {req.name!r} (known: "
                                  f"{'|'.join(['base', 'tool', *robot.frames])}); define it "
                                  f"with FRAME {req.name} x y z [qx qy qz qw]")
                 session.frame = req.name
-                return ok(req.seq, (("frame", req.name),))
+                return ok(req.seq, (("frame", req.name), *extra))
             case p.Subscribe():
                 rate = min(req.rate, 1.0 / robot.period)
                 session.state_rate = rate
@@ -179,6 +214,9 @@ class Connection:
         self.closed = False
         self.quitting = False
         """QUIT or a fatal line was framed: read no further lines."""
+        self.dropped = 0
+        """Lines dropped unanswered in the current over-rate burst (0: under the rate)."""
+        self.hello_timer: asyncio.TimerHandle | None = None
 
     def enqueue(self, item: p.Request | p.Err) -> None:
         if len(self.queue) >= self.server.limits.max_queue:
@@ -219,6 +257,29 @@ class Connection:
         self.writer.transport.abort()
 
 
+LINGER_S = 1.0
+"""After its last reply, how long a closing connection is read (and discarded) so that
+the reply arrives: closing a socket with unread input resets it, and the peer may lose
+what was sent last (ERR TOO_LONG, ERR RATE "closing", QUIT's reply)."""
+
+
+async def _linger(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+    """Flush, half-close, and discard input until the peer closes or :data:`LINGER_S`."""
+    loop = asyncio.get_running_loop()
+    end = loop.time() + LINGER_S
+    try:
+        await writer.drain()
+        if writer.can_write_eof():
+            writer.write_eof()
+        while (left := end - loop.time()) > 0:
+            if not await asyncio.wait_for(reader.read(65536), left):
+                break
+    except (ConnectionError, RuntimeError, TimeoutError, OSError):
+        pass
+    finally:
+        writer.close()
+
+
 def _send_all(cancelled: list[tuple[Connection, list[p.Err]]]) -> None:
     for conn, replies in cancelled:
         for reply in replies:
@@ -231,6 +292,9 @@ class DecoderServer:
     def __init__(self, robot: Robot, *, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
                  token: str | None = None, limits: ServerLimits | None = None,
                  robot_name: str = "robot", clock: Callable[[], float] = time.monotonic) -> None:
+        if token is not None and len(token) < MIN_TOKEN:
+            raise ValueError(f"the token is {len(token)} characters; at least {MIN_TOKEN} are "
+                             "needed (an empty or short one is no protection)")
         if token is None and host not in ("127.0.0.1", "localhost", "::1"):
             raise ValueError(f"refusing to bind {host}: any bind other than loopback needs "
                              "--token (HELLO token=... is then required)")
@@ -241,7 +305,7 @@ class DecoderServer:
         self.limits = limits or ServerLimits()
         self.clock = clock
         self.ownership = Ownership()
-        self.dispatcher = Dispatcher(robot)
+        self.dispatcher = Dispatcher(robot, watchdog_s=self.limits.watchdog_s)
         self.robot_name = robot_name
         self.connections: dict[int, Connection] = {}
         self._ids = itertools.count(1)
@@ -250,6 +314,11 @@ class DecoderServer:
         self._watchdog: asyncio.Task | None = None
         self._owner_seen = 0.0
         self._watchdog_fired = False
+        # The silence watchdog runs in a thread of its own: a busy event loop (a flood,
+        # a bug) cannot starve it, and it only reads what the loop writes.
+        self._watchdog_thread: threading.Thread | None = None
+        self._watchdog_stop = threading.Event()
+        self._overflow = 0
         self._last_drives = ""
         # STOP's wait for the drives' confirmation: its own thread, so planning (which
         # uses the loop's default executor) can never delay it.
@@ -265,6 +334,9 @@ class DecoderServer:
         self.port = sock.getsockname()[1]
         self._last_drives = self._drives_state()
         self._watchdog = asyncio.create_task(self._watch())
+        self._watchdog_thread = threading.Thread(target=self._watch_owner, name="watchdog",
+                                                 daemon=True)
+        self._watchdog_thread.start()
         log.info("decoder listening on %s:%d", self.host, self.port)
 
     async def close(self) -> None:
@@ -275,6 +347,9 @@ class DecoderServer:
             log.warning("close: %s", e.message)
         if self._watchdog:
             self._watchdog.cancel()
+        self._watchdog_stop.set()
+        if self._watchdog_thread is not None:
+            self._watchdog_thread.join(timeout=1.0)
         if self._server:
             self._server.close()
         for conn in list(self.connections.values()):
@@ -301,18 +376,33 @@ class DecoderServer:
             if conn.session.greeted and (not progress or conn.session.state_rate > 0):
                 conn.send(event)
 
+    def _watch_owner(self) -> None:
+        """The control owner's silence watchdog (its own thread, every 10 ms): silent
+        beyond ``watchdog_s`` while an arm jogs → HALT and ``* WATCHDOG``."""
+        while not self._watchdog_stop.wait(0.01):
+            owner = self.ownership.owner
+            if owner is None or self._watchdog_fired:
+                continue
+            silent = self.clock() - self._owner_seen
+            if silent > self.limits.watchdog_s and self.robot.is_jogging():
+                self._watchdog_fired = True
+                self.robot.halt()
+                self._event_from_thread("WATCHDOG", {"session": str(owner),
+                                                     "silent": f"{silent:.3f}"})
+
+    def _owner_left(self, session: Session, reason: str) -> None:
+        """The control owner stepped down, re-HELLOed, failed AUTH or disconnected: what
+        it set moving halts (jogs at once, plans abort), with ``* WATCHDOG``."""
+        if not self.robot.is_moving():
+            return
+        self.robot.halt()
+        self.broadcast(p.Event("WATCHDOG", (("session", str(session.session_id)),
+                                            ("reason", reason))))
+
     async def _watch(self) -> None:
-        """Watchdog of the control owner, and the aggregate drive state as events."""
+        """The aggregate drive state as events."""
         while True:
             await asyncio.sleep(0.02)
-            owner = self.ownership.owner
-            silent = self.clock() - self._owner_seen
-            if owner is not None and silent > self.limits.watchdog_s and self.robot.is_jogging():
-                if not self._watchdog_fired:
-                    self._watchdog_fired = True
-                    self.robot.halt()
-                    self.broadcast(p.Event("WATCHDOG", (("session", str(owner)),
-                                                        ("silent", f"{silent:.3f}"))))
             drives = self._drives_state()
             if drives != self._last_drives:
                 self.broadcast(p.Event("DRIVES", (("state", drives),)))
@@ -336,32 +426,34 @@ class DecoderServer:
         peer = writer.get_extra_info("peername")
         peer_s = f"{peer[0]}:{peer[1]}" if peer else "?"
         if len(self.connections) >= self.limits.max_connections:
-            writer.write((p.format_reply(p.Err(None, p.ErrorCode.BUSY,
-                          f"too many connections (limit {self.limits.max_connections})"))
-                          + "\n").encode())
-            writer.close()
+            await self._serve_overflow(reader, writer, peer_s)
             return
         session = Session(next(self._ids), peer_s, token=self.token)
         conn = Connection(self, session, writer)
         self.connections[session.session_id] = conn
         conn.worker = asyncio.create_task(self._work(conn))
+        conn.hello_timer = asyncio.get_running_loop().call_later(
+            self.limits.hello_timeout_s, self._hello_expired, conn)
         framer = p.LineFramer()
+        per_turn = self.limits.lines_per_turn
         try:
             while not (conn.closed or conn.quitting):
                 data = await reader.read(4096)
                 if not data:
                     break
-                for line in framer.feed(data):
+                for n, line in enumerate(framer.feed(data), 1):
                     if isinstance(line, p.TooLong):
                         conn.enqueue(p.Err(None, p.ErrorCode.TOO_LONG,
                                            f"line over {p.MAX_LINE} bytes; closing"))
                         conn.quitting = True
-                    elif line.strip():
+                    elif not p.is_blank(line):  # blank lines are ignored (README)
                         self._frame(conn, line)
                     if conn.quitting or conn.closed:
                         break
-                # A full read buffer is many lines: let other connections' lines (a STOP)
-                # in between chunks.
+                    if n % per_turn == 0:  # a full read is ~800 lines: let the others in
+                        await asyncio.sleep(0)
+                        if conn.quitting or conn.closed:
+                            break
                 await asyncio.sleep(0)
             if not conn.closed:  # answer what was sent before the end, in order
                 conn.queue.append(_END)
@@ -371,16 +463,24 @@ class DecoderServer:
             pass
         finally:
             self._drop(conn)
-            try:
-                await writer.drain()
-            except (ConnectionError, RuntimeError):
-                pass
-            writer.close()
+            await _linger(reader, writer)
 
     def _frame(self, conn: Connection, line: bytes) -> None:
-        """One framed line, in the reader: parse, rate-limit, then preempt or queue."""
+        """One framed line, in the reader: rate-limit (at arrival, before parsing), parse,
+        then preempt or queue."""
         session = conn.session
         now = self.clock()
+        seq, verb = p.peek_verb(line)
+        # In an over-rate burst, lines stay dropped until the bucket is half full again:
+        # the client slowed down, not merely let one token trickle back.
+        need = 1.0 + self.limits.burst / 2 if conn.dropped else 1.0
+        if verb != "STOP" and not conn.limiter.allow(now, need):
+            self._over_rate(conn, seq)
+            return
+        if conn.dropped:
+            log.info("session %d: %d lines dropped over the rate", session.session_id,
+                     conn.dropped)
+            conn.dropped = 0
         try:
             req = p.parse_request(line)
         except p.ProtocolError as e:
@@ -389,10 +489,6 @@ class DecoderServer:
                 conn.quitting = True
             return
         preempting = isinstance(req, (p.Stop, p.Halt))
-        if not isinstance(req, p.Stop) and not conn.limiter.allow(now):
-            conn.enqueue(p.Err(req.seq, p.ErrorCode.RATE,
-                               f"over {self.limits.rate:g} requests/s; slow down"))
-            return
         if session.is_owner:
             self._owner_seen = now
             self._watchdog_fired = False
@@ -403,8 +499,64 @@ class DecoderServer:
         if isinstance(req, p.Quit):
             conn.quitting = True
 
-    def preempt(self, conn: Connection, req: p.Stop | p.Halt) -> None:
-        """Act on a STOP or HALT now, ahead of everything queued or being planned."""
+    def _over_rate(self, conn: Connection, seq: int | None) -> None:
+        """A line over the rate: dropped unparsed. The first of a burst is answered
+        ``ERR RATE``, the rest not; a burst past ``abuse_lines`` closes the connection."""
+        conn.dropped += 1
+        rate = self.limits.rate
+        if conn.dropped == 1:
+            conn.enqueue(p.Err(seq, p.ErrorCode.RATE, f"over {rate:g} requests/s: this and "
+                               "further lines are dropped unanswered until the rate falls"))
+        elif conn.dropped > self.limits.abuse_lines:
+            log.warning("session %d: %d lines over the rate; closed",
+                        conn.session.session_id, conn.dropped)
+            conn.enqueue(p.Err(None, p.ErrorCode.RATE, f"{conn.dropped} lines over {rate:g} "
+                               "requests/s; closing"))
+            conn.quitting = True
+
+    def _hello_expired(self, conn: Connection) -> None:
+        if conn.closed or conn.session.greeted or conn.session.state is SessionState.CLOSED:
+            return
+        conn.send(p.Err(None, p.ErrorCode.STATE, f"no HELLO within "
+                        f"{self.limits.hello_timeout_s:g} s; closing"))
+        conn.closed = True
+        conn.writer.close()
+
+    async def _serve_overflow(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter,
+                              peer: str) -> None:
+        """A connection past the limit: one line is read; a STOP or HALT is honoured and
+        answered; anything else (or nothing within ``overflow_read_s``) gets ERR BUSY."""
+        limits = self.limits
+        busy = p.Err(None, p.ErrorCode.BUSY, f"too many connections (limit "
+                     f"{limits.max_connections}); only STOP and HALT are taken now")
+        if self._overflow >= limits.max_overflow:
+            writer.write((p.format_reply(busy) + "\n").encode())
+            writer.close()
+            return
+        self._overflow += 1
+        try:
+            try:
+                line = await asyncio.wait_for(reader.readline(), limits.overflow_read_s)
+                req = p.parse_request(line) if p.peek_verb(line)[1] in ("STOP", "HALT") else None
+            except (TimeoutError, ValueError, ConnectionError, p.ProtocolError):
+                req = None
+            if isinstance(req, (p.Stop, p.Halt)):
+                session = Session(next(self._ids), peer, token=self.token)
+                conn = Connection(self, session, writer)
+                task = self.preempt(conn, req)
+                if task is not None:
+                    await task
+            else:
+                writer.write((p.format_reply(busy) + "\n").encode())
+            with contextlib.suppress(ConnectionError, RuntimeError):
+                await writer.drain()
+        finally:
+            self._overflow -= 1
+            writer.close()
+
+    def preempt(self, conn: Connection, req: p.Stop | p.Halt) -> asyncio.Task | None:
+        """Act on a STOP or HALT now, ahead of everything queued or being planned; for a
+        STOP, the task that sends its reply once the drives confirm."""
         stop = isinstance(req, p.Stop)
         why = f"cancelled by {req.VERB} from session {conn.session.session_id}"
         kinds = _CANCELLED_BY_STOP if stop else _CANCELLED_BY_HALT
@@ -414,17 +566,18 @@ class DecoderServer:
             self.robot.halt()
             conn.send(p.Ok(req.seq))
             _send_all(cancelled)
-            return
+            return None
         try:
             self.robot.stop()
         except RobotError as e:
             conn.send(p.Err(req.seq, e.code, e.message))
             _send_all(cancelled)
             self.broadcast(p.Event("FAULT", (("reason", "stop_not_sent"),)))
-            return
+            return None
         task = asyncio.create_task(self._confirm_stop(conn, req, cancelled))
         self._stop_tasks.add(task)
         task.add_done_callback(self._stop_tasks.discard)
+        return task
 
     async def _confirm_stop(self, conn: Connection, req: p.Stop,
                             cancelled: list[tuple[Connection, list[p.Err]]]) -> None:
@@ -466,6 +619,14 @@ class DecoderServer:
             conn.current = item
             try:
                 if await self._handle(conn, item):
+                    # QUIT, or closed by the server (wrong tokens): no further lines, and
+                    # the peer sees the end now even if the reader waits for input.
+                    conn.quitting = True
+                    with contextlib.suppress(ConnectionError, RuntimeError, OSError):
+                        await conn.writer.drain()
+                        if conn.writer.can_write_eof():
+                            conn.writer.write_eof()
+                    conn.closed = True  # nothing more is sent (events included)
                     return
             finally:
                 conn.current = None
@@ -481,24 +642,56 @@ class DecoderServer:
             self.preempt(conn, req)
             return False
         if isinstance(req, p.Hello):
-            err = session.hello(req, self.ownership)
-            if err is not None:
-                conn.send(err)
-                return False
-            if session.is_owner:
-                self._owner_seen = self.clock()
-                self._watchdog_fired = False
-            conn.send(p.Ok(req.seq, (
-                ("proto", str(p.PROTOCOL_VERSION)), ("session", str(session.session_id)),
-                ("role", session.state.value), ("robot", self.robot_name),
-                ("arms", ",".join(self.robot.arm_names)),
-            )))
-            return False
-        reply = await self.dispatcher.execute(req, session)
+            return await self._hello(conn, req)
+        try:
+            reply = await self.dispatcher.execute(req, session)
+        except Exception as e:  # last resort: a bug must not drop the connection or move on
+            log.exception("session %d: %s failed", session.session_id, req.VERB)
+            with contextlib.suppress(Exception):
+                self.robot.halt()
+            reply = p.Err(req.seq, p.ErrorCode.INTERNAL, f"{req.VERB} failed in the decoder "
+                          f"({type(e).__name__}: {e}); the robot is halted")
         conn.send(reply)
         if isinstance(req, p.Subscribe):
             self._restart_state_stream(conn)
         return isinstance(req, p.Quit)
+
+    async def _hello(self, conn: Connection, req: p.Hello) -> bool:
+        """HELLO: the owner's motion halts on any re-HELLO (step-down, wrong token, or
+        again as control); a wrong token is answered late, and closes after a few."""
+        session = conn.session
+        was_owner = session.is_owner
+        monitors = sum(1 for c in self.connections.values()
+                       if c is not conn and c.session.state is SessionState.MONITOR)
+        if (req.role == "monitor" and not was_owner
+                and monitors >= self.limits.max_connections - 1):
+            conn.send(p.Err(req.seq, p.ErrorCode.BUSY, f"{monitors} monitors connected; the "
+                            "last connection slot is kept for control"))
+            return False
+        err = session.hello(req, self.ownership)
+        if was_owner:
+            self._owner_left(session, "stepped_down" if not session.is_owner else "rehello")
+        if err is not None:
+            if err.code is p.ErrorCode.AUTH:
+                await asyncio.sleep(self.limits.auth_delay_s)
+                if session.auth_failures >= self.limits.max_auth_failures:
+                    conn.send(p.Err(err.seq, err.code, f"{err.message}; "
+                                    f"{session.auth_failures} wrong tokens, closing"))
+                    return True
+            conn.send(err)
+            return False
+        if conn.hello_timer is not None:
+            conn.hello_timer.cancel()
+            conn.hello_timer = None
+        if session.is_owner:
+            self._owner_seen = self.clock()
+            self._watchdog_fired = False
+        conn.send(p.Ok(req.seq, (
+            ("proto", str(p.PROTOCOL_VERSION)), ("session", str(session.session_id)),
+            ("role", session.state.value), ("robot", self.robot_name),
+            ("arms", ",".join(self.robot.arm_names)),
+        )))
+        return False
 
     def _restart_state_stream(self, conn: Connection) -> None:
         if conn.state_task is not None:
@@ -521,8 +714,8 @@ class DecoderServer:
             conn.worker.cancel()  # a plan it awaits is discarded: run_plan is never called
         if conn.state_task is not None:
             conn.state_task.cancel()
+        if conn.hello_timer is not None:
+            conn.hello_timer.cancel()
         self.connections.pop(conn.session.session_id, None)
-        if conn.session.close(self.ownership) and self.robot.is_moving():
-            self.robot.halt()
-            self.broadcast(p.Event("WATCHDOG", (("session", str(conn.session.session_id)),
-                                                ("reason", "disconnected"))))
+        if conn.session.close(self.ownership):
+            self._owner_left(conn.session, "disconnected")

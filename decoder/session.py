@@ -5,15 +5,18 @@ A connection goes ``CONNECTED → (HELLO) MONITOR | CONTROL → CLOSED``
 or return the ``Err`` to send). The asyncio server owns the sockets; this
 module owns the rules:
 
-- Before ``HELLO`` only ``HELLO``, ``PING``, ``STOP`` and ``QUIT`` are allowed.
-  ``STOP`` is allowed to anyone connected, always (DESIGN.md §8), even before
+- Before ``HELLO`` only ``HELLO``, ``PING``, ``STOP``, ``HALT`` and ``QUIT`` are
+  allowed. ``STOP`` is allowed to anyone connected, always (DESIGN.md §8), even before
   authentication and even when the connection is over its rate limit.
 - When the server requires a token, ``HELLO`` must carry it (compared in
   constant time); a wrong token answers ``ERR AUTH`` and leaves the session
-  unauthenticated.
+  unauthenticated, and an owner that re-HELLOs with a wrong token loses control
+  (the server then halts what it set moving).
 - One control owner at a time (:class:`Ownership`); a second ``HELLO
-  role=control`` gets ``ERR BUSY``. Monitors read state, subscribe, and may
-  ``HALT`` or ``STOP``; motion verbs need the control role.
+  role=control`` gets ``ERR BUSY``. Monitors read state (``SPEED`` without a value
+  included), subscribe, and may ``HALT`` or ``STOP``; requests that move the robot
+  (:attr:`Request.needs_control <decoder.protocol.Request.needs_control>`) need the
+  control role.
 """
 
 from __future__ import annotations
@@ -23,9 +26,9 @@ import hmac
 from dataclasses import dataclass, field
 
 from decoder.protocol import (
-    MOTION_VERBS,
     Err,
     ErrorCode,
+    Halt,
     Hello,
     Ping,
     Quit,
@@ -41,7 +44,7 @@ class SessionState(enum.Enum):
     CLOSED = "closed"
 
 
-PRE_HELLO_ALLOWED: tuple[type[Request], ...] = (Hello, Ping, Stop, Quit)
+PRE_HELLO_ALLOWED: tuple[type[Request], ...] = (Hello, Ping, Stop, Halt, Quit)
 
 
 class Ownership:
@@ -78,6 +81,8 @@ class Session:
     state_rate: float = 0.0
     """``SUBSCRIBE state`` rate in Hz; 0 means not subscribed."""
     counters: dict[str, int] = field(default_factory=dict)
+    auth_failures: int = 0
+    """Wrong tokens sent on this connection (the server throttles and then closes)."""
 
     @property
     def is_owner(self) -> bool:
@@ -94,7 +99,7 @@ class Session:
         if not self.greeted and not isinstance(req, PRE_HELLO_ALLOWED):
             hint = " with token=..." if self.token is not None else ""
             return Err(req.seq, ErrorCode.STATE, f"send HELLO role=control|monitor{hint} first")
-        if req.VERB in MOTION_VERBS and not self.is_owner:
+        if req.needs_control and not self.is_owner:
             return Err(
                 req.seq, ErrorCode.STATE,
                 f"{req.VERB} needs the control role (HELLO role=control); this session is "
@@ -103,10 +108,16 @@ class Session:
         return None
 
     def hello(self, req: Hello, ownership: Ownership) -> Err | None:
-        """Apply HELLO: authenticate, take or give back the control role."""
+        """Apply HELLO: authenticate, take or give back the control role.
+
+        A wrong token leaves the session unauthenticated (``CONNECTED``): an owner that
+        sends one loses control."""
         if self.token is not None:
             given = (req.token or "").encode()
             if not hmac.compare_digest(given, self.token.encode()):
+                self.auth_failures += 1
+                ownership.release(self.session_id)
+                self.state = SessionState.CONNECTED
                 return Err(req.seq, ErrorCode.AUTH,
                            "wrong token" if req.token else "this server needs HELLO token=...")
         if req.role == "control":
@@ -144,11 +155,13 @@ class RateLimiter:
         self._tokens = burst
         self._last: float | None = None
 
-    def allow(self, now: float) -> bool:
+    def allow(self, now: float, need: float = 1.0) -> bool:
+        """Take one token if at least ``need`` are there (``need`` > 1: only once the
+        client has slowed down enough to refill the bucket that far)."""
         if self._last is not None:
             self._tokens = min(self.burst, self._tokens + (now - self._last) * self.rate)
         self._last = now
-        if self._tokens >= 1.0:
+        if self._tokens >= need:
             self._tokens -= 1.0
             return True
         return False

@@ -7,7 +7,35 @@ controller`` never loads Pinocchio and ``--help`` stays fast.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+
+TOKEN_ENV = "GESTURE_BRIDGE_TOKEN"
+"""Environment variable that carries the token when neither --token nor --token-file does
+(a token on the command line is visible to every user in the process list)."""
+
+
+def _token_arguments(ap: argparse.ArgumentParser, what: str) -> None:
+    g = ap.add_mutually_exclusive_group()
+    g.add_argument("--token", help=f"{what}; visible in the process list: prefer "
+                                   f"--token-file or ${TOKEN_ENV}")
+    g.add_argument("--token-file", metavar="FILE",
+                   help=f"read the token from FILE (its first line); default ${TOKEN_ENV}")
+
+
+def resolve_token(args: argparse.Namespace, environ: dict[str, str]) -> str | None:
+    """``--token``, else the first line of ``--token-file``, else ``$GESTURE_BRIDGE_TOKEN``,
+    else None. OSError or ValueError naming the file if it cannot be read or is empty."""
+    if getattr(args, "token", None) is not None:
+        return args.token  # even empty: the decoder refuses it by name
+    path = getattr(args, "token_file", None)
+    if path:
+        with open(path, encoding="utf-8") as f:
+            token = f.readline().strip()
+        if not token:
+            raise ValueError(f"--token-file {path}: the first line is empty")
+        return token
+    return environ.get(TOKEN_ENV) or None
 
 
 def _decoder(args: argparse.Namespace) -> int:
@@ -22,7 +50,8 @@ def _decoder_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--host", default="127.0.0.1",
                     help="address to bind (default 127.0.0.1; any other needs --token)")
     ap.add_argument("--port", type=int, default=5005, help="TCP port (default 5005)")
-    ap.add_argument("--token", help="shared secret that HELLO must carry (token=...)")
+    _token_arguments(ap, "shared secret that HELLO must carry (token=...), at least 16 "
+                         "characters")
     ap.add_argument("--can-interface", default="virtual",
                     help="python-can interface (default virtual; e.g. socketcan)")
     ap.add_argument("--can-channel", default="gb0",
@@ -191,7 +220,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "paper_leap_ur10_mm); default: unfiltered")
     p.add_argument("--enable", action="store_true",
                    help="send ENABLE once connected (switch the drives on)")
-    p.add_argument("--token", help="the decoder's shared token, if it needs one")
+    _token_arguments(p, "the decoder's shared token, if it needs one")
     p.add_argument("--cell", metavar="FILE.yaml",
                    help="cell calibration (work surfaces, robot placement) for point and go, "
                         "e.g. vocabularies/cells/cocohrip.yaml")
@@ -245,7 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
                                     "at the first refusal or ABORTED and say where.")
     r.add_argument("file", metavar="FILE")
     r.add_argument("--decoder", default="127.0.0.1:5005", metavar="HOST:PORT")
-    r.add_argument("--token")
+    _token_arguments(r, "the decoder's shared token, if it needs one")
     r.add_argument("--enable", action="store_true", help="send ENABLE first")
     r.set_defaults(func=_program)
     sh = psub.add_parser("show", help="print a program as a table")
@@ -276,7 +305,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if hasattr(args, "token_file"):
+        try:
+            args.token = resolve_token(args, dict(os.environ))
+        except (OSError, ValueError) as e:
+            parser.error(str(e))
     return int(args.func(args) or 0)
 
 

@@ -171,9 +171,14 @@ async def test_rate_limit_answers_rate_but_never_blocks_stop(decoder, client):
     await client.ok("HELLO role=control")
     n = int(decoder.server.limits.burst) + 100
     client.write("PING\n" * n + "STOP\n")
-    replies = [await client.reply() for _ in range(n + 1)]
-    assert any(r.startswith("- ERR RATE") for r in replies)
-    assert replies[-1].startswith("- OK drives=disabled")
+    replies = [await client.reply()]
+    while not replies[-1].startswith("- OK drives=disabled"):
+        replies.append(await client.reply())
+    # Over the rate, lines are dropped unanswered: one ERR RATE for the burst (issue 10).
+    assert [r for r in replies if r.startswith("- ERR RATE")] == [
+        "- ERR RATE over 500 requests/s: this and further lines are dropped unanswered until "
+        "the rate falls"]
+    assert len(replies) < n + 1
 
 
 # --- motion ---------------------------------------------------------------------------
@@ -384,13 +389,13 @@ async def test_non_loopback_bind_needs_a_token():
 async def test_token_is_required_when_configured():
     from decoder.daemon import Decoder, DecoderOptions
 
-    d = Decoder(DecoderOptions(port=0, token="s3cret", can_channel=unique_channel()))
+    d = Decoder(DecoderOptions(port=0, token="s3cret-s3cret-s3cret", can_channel=unique_channel()))
     await d.start()
     c = await LineClient.connect(d.port)
     assert (await c.request("HELLO role=control")).startswith("- ERR AUTH")
     assert (await c.request("HELLO role=control token=nope")).startswith("- ERR AUTH wrong token")
     assert (await c.request("STATE")).startswith("- ERR STATE")
-    await c.ok("HELLO role=control token=s3cret")
+    await c.ok("HELLO role=control token=s3cret-s3cret-s3cret")
     await c.close()
     await d.close()
 

@@ -105,7 +105,9 @@ def test_verbs_are_the_v1_core_set():
     ("JOG arm=left axis=+w", ErrorCode.BAD_ARG, "axis='+w'", None),
     ("JOG arm=le-ft axis=+x", ErrorCode.BAD_ARG, "is not a name", None),
     ("JOG arm=left axis=+x frame=", ErrorCode.BAD_ARG, "is not a name", None),
-    ("JOG arm=left axis=+x speed=0", ErrorCode.BAD_ARG, "out of range (0, 1]", None),
+    ("JOG arm=left axis=+x speed=0", ErrorCode.BAD_ARG, "out of range [0.01, 1]", None),
+    ("MOVE arm=left 0.5 0 0.3 speed=5e-324", ErrorCode.BAD_ARG, "out of range [0.01, 1]", None),
+    ("MOVE arm=left 0.5 0 0.3 speed=1e-7", ErrorCode.BAD_ARG, "speed=1e-7", None),
     ("JOG arm=left axis=+x speed=1.5", ErrorCode.BAD_ARG, "speed=1.5", None),
     ("JOG arm=left axis=+x speed=fast", ErrorCode.BAD_ARG, "not a number", None),
     ("JOG arm=left axis=+x speed=nan", ErrorCode.BAD_ARG, "not a finite number", None),
@@ -217,7 +219,7 @@ def test_framer_accepts_exactly_max_line():
 
 names = st.from_regex(r"[a-z_][a-z0-9_]{0,31}", fullmatch=True)
 seqs = st.none() | st.integers(0, p.MAX_SEQ)
-unit = st.floats(0.0, 1.0, exclude_min=True, allow_nan=False)
+unit = st.floats(p.MIN_SPEED, 1.0, allow_nan=False)  # JOG and MOVE speed=
 coords = st.floats(-1e3, 1e3, allow_nan=False)
 
 
@@ -316,3 +318,37 @@ def test_framer_never_loses_or_invents_bytes(chunks):
     if any(isinstance(x, p.TooLong) for x in out):
         return
     assert b"".join(out) + data[len(data) - f.pending:] == data
+
+
+@pytest.mark.parametrize("line, blank", [
+    (b"\n", True), (b"   \r\n", True), (b"", True), (b"\t\n", False), (b"\x0b\n", False),
+    (b"\x0c\n", False), (b" PING\n", False),
+])
+def test_blank_lines_are_only_spaces_and_control_bytes_are_not_blank(line, blank):
+    assert p.is_blank(line) is blank
+    if not blank and line.strip(b" \r\n") != b"PING":
+        with pytest.raises(p.ProtocolError) as e:
+            p.parse_request(line)
+        assert e.value.code is ErrorCode.PARSE
+
+
+@pytest.mark.parametrize("line, seq, verb", [
+    (b"STOP\n", None, "STOP"), (b"17 stop\r\n", 17, "STOP"), (b"  3   HALT now\n", 3, "HALT"),
+    (b"STOPPED\n", None, "STOPPED"), (b"STOP=1\n", None, ""), (b"\xff STOP\n", None, ""),
+    (b"99999999999999999999 STOP\n", None, "STOP"),
+    (b"0000000000000000000000007 STOP\n", 7, "STOP"),
+    (b"", None, ""),
+])
+def test_peek_verb_finds_seq_and_verb_without_parsing(line, seq, verb):
+    assert p.peek_verb(line) == (seq, verb)
+
+
+@given(st.binary(max_size=600))
+def test_peek_verb_never_raises_and_agrees_with_the_parser_on_stop(data):
+    seq, verb = p.peek_verb(data)
+    try:
+        req = p.parse_request(data)
+    except p.ProtocolError:
+        return
+    if isinstance(req, p.Stop):
+        assert verb == "STOP"  # a STOP is never taken for something the rate limiter drops

@@ -5,11 +5,12 @@ from decoder.protocol import ErrorCode
 from decoder.session import Ownership, RateLimiter, Session, SessionState
 
 
-def test_before_hello_only_hello_ping_stop_quit_are_admitted():
+def test_before_hello_only_hello_ping_stop_halt_quit_are_admitted():
+    # HALT is allowed wherever STOP is (issue 10: it was refused before HELLO).
     s = Session(1, "peer")
-    for req in (p.Hello(), p.Ping(), p.Stop(), p.Quit()):
+    for req in (p.Hello(), p.Ping(), p.Stop(), p.Halt(), p.Quit()):
         assert s.admit(req) is None
-    for req in (p.State(seq=3), p.Jog(seq=3, arm="left", axis="+x"), p.Halt(seq=3),
+    for req in (p.State(seq=3), p.Jog(seq=3, arm="left", axis="+x"), p.Speed(seq=3),
                 p.Subscribe(seq=3)):
         e = s.admit(req)
         assert e.code is ErrorCode.STATE and e.seq == 3 and "HELLO" in e.message
@@ -20,8 +21,8 @@ def test_monitor_may_read_and_stop_but_not_move():
     s = Session(1, "peer")
     assert s.hello(p.Hello(role="monitor"), own) is None
     assert s.state is SessionState.MONITOR and own.owner is None
-    for req in (p.State(), p.Subscribe(), p.Halt(), p.Stop(), p.Ping()):
-        assert s.admit(req) is None
+    for req in (p.State(), p.Subscribe(), p.Halt(), p.Stop(), p.Ping(), p.Speed()):
+        assert s.admit(req) is None  # SPEED without a value reads the override
     for req in (p.Jog(arm="left", axis="+x"), p.Enable(), p.Speed(value=0.5), p.Frame(name="t")):
         e = s.admit(req)
         assert e.code is ErrorCode.STATE and "control role" in e.message
@@ -71,3 +72,14 @@ def test_rate_limiter_bursts_then_refills_with_time():
     assert r.allow(0.05) is False      # half a token
     assert r.allow(0.1) is True        # one token back after 0.1 s at 10/s
     assert [r.allow(10.0) for _ in range(4)] == [True, True, True, False]  # capped at burst
+
+
+def test_an_owner_that_re_hellos_with_a_wrong_token_loses_control():
+    own = Ownership()
+    s = Session(1, "peer", token="a-sixteen-char-token")
+    assert s.hello(p.Hello(role="control", token="a-sixteen-char-token"), own) is None
+    assert s.is_owner and own.owner == 1
+    e = s.hello(p.Hello(role="control", token="wrong"), own)
+    assert e.code is ErrorCode.AUTH and s.auth_failures == 1
+    assert not s.is_owner and own.owner is None and s.state is SessionState.CONNECTED
+    assert s.admit(p.Jog(seq=4, arm="left", axis="+x")).code is ErrorCode.STATE

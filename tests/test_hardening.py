@@ -1,0 +1,275 @@
+"""Issue 10: nothing a client sends can delay a STOP, dodge the watchdog, squat the slots,
+or make the server raise; small rules made consistent. End to end over real sockets."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+
+import pytest
+from conftest import LineClient, unique_channel
+
+from decoder.server import DecoderServer, ServerLimits
+
+TOKEN = "correct-horse-battery"  # 21 characters
+
+
+def ur5_decoder(**limits: float):
+    from decoder.daemon import INPROC_FEEDBACK_LATE_S, Decoder, DecoderOptions
+
+    return Decoder(DecoderOptions(
+        robot="ur5", port=0, can_channel=unique_channel(), token=limits.pop("token", None),
+        limits=ServerLimits(stop_confirm_s=INPROC_FEEDBACK_LATE_S, **limits)))
+
+
+@pytest.fixture
+async def ur5():
+    d = ur5_decoder(hello_timeout_s=1.0)
+    await d.start()
+    yield d
+    await d.close()
+
+
+@pytest.fixture
+async def ur5_token():
+    d = ur5_decoder(token=TOKEN, auth_delay_s=0.05)
+    await d.start()
+    yield d
+    await d.close()
+
+
+async def owner(decoder, hello: str = "HELLO role=control") -> LineClient:
+    c = await LineClient.connect(decoder.port)
+    await c.ok(hello)
+    return c
+
+
+async def until_idle(c: LineClient, timeout: float = 10.0) -> dict[str, str]:
+    loop = asyncio.get_running_loop()
+    end = loop.time() + timeout
+    while loop.time() < end:
+        st = await c.ok("STATE")
+        if st["mode"] == "idle":
+            return st
+        await asyncio.sleep(0.02)
+    raise AssertionError(f"robot still {st['mode']} after {timeout} s")
+
+
+# --- 1. floods ---------------------------------------------------------------------------
+
+async def test_a_flood_gets_one_err_rate_then_silence_then_is_closed_and_stop_still_works(ur5):
+    async def flood() -> list[str]:
+        reader, writer = await asyncio.open_connection("127.0.0.1", ur5.port)
+        chunk = b"STATE\n" * 50
+        replies: list[bytes] = []
+
+        async def read() -> None:
+            with contextlib.suppress(ConnectionError):
+                while line := await reader.readline():
+                    replies.append(line)
+
+        reading = asyncio.create_task(read())
+        try:
+            for _ in range(2000):
+                writer.write(chunk)
+                await writer.drain()
+                if reading.done():
+                    break
+        except ConnectionError:
+            pass
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(reading, 5.0)
+        writer.close()
+        return [r.decode().strip() for r in replies]
+
+    floods = [asyncio.create_task(flood()) for _ in range(3)]
+    await asyncio.sleep(0.2)
+    stopper = await LineClient.connect(ur5.port)
+    reply = await stopper.request("7 STOP", timeout=5.0)
+    assert reply == "7 OK drives=disabled"
+    for replies in await asyncio.gather(*floods):
+        rate = [r for r in replies if " ERR RATE " in r]
+        # Before HELLO every line within the rate is an ERR STATE; over it, one ERR RATE
+        # for the burst, then nothing, then the close for sustained abuse.
+        assert len(rate) == 2, rate
+        assert "dropped unanswered" in rate[0] and rate[1].endswith("closing")
+        assert replies[-1] == rate[1]
+    await stopper.close()
+
+
+# --- 2. tokens ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize("token", ["", "short", "x" * 15])
+async def test_an_empty_or_short_token_is_refused_at_start_up(ur5, token):
+    with pytest.raises(ValueError, match="at least 16"):
+        DecoderServer(ur5.robot, host="0.0.0.0", token=token)
+    with pytest.raises(ValueError, match="at least 16"):
+        DecoderServer(ur5.robot, token=token)
+
+
+async def test_an_owner_that_re_hellos_with_a_wrong_token_loses_control_and_its_jog_halts(
+        ur5_token):
+    c = await owner(ur5_token, f"HELLO role=control token={TOKEN}")
+    mon = await owner(ur5_token, f"HELLO role=monitor token={TOKEN}")
+    await c.ok("JOG arm=arm axis=+y ttl=5")
+    reply = await c.request("HELLO role=control token=wrong-wrong-wrong")
+    assert reply.startswith("- ERR AUTH wrong token"), reply
+    event = await mon.wait_event("* WATCHDOG session=", timeout=2.0)
+    assert "reason=stepped_down" in event
+    assert (await c.request("JOG arm=arm axis=+y")).startswith("- ERR STATE")
+    other = await owner(ur5_token, f"HELLO role=control token={TOKEN}")  # control is free
+    await until_idle(other, timeout=3.0)  # long before the jog's 5 s ttl
+    for x in (other, mon, c):
+        await x.close()
+
+
+async def test_wrong_tokens_are_answered_late_and_close_the_connection_after_three(ur5_token):
+    c = await LineClient.connect(ur5_token.port)
+    for n in range(1, 4):
+        reply = await c.request(f"{n} HELLO role=monitor token=guess-{n}")
+        assert reply.startswith(f"{n} ERR AUTH wrong token"), reply
+    assert reply.endswith("3 wrong tokens, closing")
+    await asyncio.wait_for(c.eof.wait(), 2.0)
+    await c.close()
+
+
+# --- 3. the watchdog follows the motion ---------------------------------------------------
+
+async def test_stepping_down_halts_the_jog_it_started(ur5):
+    c = await owner(ur5)
+    await c.ok("JOG arm=arm axis=+y ttl=5")
+    await c.ok("HELLO role=monitor")
+    event = await c.wait_event("* WATCHDOG session=", timeout=2.0)
+    assert "reason=stepped_down" in event
+    await until_idle(c, timeout=3.0)  # long before the jog's 5 s ttl
+    await c.close()
+
+
+async def test_stepping_down_aborts_a_planned_motion_and_a_close_does_not_let_it_run(ur5):
+    c = await owner(ur5)
+    mon = await owner(ur5, "HELLO role=monitor")
+    st = await mon.ok("STATE")
+    x, y, z = (float(v) for v in st["arm.tcp"].split(",")[:3])
+    moved = await c.ok(f"MOVE arm=arm {x} {y - 0.25} {z} speed=0.05")
+    assert float(moved["duration"]) > 3.0
+    await asyncio.sleep(0.2)
+    await c.ok("HELLO role=monitor")
+    await c.close()
+    await mon.wait_event("* WATCHDOG session=", timeout=2.0)
+    await until_idle(mon, timeout=3.0)
+    await mon.close()
+
+
+async def test_a_jog_whose_ttl_exceeds_the_watchdog_is_told_so(ur5):
+    c = await owner(ur5)
+    assert await c.ok("JOG arm=arm axis=+y ttl=2") == {"watchdog": "0.5"}
+    assert await c.ok("JOG arm=arm axis=+y ttl=0.3") == {}
+    await c.ok("HALT")
+    await c.close()
+
+
+# --- 4. slots ----------------------------------------------------------------------------
+
+async def test_silent_sockets_are_closed_and_a_stop_past_the_limit_is_still_honoured(ur5):
+    squatters = [await asyncio.open_connection("127.0.0.1", ur5.port) for _ in range(16)]
+    stopper = await LineClient.connect(ur5.port)  # the 17th
+    assert await stopper.request("STOP") == "- OK drives=disabled"
+    await asyncio.wait_for(stopper.eof.wait(), 2.0)  # answered, then closed
+    busy = await LineClient.connect(ur5.port)
+    assert (await busy.request("PING")).startswith("- ERR BUSY too many connections")
+    for reader, _ in squatters:  # no HELLO within hello_timeout_s: closed
+        line = await asyncio.wait_for(reader.read(200), 5.0)
+        assert b"ERR STATE no HELLO within 1 s; closing" in line
+        assert await asyncio.wait_for(reader.read(), 2.0) == b""
+    op = await owner(ur5)  # the operator gets in again
+    assert (await op.ok("ENABLE"))["drives"] == "enabled"
+    for _, writer in squatters:
+        writer.close()
+    await op.close()
+    await stopper.close()
+    await busy.close()
+
+
+# --- 5. numbers that make sense ----------------------------------------------------------
+
+async def test_absurd_speeds_are_refused_and_the_connection_lives_on(ur5):
+    c = await owner(ur5)
+    for speed in ("5e-324", "1e-310", "1e-7", "0"):
+        reply = await c.request(f"MOVE arm=arm 0.4 0.1 0.4 speed={speed}")
+        assert reply.startswith("- ERR BAD_ARG") and f"speed={speed}" in reply, reply
+    assert (await c.request("PING")).startswith("- OK t=")
+    await c.close()
+
+
+async def test_a_motion_that_would_take_too_long_is_err_limit(ur5):
+    c = await owner(ur5)
+    await c.ok("SPEED 0.01")
+    st = await c.ok("STATE")
+    x, y, z = (float(v) for v in st["arm.tcp"].split(",")[:3])
+    reply = await c.request(f"MOVE arm=arm {x} {y - 0.3} {z} speed=0.01")
+    assert reply.startswith("- ERR LIMIT MOVE: would take") and "limit is 120 s" in reply, reply
+    await c.close()
+
+
+async def test_a_nearly_unit_quaternion_is_normalized_and_said_so(ur5):
+    c = await owner(ur5)
+    fields = await c.ok("FRAME g 0 0 0 0.7078 0 0 0.7071")
+    assert fields["normalized"] == "1" and fields["qnorm"] == "1.000486"
+    await c.ok("JOG arm=arm axis=+x frame=g ttl=0.05")
+    await c.close()
+
+
+async def test_a_bug_inside_a_request_answers_internal_halts_and_keeps_the_connection(
+        ur5, monkeypatch):
+    c = await owner(ur5)
+    await c.ok("JOG arm=arm axis=+y ttl=5")
+
+    def broken(req):
+        raise ValueError("profile needs finite peak")
+
+    monkeypatch.setattr(ur5.robot, "plan", broken)
+    reply = await c.request("MOVE arm=arm 0.4 0.1 0.4")
+    assert reply.startswith("- ERR INTERNAL MOVE failed in the decoder (ValueError"), reply
+    await until_idle(c, timeout=3.0)
+    assert (await c.request("PING")).startswith("- OK t=")
+    await c.close()
+
+
+# --- 6. small rules ----------------------------------------------------------------------
+
+async def test_blank_lines_are_ignored_but_control_bytes_get_parse(ur5):
+    c = await LineClient.connect(ur5.port)
+    c.write(b"\n   \n\r\n")
+    for line in (b"\x0b\n", b"\x0c\n", b"\t\n"):
+        reply = await c.request(line)
+        assert reply.startswith("- ERR PARSE control character"), (line, reply)
+    assert (await c.request("1 PING")).startswith("1 OK")  # nothing owed for the blanks
+    await c.close()
+
+
+async def test_halt_is_allowed_before_hello_like_stop_and_monitors_read_speed(ur5):
+    c = await LineClient.connect(ur5.port)
+    assert await c.request("4 HALT") == "4 OK"
+    await c.ok("HELLO role=monitor")
+    assert 0 < float((await c.ok("SPEED"))["speed"]) <= 1
+    assert (await c.request("SPEED 0.5")).startswith("- ERR STATE SPEED needs the control role")
+    await c.close()
+
+
+def test_the_token_comes_from_the_flag_a_file_or_the_environment(tmp_path):
+    from gesture_bridge.cli import TOKEN_ENV, build_parser, resolve_token
+
+    parser = build_parser()
+    path = tmp_path / "token"
+    path.write_text(f"{TOKEN}\nignored\n")
+    env = {TOKEN_ENV: "from-the-environment"}
+    assert resolve_token(parser.parse_args(["decoder", "--token", "x"]), env) == "x"
+    assert resolve_token(parser.parse_args(["decoder", "--token", ""]), env) == ""
+    assert resolve_token(parser.parse_args(["decoder", "--token-file", str(path)]), env) == TOKEN
+    assert resolve_token(parser.parse_args(["decoder"]), env) == "from-the-environment"
+    assert resolve_token(parser.parse_args(["decoder"]), {}) is None
+    path.write_text("\n")
+    with pytest.raises(ValueError, match="first line is empty"):
+        resolve_token(parser.parse_args(["decoder", "--token-file", str(path)]), env)
+    with pytest.raises(SystemExit):  # one or the other
+        parser.parse_args(["decoder", "--token", "x", "--token-file", str(path)])
