@@ -27,6 +27,10 @@ Rules:
   also replaces the last JOG of an arm).
 - Every change of what the system believes is a feedback line (the
   multi-robot paper's lesson: tell the person what the system believes).
+- **Deliberate acts show their build-up.** A gesture that is held on purpose before it
+  counts (``progress: true`` in the vocabulary: the open palm that switches the arm) sends
+  ``progress`` events while it builds up; each is a feedback line saying what it will do
+  (``OPEN_PALM: arming arm=right 40%``), so the person sees it coming and can let go.
 """
 
 from __future__ import annotations
@@ -108,6 +112,9 @@ class GestureControl:
     refresh: float = 0.033
     armed: bool = True
     feedback: list[str] = field(default_factory=list)
+    describe: Callable[[str], str] = str
+    """What a bound line will do, in the words of a progress line (the controller names the
+    arm ``@arm next`` will select: ``arm=right``); default: the line itself."""
     _active: dict[str, _ActiveJog] = field(default_factory=dict)
 
     def say(self, t: float, text: str) -> None:
@@ -132,6 +139,12 @@ class GestureControl:
             return [Command(line, "stop", ev.gesture, ev.t, ev.arrival_ns)]
         if ev.phase == "start":
             return self._start(ev)
+        if ev.phase == "progress":
+            line = self.bind(ev.gesture, self.mode)
+            if line is not None:
+                self.say(ev.t, f"{ev.gesture}: arming {self.describe(line)} "
+                               f"{100 * (ev.progress or 0.0):.0f}%")
+            return []
         if ev.phase == "end":
             act = self._active.get(ev.modality)
             if act is not None and act.gesture == ev.gesture:

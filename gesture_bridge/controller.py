@@ -124,7 +124,8 @@ class Controller:
                        if options.filter else None)
         self.control = GestureControl(self._binder(self.vocabulary),
                                       self._discrete(self.vocabulary),
-                                      mode=self.mode, refresh=options.refresh)
+                                      mode=self.mode, refresh=options.refresh,
+                                      describe=self._describe)
         self.pointing = self._make_pointing(self.vocabulary)
         self.link = DecoderLink(host, port, token=options.token, on_event=self._decoder_event,
                                 on_status=self._status, on_connect=self._connected,
@@ -310,16 +311,27 @@ class Controller:
         self._flush_feedback()
         return sent
 
+    def _arm_target(self, word: str) -> tuple[str, list[str]]:
+        """The arm ``@arm WORD`` selects now, and the robot's choices."""
+        arms = self.link.session_info.get("arms", "left,right").split(",")
+        choices = [*arms, "both"] if len(arms) > 1 else arms
+        if word == "next":
+            return (choices[(choices.index(self.arm) + 1) % len(choices)]
+                    if self.arm in choices else choices[0]), choices
+        return word, choices
+
+    def _describe(self, line: str) -> str:
+        """What a bound line will do, for progress feedback (``@arm next`` → ``arm=right``)."""
+        words = line.split()
+        if len(words) == 2 and words[0] == "@arm":
+            return f"arm={self._arm_target(words[1])[0]}"
+        return line
+
     def _directive(self, cmd: Command) -> None:
         words = cmd.line.split()
         say = self.control.say
         if words[0] == "@arm":
-            arms = self.link.session_info.get("arms", "left,right").split(",")
-            choices = [*arms, "both"] if len(arms) > 1 else arms
-            target = words[1]
-            if target == "next":
-                target = choices[(choices.index(self.arm) + 1) % len(choices)] \
-                    if self.arm in choices else choices[0]
+            target, choices = self._arm_target(words[1])
             if target not in choices:
                 say(cmd.t, f"{cmd.gesture}: this robot has no arm {target!r} "
                            f"({', '.join(choices)})")

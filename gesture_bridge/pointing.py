@@ -406,6 +406,10 @@ class PointAndGo:
             elif ev.phase == "start":
                 self._to_idle(ev.t)
             return []
+        if ev.gesture == self.confirm and ev.phase == "progress" and self.state == "pointing":
+            self.say(ev.t, f"{ev.gesture}: confirming {100 * (ev.progress or 0.0):.0f}%, keep "
+                           "the thumb out")
+            return []
         if ev.gesture != self.confirm or ev.phase != "start":
             return []
         if self.state in ("confirmed", "moving"):

@@ -95,6 +95,7 @@ from .recognizers import (
     PostureSpec,
     Recognizer,
     Relation,
+    SequenceRule,
     SwipeRecognizer,
     SwipeSpec,
     Timing,
@@ -281,9 +282,23 @@ class Vocabulary:
             out.append(SwipeRecognizer(by_kind["swipe"]))  # type: ignore[arg-type]
         return out
 
+    def sequence_rules(self) -> list[SequenceRule]:
+        """The ``after`` rules of this vocabulary's hand poses (see
+        :mod:`gesture_bridge.recognizers.sequence`)."""
+        out = []
+        for g in self.gestures.values():
+            spec = g.spec
+            if isinstance(spec, HandPoseSpec) and spec.after is not None:
+                a = self.gestures[spec.after].spec
+                out.append(SequenceRule(
+                    gesture=g.name, after=spec.after, hold=spec.timing.hold,
+                    within=spec.within, travel=spec.travel,
+                    fingers=changed_fingers(a, spec) if spec.travel is not None else ()))
+        return out
+
     def recognizer(self) -> GestureRecognizer:
         """A fresh :class:`GestureRecognizer` over all of this vocabulary's recognizers."""
-        return GestureRecognizer(self.recognizers())
+        return GestureRecognizer(self.recognizers(), self.sequence_rules())
 
     def command_for(self, gesture: str, mode: str | None = None, **placeholders: Any) -> str | None:
         """The command line a gesture sends in ``mode`` (None: the default mode).
@@ -310,6 +325,14 @@ class Vocabulary:
         except KeyError as e:
             raise ValueError(
                 f"the binding of {gesture} needs placeholder {{{e.args[0]}}}") from None
+
+
+def changed_fingers(a: GestureSpec, b: GestureSpec) -> tuple[str, ...]:
+    """Fingers one of two hand gestures requires extended and the other curled."""
+    ea, ca = getattr(a, "extended", frozenset()), getattr(a, "curled", frozenset())
+    eb, cb = getattr(b, "extended", frozenset()), getattr(b, "curled", frozenset())
+    diff = (ea & cb) | (ca & eb)
+    return tuple(f for f in FINGER_NAMES if f in diff)
 
 
 # --- YAML with line numbers ------------------------------------------------------
@@ -437,20 +460,20 @@ def _body_length(r: _Reader, node: Node, what: str, lo_m: float, hi_m: float) ->
 
 _TOP_KEYS = ("vocabulary", "modality", "layout", "description", "modes", "defaults", "gestures",
              "bindings", "extends")
-_TIMING_KEYS = ("hold", "release", "grace", "hold_period")
+_TIMING_KEYS = ("hold", "release", "grace", "hold_period", "flicker", "progress")
 _SWIPE_KEYS = ("within", "min_length", "min_speed", "max_duration", "refractory", "return_window")
 _COMMON_KEYS = ("kind", "description", "stop")
 _KIND_KEYS = {
     "posture": _TIMING_KEYS + ("all", "max_speed"),
     "hand_pose": _TIMING_KEYS + ("hand", "extended", "curled", "count", "grab", "pinch",
-                                 "max_speed"),
+                                 "max_speed", "still", "after", "within", "travel"),
     "swipe": ("hand", "fingers", "extended", "direction") + _SWIPE_KEYS,
     "pointing": _TIMING_KEYS + ("hand", "finger", "joints", "thumb", "max_speed", "steadiness",
                                 "window"),
 }
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 _TIMING_RANGE = {"hold": (0.0, 10.0), "release": (0.0, 10.0), "grace": (0.0, 5.0),
-                 "hold_period": (0.0, 10.0)}
+                 "hold_period": (0.0, 10.0), "flicker": (0.0, 1.0)}
 _SWIPE_RANGE: dict[str, tuple[str, float, float, bool]] = {
     "within": ("angle", 0.0, math.pi / 2, True),
     "min_length": ("length", 0.0, 2.0, True),
@@ -501,6 +524,8 @@ class _Loader:
         self.modality: str | None = None
         self.layout: str | None = None
         self.joints: frozenset[str] = PORTABLE_JOINTS
+        self.after_nodes: dict[str, Node] = {}
+        """Hand poses with ``after``: the node of that key, checked once all are loaded."""
 
     def load(self, root: Node) -> Vocabulary | None:
         r = self.r
@@ -557,6 +582,7 @@ class _Loader:
                                    f"{gestures[name].where} (extended); rename it")
             gestures.update(own)
             defined.update(own_defined)
+        self._check_after(gestures)
         bindings: dict[str, Binding] = {}
         if "bindings" in top:
             bindings = self._bindings(top["bindings"][1], gestures, defined, modes)
@@ -568,6 +594,27 @@ class _Loader:
             sources=(r.filename,), description=description)
 
     # -- sections
+
+    def _check_after(self, gestures: dict[str, Gesture]) -> None:
+        """``after: A`` names another, non-stop hand pose or pointing gesture of this file;
+        with ``travel`` the two differ in at least one finger."""
+        for name, node in self.after_nodes.items():
+            g = gestures.get(name)
+            if g is None or not isinstance(g.spec, HandPoseSpec):
+                continue
+            a = gestures.get(g.spec.after or "")
+            if a is None:
+                self.r.error(node, f"after {g.spec.after!r}: no such gesture"
+                             + _did_you_mean(str(g.spec.after), gestures))
+            elif a.name == name:
+                self.r.error(node, f"gesture {name!r} cannot follow itself")
+            elif a.kind not in ("hand_pose", "pointing") or a.stop or g.stop:
+                self.r.error(node, f"after {a.name!r}: a pose can only follow a non-stop hand "
+                                   "pose or pointing gesture, and not be a stop itself")
+            elif g.spec.travel is not None and not changed_fingers(a.spec, g.spec):
+                self.r.error(node, f"travel: {a.name!r} and {name!r} differ in no finger "
+                                   "(travel measures the fingers one extends and the other "
+                                   "curls)")
 
     def _extends(self, node: Node) -> Vocabulary | None:
         """The vocabulary named by ``extends:`` (a path relative to this file)."""
@@ -614,12 +661,22 @@ class _Loader:
     def _timing(self, m: dict[str, tuple[Node, Node]], base: Timing) -> Timing:
         values = {}
         for key in _TIMING_KEYS:
-            if key in m:
-                lo, hi = _TIMING_RANGE[key]
-                v = self.r.quantity(m[key][1], "duration", key, lo, hi)
-                if v is not None:
-                    values[key] = v
-        return replace(base, **values)
+            if key not in m:
+                continue
+            if key == "progress":
+                b = self.r.boolean(m[key][1], key)
+                if b is not None:
+                    values[key] = b
+                continue
+            lo, hi = _TIMING_RANGE[key]
+            v = self.r.quantity(m[key][1], "duration", key, lo, hi)
+            if v is not None:
+                values[key] = v
+        out = replace(base, **values)
+        if "flicker" in m and out.flicker >= out.hold > 0.0:
+            self.r.error(m["flicker"][1], f"flicker {_fmt(out.flicker, 'duration')} must be "
+                                          f"shorter than hold {_fmt(out.hold, 'duration')}")
+        return out
 
     def _swipe_params(self, m: dict[str, tuple[Node, Node]], base: SwipeSpec) -> SwipeSpec:
         values = {}
@@ -917,6 +974,24 @@ class _Loader:
         vmax = None
         if "max_speed" in m:
             vmax = r.quantity(m["max_speed"][1], "speed", "max_speed", 0.0, 20.0, lo_open=True)
+        still = None
+        if "still" in m:
+            still = r.quantity(m["still"][1], "speed", "still", 0.0, 5.0, lo_open=True)
+        after = None
+        if "after" in m:
+            after = r.string(m["after"][1], "after")
+            if after is not None:
+                self.after_nodes[name] = m["after"][1]
+        within, travel = 0.2, None
+        for key in ("within", "travel"):
+            if key in m and "after" not in m:
+                r.error(m[key][0], f"{key} is for a pose that follows another (give after: "
+                                   "GESTURE)")
+        if "within" in m:
+            w = r.quantity(m["within"][1], "duration", "within", 0.0, 5.0)
+            within = w if w is not None else within
+        if "travel" in m:
+            travel = r.quantity(m["travel"][1], "length", "travel", 0.0, 0.3, lo_open=True)
         if len(r.errors) > n_err or ext is None or curl is None:
             return None
         if not (ext or curl or count or grab or pinch):
@@ -934,7 +1009,7 @@ class _Loader:
             return None
         return HandPoseSpec(name=name, hand=hand, extended=ext, curled=curl,  # type: ignore
                             count=count, grab=grab, pinch=pinch, max_speed=vmax, timing=timing,
-                            stop=stop)
+                            stop=stop, still=still, after=after, within=within, travel=travel)
 
     def _pointing(self, name: str, knode: Node, m: dict, timing: Timing,
                   stop: bool) -> PointingSpec | None:

@@ -185,7 +185,7 @@ async def test_bad_decoder_address_is_a_clear_error():
 
 async def test_open_palm_switches_the_jogged_arm(decoder, tmp_path):
     path = script(tmp_path, "  - gesture: idle, for: 0.5s, modality: hand\n"
-                            "  - gesture: OPEN_PALM, for: 0.6s\n"
+                            "  - gesture: OPEN_PALM, for: 1.5s\n"
                             "  - gesture: idle, for: 0.8s, modality: hand\n"
                             "  - gesture: SWIPE_UP\n  - gesture: idle, for: 0.5s, modality: hand\n")
     out: list[str] = []
@@ -194,3 +194,5 @@ async def test_open_palm_switches_the_jogged_arm(decoder, tmp_path):
     assert [r.command.line for r in report.commands if r.command.kind == "motion"] == [
         "JOG arm=right axis=+x ttl=1"]
     assert ctl.arm == "right" and any("arm left → right" in line for line in out)
+    # the deliberate hold showed its build-up, naming the arm it will select
+    assert any("OPEN_PALM: arming arm=right 40%" in line for line in out)

@@ -117,5 +117,6 @@ def test_decisions_come_within_the_hold_time_of_the_pose_being_reached(body_tall
         hold = 0.1 if g == "STOP" else 0.2
         assert max(lat) <= hold + 0.15, (g, lat)
     for g, lat in hand_tally.latency.items():
-        bound = 0.1 + 0.15 if g in ("FIST", "OPEN_PALM") else 0.45 + 1 / 110
+        # OPEN_PALM is a deliberate 1 s hold, once the 0.2 s stillness window knows the palm
+        bound = {"FIST": 0.1 + 0.15, "OPEN_PALM": 1.0 + 0.2 + 0.15}.get(g, 0.45 + 1 / 110)
         assert max(lat) <= bound, (g, lat)

@@ -545,10 +545,16 @@ def test_a_held_fist_is_the_hand_stop(hand_vocab):
     assert 0.95 - 1e-9 <= end.t <= 0.95 + 1 / HAND_RATE + 1e-9       # release 150 ms
 
 
-def test_an_open_palm_is_recognized_and_switches_the_arm(hand_vocab):
+def test_an_open_palm_held_still_for_its_hold_switches_the_arm(hand_vocab):
     rec = hand_vocab.recognizer()
-    ev = run(rec, _pose_frames(0.0, 0.5, extended=FINGER_NAMES, grab=0.0))
+    ev = run(rec, _pose_frames(0.0, 1.5, extended=FINGER_NAMES, grab=0.0))
     assert starts(ev) == ["OPEN_PALM"]
+    # held 1 s once the stillness window (0.8 x 0.2 s) knows the palm is still
+    assert 1.16 - 1e-9 <= ev[[e.phase for e in ev].index("start")].t <= 1.16 + 2 / HAND_RATE
+    assert [round(e.progress, 1) for e in ev if e.phase == "progress"] == [0.2, 0.4, 0.6, 0.8]
+    # shorter is nothing
+    assert starts(run(hand_vocab.recognizer(),
+                      _pose_frames(0.0, 1.1, extended=FINGER_NAMES, grab=0.0))) == []
     assert hand_vocab.command_for("OPEN_PALM", arm="left") == "@arm next"
     # a half-closed hand is neither
     ev = run(hand_vocab.recognizer(), _pose_frames(0.0, 0.5, extended=("thumb",), grab=0.5))
@@ -571,7 +577,7 @@ def test_each_hand_holds_its_own_pose(hand_vocab):
     frames = [HandFrame(timestamp=k / HAND_RATE,
                         hands=(hand("left", extended=(), grab=1.0),
                                hand("right", extended=FINGER_NAMES)))
-              for k in range(40)]
+              for k in range(140)]
     ev = run(rec, frames)
     assert sorted((e.gesture, e.side) for e in ev if e.phase == "start") == [
         ("FIST", "left"), ("OPEN_PALM", "right")]
@@ -616,7 +622,7 @@ def test_a_real_leap_recording_of_two_grabs_gives_two_fists_and_no_swipe(hand_vo
 
     _, frames = load_leap_recording(LEAP_DATA / "grab.json")
     ev = run(hand_vocab.recognizer(), (parse_leap_frame(d) for d in frames))
-    assert [g for g in starts(ev) if g != "OPEN_PALM"] == ["FIST", "FIST"]
+    assert starts(ev) == ["FIST", "FIST"]  # and no open palm: it opens, but not for 1 s
 
 
 # --- pointing (vocabularies/pointing.yaml) ----------------------------------------------
@@ -632,6 +638,8 @@ def pointing_hand(t: float, *, thumb: bool = False, sweep: float = 0.0, side: st
     extended = ("index", "thumb") if thumb else ("index",)
     h = hand(side=side, extended=extended, velocity=(speed, 0.0, 0.0))
     h.finger("index").joints[:] = [mcp + k * d for k in (0.0, 0.04, 0.065, 0.085)]
+    # the thumb tip tucked under the index, or out to the side: 51 mm apart
+    h.finger("thumb").joints[3] = (-0.05, 0.01, 0.25) if thumb else (0.0, 0.02, 0.235)
     return h
 
 
@@ -663,14 +671,14 @@ def test_a_sweeping_ray_or_a_moving_hand_is_not_pointing(pointing_vocab):
 def test_the_thumb_out_ends_pointing_and_is_the_pistol(pointing_vocab):
     rec = pointing_vocab.recognizer()
     ev = run(rec, pointing_frames(0.0, 1.0) + pointing_frames(1.0, 0.5, thumb=True))
-    main = [(e.gesture, e.phase) for e in ev if e.phase != "hold"]
+    main = [(e.gesture, e.phase) for e in ev if e.phase not in ("hold", "progress")]
     assert main == [("POINT", "start"), ("PISTOL", "start"), ("POINT", "end")] or \
         main == [("POINT", "start"), ("POINT", "end"), ("PISTOL", "start")]
-    pistol = next(e for e in ev if e.gesture == "PISTOL")
-    assert 1.12 - 1e-9 <= pistol.t <= 1.12 + 2 / HAND_RATE        # hold 120 ms
-    # a pistol from the start is never pointing
+    pistol = next(e for e in ev if e.gesture == "PISTOL" and e.phase == "start")
+    assert 1.3 - 1e-9 <= pistol.t <= 1.3 + 2 / HAND_RATE          # hold 300 ms
+    # a pistol from the start follows no point: it is nothing
     assert starts(run(pointing_vocab.recognizer(),
-                      pointing_frames(0.0, 1.0, thumb=True))) == ["PISTOL"]
+                      pointing_frames(0.0, 1.0, thumb=True))) == []
 
 
 def test_the_ray_joints_and_finger_are_configurable():

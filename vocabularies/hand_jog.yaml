@@ -10,8 +10,9 @@
 #   SWIPE3_RIGHT  three fingers (index, middle, ring) left to right -> +z (as FORWARD)
 #   SWIPE3_LEFT   three fingers right to left                      -> -z (as BACKWARD)
 #   FIST          a held fist: the hand STOP                        -> STOP (drives off)
-#   OPEN_PALM     five fingers extended, open hand: the controller switches the arm that
-#                 the jogs move (left → right → both), which the paper leaves to the robot side
+#   OPEN_PALM     five fingers extended, open hand held still for 1 s: the controller switches
+#                 the arm that the jogs move (left → right → both), which the paper leaves to
+#                 the robot side
 #
 # Choices where the paper is ambiguous:
 # - It pairs "left to right and the opposite" with right and left without saying
@@ -88,9 +89,23 @@ gestures:
 
   OPEN_PALM:
     kind: hand_pose
-    description: open hand, five fingers extended
+    description: open hand, five fingers extended, held still on purpose
     count: 5
     grab: [0.0, 0.2]
+    # A deliberate act, not a hand that happens to be open: switching the arm changes what
+    # the next swipe moves. Real Leap recordings open the hand for up to 0.84 s while doing
+    # something else (HandSplay: a spread hand shown to the sensor; pinch, grab: 0.65 s,
+    # 0.53 s), and a wave or a two-hand flap is open but moving. So: held for 1 s (a
+    # dwell a person times on purpose; 'arming' feedback at every 20 %), with the palm
+    # still: its drift over 0.2 s under 150 mm/s (a held hand drifts < 60 mm/s in the
+    # recordings, tremor averaged out; a wave or flap runs at 0.3-1.5 m/s and is below
+    # 150 mm/s only around its turning points, never for a second). Flag flips of up to
+    # 80 ms (the Leap's extended flags drop out for a few frames) neither break nor count
+    # towards the hold.
+    hold: 1s
+    still: 150mm/s
+    flicker: 80ms
+    progress: true
 
 bindings:
   SWIPE_UP: "JOG arm={arm} axis=+x ttl=1"

@@ -6,8 +6,8 @@
 #            surface of the cell (vocabularies/cells/*.yaml). Sends nothing itself:
 #            the controller's PointAndGo shows the pointed spot live (the paper's
 #            visual feedback) while it is held.
-#   PISTOL   the thumb extended while still pointing ("pistol", Figure 6b): the
-#            command gesture. It confirms the spot PointAndGo has seen held steady
+#   PISTOL   the thumb extended while still pointing ("pistol", Figure 6b), out of a
+#            steady POINT and held 300 ms: the command gesture. It confirms the spot PointAndGo has seen held steady
 #            and sends one MOVE there (Figure 8). Without a steady target it sends
 #            nothing and says why.
 #
@@ -51,7 +51,16 @@ gestures:
     extended: [index, thumb]
     curled: [middle, ring, pinky]
     max_speed: 300mm/s
-    hold: 120ms
+    # A deliberate act: out of a steady POINT of the same hand (POINT active when the
+    # thumb came out, or at most 200 ms before; one confirm per POINT), the thumb really
+    # moving (its tip 20 mm or more from where it was, in palm coordinates: a relaxed
+    # hand's thumb flag flips with the thumb where it was), and held 300 ms with no flip
+    # back (the Leap's flag dropouts last tens of ms; a thumb-out takes 0.1-0.2 s).
+    after: POINT
+    within: 200ms
+    travel: 20mm
+    hold: 300ms
+    progress: true
 
 bindings:
   POINT: null                                          # PointAndGo gives live feedback

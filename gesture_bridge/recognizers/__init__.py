@@ -5,7 +5,8 @@ One recognizer per gesture kind (:class:`PostureRecognizer` for body postures,
 for hands), built from
 the spec dataclasses the vocabulary loader produces; :class:`GestureRecognizer`
 feeds each frame to the recognizers of its modality and returns their events
-with stop events first.
+with stop events first, through the :class:`SequenceGate` of the vocabulary's
+``after`` rules (a gesture that only counts right after another).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from .events import GestureEvent, Modality, Phase, Recognizer, stop_first
 from .hand_pose import HandPoseRecognizer, HandPoseSpec
 from .pointing import PointingRecognizer, PointingSpec, finger_ray
 from .posture import AnyOf, Direction, Length, PostureRecognizer, PostureSpec, Relation
+from .sequence import SequenceGate, SequenceRule
 from .swipe import DIRECTIONS, SwipeRecognizer, SwipeSpec
 
 __all__ = [
@@ -39,6 +41,8 @@ __all__ = [
     "PostureSpec",
     "Recognizer",
     "Relation",
+    "SequenceGate",
+    "SequenceRule",
     "SwipeRecognizer",
     "SwipeSpec",
     "Timing",
@@ -54,8 +58,10 @@ class GestureRecognizer:
     events of one frame come back with stop events first.
     """
 
-    def __init__(self, recognizers: Sequence[Recognizer]) -> None:
+    def __init__(self, recognizers: Sequence[Recognizer],
+                 rules: Sequence[SequenceRule] = ()) -> None:
         self.recognizers = tuple(recognizers)
+        self.gate = SequenceGate(rules)
         self._body = tuple(r for r in self.recognizers if r.modality == "body")
         self._hand = tuple(r for r in self.recognizers if r.modality == "hand")
         self.gestures = tuple(g for r in self.recognizers for g in r.gestures)
@@ -69,13 +75,18 @@ class GestureRecognizer:
         else:
             raise TypeError(f"not a frame: {type(frame).__name__}")
         if len(group) == 1:
-            return group[0].feed(frame)
-        events: list[GestureEvent] = []
-        for r in group:
-            events.extend(r.feed(frame))
-        return stop_first(events)
+            events = group[0].feed(frame)
+        else:
+            events = []
+            for r in group:
+                events.extend(r.feed(frame))
+            events = stop_first(events)
+        if isinstance(frame, HandFrame) and self.gate.rules:
+            return self.gate.filter(frame, events)
+        return events
 
     def reset(self) -> None:
         """Forget all state, as freshly built."""
         for r in self.recognizers:
             r.reset()
+        self.gate.reset()

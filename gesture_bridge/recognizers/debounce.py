@@ -21,6 +21,18 @@ Per gesture (hold ``H``, release ``R``, grace ``G``, hold period ``P``):
    every frame); ``end`` once released. A False spell shorter than ``R`` keeps
    the gesture active (hysteresis) and emits no ``hold`` while it lasts.
 
+Flicker (``F``, 0 by default: off). A sensor's finger flags and speed estimates flip for a
+frame or a few (the Leap SDK's extended flags do); with ``F > 0`` a False spell of at most
+``F`` while a gesture builds up does not start its hold over: the hold resumes where it
+was, and the time in the spell does not count towards it (``H`` is matched time). A longer
+spell starts the hold over, as with ``F = 0``.
+
+Progress (``progress``, off by default). While a gesture with ``progress`` builds up (``e``
+True, not yet started), a ``progress`` decision is emitted each time its matched time
+passes another 1/:data:`PROGRESS_STEPS` of ``H`` (20 %, 40 %, ... short of 100 %, which is
+``start``), so a person holding a deliberate pose sees it build up;
+:meth:`ExclusiveGroup.fraction` tells how far.
+
 Mutual exclusion within a group (one group per modality, and per hand for hand
 poses): at most one non-stop gesture is active. The active one stays active
 while its ``e`` is True, even if another gesture also qualifies (an overlap the
@@ -57,9 +69,15 @@ class Timing:
     """How long a missing input keeps the last decision."""
     hold_period: float = 0.1
     """Minimum spacing of ``hold`` events; 0 emits one on every frame."""
+    flicker: float = 0.0
+    """False spells up to this long do not start the hold over (0: every one does)."""
+    progress: bool = False
+    """Emit ``progress`` decisions while the gesture builds up."""
 
 
-START, HOLD, END = "start", "hold", "end"
+START, HOLD, END, PROGRESS = "start", "hold", "end", "progress"
+PROGRESS_STEPS = 5
+"""``progress`` decisions come at every 1/5 (20 %) of the hold time."""
 
 
 class ExclusiveGroup:
@@ -72,8 +90,11 @@ class ExclusiveGroup:
 
     __slots__ = (
         "_active",
+        "_credit",
         "_current",
         "_eff",
+        "_flicker",
+        "_last_true",
         "_grace",
         "_hold",
         "_known",
@@ -81,6 +102,8 @@ class ExclusiveGroup:
         "_n",
         "_others",
         "_period",
+        "_progress",
+        "_reported",
         "_release",
         "_since",
         "_stops",
@@ -94,6 +117,8 @@ class ExclusiveGroup:
         self._release = [tm.release for tm in timings]
         self._grace = [tm.grace for tm in timings]
         self._period = [tm.hold_period for tm in timings]
+        self._flicker = [tm.flicker for tm in timings]
+        self._progress = [tm.progress and not s for tm, s in zip(timings, stops, strict=True)]
         self._stops = [i for i, s in enumerate(stops) if s]
         self._others = [i for i, s in enumerate(stops) if not s]
         self.reset()
@@ -106,6 +131,9 @@ class ExclusiveGroup:
         self._known = [-math.inf] * n
         self._active = [False] * n
         self._last_hold = [-math.inf] * n
+        self._credit = [0.0] * n
+        self._last_true = [-math.inf] * n
+        self._reported = [0] * n
         self._current: int | None = None
 
     @property
@@ -113,8 +141,16 @@ class ExclusiveGroup:
         """Indices of the active gestures (stop gestures first)."""
         return [i for i in self._stops + self._others if self._active[i]]
 
+    def held(self, i: int, t: float) -> float:
+        """Matched time (s) towards gesture ``i``'s hold at ``t`` (0 while it is False)."""
+        return self._credit[i] + (t - self._since[i]) if self._eff[i] else 0.0
+
+    def fraction(self, i: int) -> float:
+        """How far gesture ``i`` has built up at its last ``progress`` decision, 0..1."""
+        return self._reported[i] / PROGRESS_STEPS
+
     def _qualified(self, i: int, t: float) -> bool:
-        return self._eff[i] and t - self._since[i] >= self._hold[i] - TIME_EPS
+        return self._eff[i] and self.held(i, t) >= self._hold[i] - TIME_EPS
 
     def _released(self, i: int, t: float) -> bool:
         return (not self._eff[i]) and t - self._since[i] >= self._release[i] - TIME_EPS
@@ -127,6 +163,8 @@ class ExclusiveGroup:
 
     def _start(self, i: int, t: float, out: list[tuple[int, str]]) -> None:
         self._active[i] = True
+        self._credit[i] = 0.0
+        self._reported[i] = 0
         self._last_hold[i] = t
         out.append((i, START))
 
@@ -142,8 +180,16 @@ class ExclusiveGroup:
             else:
                 known[i] = t
             if r != eff[i]:
+                if not r:  # a False spell begins: bank the matched run (bridged if short)
+                    self._credit[i] = (0.0 if self._active[i] or self._flicker[i] <= 0.0
+                                       else self._credit[i] + self._last_true[i] - since[i])
+                elif t - since[i] > self._flicker[i] + TIME_EPS:  # the spell was too long
+                    self._credit[i] = 0.0
+                    self._reported[i] = 0
                 eff[i] = r
                 since[i] = t
+            if eff[i]:
+                self._last_true[i] = t
 
         out: list[tuple[int, str]] = []
         active = self._active
@@ -167,25 +213,41 @@ class ExclusiveGroup:
                 out.append((cur, END))
             return out
 
+        self._arbitrate(cur, t, out)
+        self._progress_due(t, out)
+        return out
+
+    def _arbitrate(self, cur: int | None, t: float, out: list[tuple[int, str]]) -> None:
+        eff, active = self._eff, self._active
         if cur is not None:
             if eff[cur]:
                 self._hold_due(cur, t, out)
-                return out
+                return
             released = self._released(cur, t)
             successor = next((j for j in self._others if j != cur and self._qualified(j, t)), None)
             if not released and successor is None:
-                return out
+                return
             active[cur] = False
             self._current = None
             out.append((cur, END))
             if successor is not None:
                 self._current = successor
                 self._start(successor, t, out)
-            return out
-
+            return
         for j in self._others:
             if self._qualified(j, t):
                 self._current = j
                 self._start(j, t, out)
                 break
-        return out
+
+    def _progress_due(self, t: float, out: list[tuple[int, str]]) -> None:
+        for i in self._others:
+            if not self._progress[i] or self._active[i] or not self._eff[i]:
+                continue
+            hold = self._hold[i]
+            step = (PROGRESS_STEPS - 1 if hold <= 0.0 else
+                    min(PROGRESS_STEPS - 1, int(self.held(i, t) / hold * PROGRESS_STEPS
+                                                + TIME_EPS)))
+            if step > self._reported[i]:
+                self._reported[i] = step
+                out.append((i, PROGRESS))

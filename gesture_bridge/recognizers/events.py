@@ -11,6 +11,9 @@ Phases:
   hold time; a swipe has been completed). A swipe emits only ``start``.
 - ``hold``: a started posture or hand pose still holds (at its ``hold_period``,
   see :mod:`gesture_bridge.recognizers.debounce`); hold-to-run jogs refresh on it.
+- ``progress``: a posture or hand pose whose timing asks for it (``progress: true``) is
+  building up towards its ``start``; :attr:`GestureEvent.progress` says how far (0..1).
+  Feedback only: it decides nothing.
 - ``end``: a started posture or hand pose has been false for its release time,
   or was preempted (by a stop gesture, or by another gesture of its exclusive
   group while it was already false).
@@ -23,7 +26,7 @@ from typing import Literal, Protocol
 
 from ..frames import Frame
 
-Phase = Literal["start", "hold", "end"]
+Phase = Literal["start", "hold", "end", "progress"]
 Modality = Literal["body", "hand"]
 
 
@@ -45,6 +48,8 @@ class GestureEvent:
     """0..1: tracker confidence of the inputs the decision used (see each recognizer)."""
     is_stop: bool = False
     """The gesture is marked ``stop: true``: the controller sends it ahead of anything queued."""
+    progress: float | None = None
+    """For ``progress`` events: the fraction of the hold time held so far (0..1)."""
 
 
 class Recognizer(Protocol):

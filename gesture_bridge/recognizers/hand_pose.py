@@ -7,7 +7,16 @@ A pose matches one tracked hand when all of its constraints hold:
 - ``grab_strength`` (0 open .. 1 fist) within ``grab``, ``pinch_strength``
   within ``pinch`` (inclusive ranges);
 - ``|palm_velocity| <= max_speed`` (m/s) when given, so a moving hand does not
-  hold a pose.
+  hold a pose;
+- held *still* (``still``, m/s, when given): the palm's drift over the last
+  :data:`STILL_WINDOW` s, ``‖p̄₂ − p̄₁‖ / (W/2)`` with p̄₁, p̄₂ the mean palm positions of
+  the window's first and second halves, is at most ``still``. Unlike the sensor's
+  instantaneous ``palm_velocity`` it averages out tremor (8–12 Hz) and single-frame
+  spikes, so it tells a hand held still from a waving one; it is unknown (no match) until
+  the hand has been tracked for most of a window.
+
+A pose may also have to *follow* another gesture of the same hand (``after``, e.g. the
+pistol after a steady point); :mod:`.sequence` enforces that on the events.
 
 Each hand side (``left``, ``right``) has its own exclusive group (see
 :mod:`.debounce`): the two hands may hold different poses, one pose per hand. A
@@ -18,16 +27,40 @@ grace time. Event confidence is the tracker's hand confidence.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
 from ..frames import FINGER_NAMES, Hand, HandFrame
-from .debounce import ExclusiveGroup, Timing
+from .debounce import PROGRESS, ExclusiveGroup, Timing
 from .events import GestureEvent, stop_first
 
 HandSide = Literal["any", "left", "right"]
 SIDES: tuple[str, str] = ("left", "right")
+STILL_WINDOW = 0.2
+"""Span (s) over which ``still`` measures the palm's drift: two tremor periods and more."""
+STILL_GAP = 0.15
+"""A hand missing for longer than this (s), or with another id, starts its drift window over."""
+
+
+def palm_drift(samples: Sequence[tuple[float, float, float, float]]) -> float | None:
+    """Drift speed (m/s) of ``(t, x, y, z)`` palm samples spanning about one window:
+    ``‖p̄₂ − p̄₁‖ / (t̄₂ − t̄₁)`` between the means of the first and second halves (by time);
+    None when they span less than 0.8 :data:`STILL_WINDOW` or a half is empty."""
+    if len(samples) < 4 or samples[-1][0] - samples[0][0] < 0.8 * STILL_WINDOW - 1e-9:
+        return None
+    mid = 0.5 * (samples[0][0] + samples[-1][0])
+    a = [s for s in samples if s[0] < mid]
+    b = [s for s in samples if s[0] >= mid]
+    if not a or not b:
+        return None
+    ma = [sum(s[k] for s in a) / len(a) for k in range(4)]
+    mb = [sum(s[k] for s in b) / len(b) for k in range(4)]
+    dt = mb[0] - ma[0]
+    if dt <= 0.0:
+        return None
+    return math.sqrt((mb[1] - ma[1]) ** 2 + (mb[2] - ma[2]) ** 2 + (mb[3] - ma[3]) ** 2) / dt
 
 
 def finger_mask(names: Sequence[str]) -> int:
@@ -63,9 +96,18 @@ class HandPoseSpec:
     """Palm speed limit, m/s."""
     timing: Timing = field(default_factory=Timing)
     stop: bool = False
+    still: float | None = None
+    """Largest palm drift over :data:`STILL_WINDOW`, m/s (see the module docstring)."""
+    after: str | None = None
+    """Only right after this gesture of the same hand (see :mod:`.sequence`)."""
+    within: float = 0.2
+    """With ``after``: the pose must begin at most this long (s) after ``after`` was active."""
+    travel: float | None = None
+    """With ``after``: the fingers that differ between the two gestures must move their tips
+    at least this far (m, relative to the palm) as the pose forms."""
 
     def matches(self, hand: Hand) -> bool:
-        """Raw match of this pose on one hand (no debouncing)."""
+        """Raw match of this pose on one hand (no debouncing, no stillness window)."""
         return _matcher(self)(hand, hand_mask(hand))
 
 
@@ -106,11 +148,33 @@ class HandPoseRecognizer:
                                    [self.specs[i].stop for i in ids])
             self._side[side] = (ids, [_matcher(self.specs[i]) for i in ids], group)
         self._last_t = -math.inf
+        self._still = [i for i, s in enumerate(self.specs) if s.still is not None]
+        self._palms: dict[str, deque[tuple[float, float, float, float]]] = {
+            side: deque() for side in SIDES}
+        self._palm_id: dict[str, tuple[int, float]] = {}
 
     def reset(self) -> None:
         for _, _, group in self._side.values():
             group.reset()
         self._last_t = -math.inf
+        for d in self._palms.values():
+            d.clear()
+        self._palm_id.clear()
+
+    def _drift(self, side: str, hand: Hand, t: float) -> float | None:
+        """The hand's palm drift (m/s) over the last :data:`STILL_WINDOW`, None if unknown."""
+        buf = self._palms[side]
+        last = self._palm_id.get(side)
+        if last is None or last[0] != hand.hand_id or t - last[1] > STILL_GAP:
+            buf.clear()
+        self._palm_id[side] = (hand.hand_id, t)
+        x, y, z = hand.palm_position.tolist()
+        if not math.isfinite(x + y + z):
+            return None
+        buf.append((t, x, y, z))
+        while buf and buf[0][0] < t - STILL_WINDOW - 1e-9:
+            buf.popleft()
+        return palm_drift(buf)
 
     def feed(self, frame: HandFrame) -> list[GestureEvent]:
         """Consume one hand frame; return its events, stop events first."""
@@ -130,11 +194,18 @@ class HandPoseRecognizer:
             else:
                 mask = hand_mask(hand)
                 raws = [m(hand, mask) for m in matchers]
+                if self._still:
+                    drift = self._drift(side, hand, t)
+                    for k, i in enumerate(ids):
+                        still = self.specs[i].still
+                        if still is not None and raws[k]:
+                            raws[k] = drift is not None and drift <= still
                 conf = hand.confidence
             for k, phase in group.step(raws, t):
                 spec = self.specs[ids[k]]
                 events.append(GestureEvent(
                     gesture=spec.name, phase=phase, t=t, arrival_ns=frame.arrival_ns,
                     modality="hand", side=side, confidence=max(0.0, min(1.0, conf)),
-                    is_stop=spec.stop))
+                    is_stop=spec.stop,
+                    progress=group.fraction(k) if phase == PROGRESS else None))
         return stop_first(events)

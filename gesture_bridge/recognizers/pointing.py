@@ -38,7 +38,7 @@ from typing import Literal
 import numpy as np
 
 from ..frames import FINGER_NAMES, Hand, HandFrame
-from .debounce import ExclusiveGroup, Timing
+from .debounce import PROGRESS, ExclusiveGroup, Timing
 from .events import GestureEvent, stop_first
 from .hand_pose import SIDES, HandSide
 
@@ -202,7 +202,8 @@ class PointingRecognizer:
                 events.append(GestureEvent(
                     gesture=spec.name, phase=phase, t=t, arrival_ns=frame.arrival_ns,
                     modality="hand", side=side, confidence=max(0.0, min(1.0, conf)),
-                    is_stop=spec.stop))
+                    is_stop=spec.stop,
+                    progress=group.fraction(k) if phase == PROGRESS else None))
         return stop_first(events)
 
     def _raw(self, side: str, hand: Hand, spec: PointingSpec, t: float) -> bool:

@@ -53,7 +53,7 @@ from typing import Literal
 import numpy as np
 
 from ..frames import CANONICAL_JOINTS, LAYOUTS, BodyFrame
-from .debounce import ExclusiveGroup, Timing
+from .debounce import PROGRESS, ExclusiveGroup, Timing
 from .events import GestureEvent, stop_first
 
 LengthBasis = Literal["m", "torso", "shoulder"]
@@ -475,9 +475,10 @@ class PostureRecognizer:
         events = []
         for i, phase in decisions:
             slots = prog.conf_slots[i]
+            progress = self._group.fraction(i) if phase == PROGRESS else None
             c = min((conf[k] for k in slots), default=1.0)
             events.append(GestureEvent(
                 gesture=self.gestures[i], phase=phase, t=t, arrival_ns=frame.arrival_ns,
                 modality="body", side=None, confidence=max(0.0, min(1.0, c)),
-                is_stop=self._stops[i]))
+                is_stop=self._stops[i], progress=progress))
         return stop_first(events)

@@ -34,7 +34,7 @@ steps:
   - gesture: idle, for: 0.6s
   - gesture: SWIPE3_LEFT
   - gesture: idle, for: 0.6s
-  - gesture: OPEN_PALM, for: 0.8s
+  - gesture: OPEN_PALM, for: 1.5s
   - gesture: idle, for: 0.6s
   - gesture: FIST, for: 0.8s
   - gesture: idle, for: 1.0s

@@ -17,7 +17,7 @@ steps:
   - gesture: idle, for: 0.8s
   - gesture: SWIPE3_LEFT
   - gesture: idle, for: 0.8s
-  - gesture: OPEN_PALM, for: 0.8s
+  - gesture: OPEN_PALM, for: 1.5s
   - gesture: idle, for: 0.8s
   - gesture: FIST, for: 0.8s
   - gesture: idle, for: 1.0s
