@@ -272,6 +272,8 @@ class Conn:
         self.replies: asyncio.Queue[tuple[float, str]] = asyncio.Queue()
         self.events: list[tuple[float, str]] = []
         self.received = 0
+        self.texts: list[str] = []
+        """Every reply, in arrival order."""
         self.eof = asyncio.Event()
         self.eof_at: float | None = None
         self.reset = False
@@ -299,6 +301,7 @@ class Conn:
                     self.events.append((now, text))
                 else:
                     self.received += 1
+                    self.texts.append(text)
                     self.replies.put_nowait((now, text))
         except (ConnectionError, OSError):
             self.reset = True

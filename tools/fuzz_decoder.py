@@ -241,6 +241,27 @@ def _numeric(t: str) -> bool:
         return False
 
 
+def regression_sessions(arm: str, tcp: tuple[float, float, float]
+                        ) -> list[tuple[str, list[tuple[bytes, str | None]]]]:
+    """Fixed sessions sent before the random ones: (greeting, [(line, expected)]) with
+    expected ``OK``, ``ERR`` (any code) or None (no reply: a blank line). Issue 10's
+    findings and what the README promises about them; the MOVEs go 5 cm below the tool
+    (``tcp``, where it was at the start), a target within reach."""
+    x, y, z = tcp
+    move = f"MOVE arm={arm} {x:.4f} {y:.4f} {z - 0.05:.4f} speed="
+    return [
+        ("control", [((f"901 {move}5e-324\n").encode(), "ERR"), (b"902 STATE\n", "OK")]),
+        ("control", [((f"903 {move}1e-310\n").encode(), "ERR")]),  # (a HALT behind it
+        ("control", [((f"905 {move}1e-7\n").encode(), "ERR")]),    # would void the plan)
+        ("monitor", [(b"\x0b\n", "ERR"), (b"\x0c\n", "ERR"), (b"\n", None),
+                     (b"   \n", None), (b"\r\n", None), (b"907 PING\n", "OK")]),
+        ("monitor", [(b"908 SPEED\n", "OK")]),
+        ("anon", [(b"909 HALT\n", "OK")]),
+        ("monitor", [(b"910 STOP\n", "OK"), (b"911 QUIT\n", "OK")]),
+        ("control", [(b"912 ENABLE\n", "OK")]),
+    ]
+
+
 OWNER_WEIGHTS = {"JOG": 6, "MOVE": 3, "GRIP": 2, "SPEED": 2, "FRAME": 2, "ROTATE": 1,
                  "HELLO": 0.5, "STOP": 0.2, "ENABLE": 0.5, "QUIT": 0.2, "SUBSCRIBE": 0.3}
 OTHER_WEIGHTS = {"STOP": 0.05, "QUIT": 0.3, "SUBSCRIBE": 0.3}
@@ -268,12 +289,20 @@ class Tally:
     motion_rejected: int = 0
     no_rest: int = 0
     probe_desync: int = 0
+    regression: int = 0
+    regression_failed: int = 0
     examples: dict[str, list[str]] = field(default_factory=dict)
 
     def example(self, kind: str, text: str, keep: int = 5) -> None:
         self.examples.setdefault(kind, [])
         if len(self.examples[kind]) < keep:
             self.examples[kind].append(text)
+
+
+class MissingReply(Exception):
+    def __init__(self, line: bytes, timeout: float) -> None:
+        super().__init__(f"no reply within {timeout:g} s to {line!r}")
+        self.line, self.timeout = line, timeout
 
 
 class Fuzz:
@@ -370,13 +399,21 @@ class Fuzz:
             n += 1
             await self.session(kind, rng, gen)
 
-    async def session(self, kind: str, rng: random.Random, gen: Generator) -> None:
+    async def regression(self) -> None:
+        """The fixed sessions of :func:`regression_sessions`, one after another."""
+        rng = random.Random(self.args.seed)
+        for greeting, lines in regression_sessions(self.arms[0], self.tcp):
+            kind = {"control": "contender"}.get(greeting, greeting)
+            await self.session(kind, rng, None, fixed=lines)
+
+    async def session(self, kind: str, rng: random.Random, gen: Generator | None,
+                      fixed: list[tuple[bytes, str | None]] | None = None) -> None:
         conn = await self.open()
         if conn is None:
             return
-        owed, sent, greeted, terminal = 0, [], False, False
+        owed, sent, greeted, terminal, first_reply = 0, [], False, False, 0
         start = time.monotonic()
-        limit = rng.randint(20, 800)
+        limit = rng.randint(20, 800) if fixed is None else len(fixed)
         period = 1.0 / self.args.rate
         try:
             if kind != "anon":
@@ -394,15 +431,20 @@ class Fuzz:
                             greeted = True
                             break
             next_t = time.monotonic()
-            for _ in range(limit):
+            first_reply = conn.received
+            for k in range(limit):
                 if kind == "anon" and time.monotonic() - start > UNGREETED_GRACE_S * 0.6:
                     break
-                if conn.eof.is_set() or not self.take():
+                if conn.eof.is_set() or (fixed is None and not self.take()):
                     break
-                line = gen.line(OTHER_WEIGHTS)
+                line = gen.line(OTHER_WEIGHTS) if fixed is None else fixed[k][0]
                 if self.account(line):
                     owed += 1
                 sent.append(line)
+                if fixed is not None:  # a fixed session goes out in one write
+                    if k == limit - 1:
+                        conn.write(b"".join(sent[-limit:]))
+                    continue
                 await self.write(conn, line, rng)
                 self.count_replies(conn)
                 if is_terminal(line):
@@ -428,9 +470,29 @@ class Fuzz:
             if not terminal:
                 self.dropped(kind, conn, greeted, sent)
         finally:
+            if fixed is not None:
+                self.check_fixed(conn, fixed, first_reply)
             self.count_replies(conn)
             self.session_end(kind, conn, owed, sent, terminal, greeted)
             await conn.close()
+
+    def check_fixed(self, conn: cg.Conn, fixed: list[tuple[bytes, str | None]],
+                    skip: int) -> None:
+        """Each fixed line got the reply it should (in order; blank lines none)."""
+        got = conn.texts[skip:]
+        by_seq = {cg.reply_seq(t): t for t in got if cg.reply_seq(t) is not None}
+        unnumbered = iter([t for t in got if cg.reply_seq(t) is None])
+        want = [(line, exp) for line, exp in fixed if exp is not None]
+        self.t.regression += len(want)
+        for line, exp in want:
+            seq = cg.reply_seq(line.decode(errors="replace"))
+            text = (by_seq.get(seq) if seq is not None else next(unnumbered, None)) \
+                or "(no reply)"
+            code = cg.reply_code(text)
+            if (exp == "OK") != (code == "OK") or code in ("MALFORMED", "EVENT"):
+                self.t.regression_failed += 1
+                self.t.example("regression", f"{line!r} -> {text[:120]!r}, expected {exp}",
+                               keep=10)
 
     def count_replies(self, conn: cg.Conn) -> None:
         while not conn.replies.empty():
@@ -449,10 +511,13 @@ class Fuzz:
             conn = await self.open()
             if conn is None:
                 return
-            owed, sent = 0, []
+            sent: list[bytes] = []
+            owed = [0]
             self.t.sessions["owner"] += 1
             try:
-                owed, sent = await self.probe_session(conn, gen, rng)
+                await self.probe_session(conn, gen, rng, sent, owed)
+            except MissingReply as e:  # counted as missing below; a new session
+                self.t.example("probe", f"no reply within {e.timeout:g} s to {e.line!r}")
             except (ConnectionError, OSError, asyncio.TimeoutError) as e:
                 if not conn.eof.is_set() or not sent or not is_terminal(sent[-1]):
                     self.t.crashes += 1
@@ -461,24 +526,28 @@ class Fuzz:
             finally:
                 if not conn.eof.is_set():
                     await conn.half_close(10.0)
-                if conn.received < owed:
-                    self.t.missing += owed - conn.received
-                    self.t.example("missing", f"owner probe: {owed - conn.received} of "
-                                              f"{owed} missing; last: {short(sent)}")
+                if conn.received < owed[0]:
+                    self.t.missing += owed[0] - conn.received
+                    self.t.example("missing", f"owner probe: {owed[0] - conn.received} of "
+                                              f"{owed[0]} missing; last: {short(sent)}")
                 await conn.close()
 
-    async def probe_session(self, conn: cg.Conn, gen: Generator, rng: random.Random):
-        owed, sent = 0, []
+    async def probe_session(self, conn: cg.Conn, gen: Generator, rng: random.Random,
+                            sent: list[bytes], owed: list[int]) -> None:
+        """Lockstep lines until the budget is spent or a QUIT / TOO_LONG ends the session;
+        ``sent`` and ``owed[0]`` are kept up to date for the caller."""
 
         async def send(line: bytes, timeout: float = 20.0) -> str | None:
-            nonlocal owed
             sent.append(line)
             is_owed = self.account(line)
             await self.write(conn, line, rng)
             if not is_owed:
                 return None
-            owed += 1
-            _, text = await conn.reply(timeout)
+            owed[0] += 1
+            try:
+                _, text = await conn.reply(timeout)
+            except asyncio.TimeoutError:
+                raise MissingReply(line, timeout) from None
             code = cg.reply_code(text)
             self.t.codes[code] += 1
             if code == "INTERNAL":
@@ -521,7 +590,7 @@ class Fuzz:
             if is_terminal(line):
                 self.t.terminal += 1
                 await asyncio.wait_for(conn.eof.wait(), 10.0)
-                return owed, sent
+                return
             if text is None:
                 continue
             seq = cg.reply_seq(text)
@@ -548,7 +617,6 @@ class Fuzz:
                 before = await rest()
             if "needs the control role" in text:
                 control = False
-        return owed, sent
 
     async def watch_decoder(self) -> None:
         dec = self.target.decoder
@@ -561,6 +629,8 @@ class Fuzz:
 
     async def run(self) -> None:
         watcher = asyncio.create_task(self.watch_decoder())
+        if self.args.regression:
+            await self.regression()
         tasks = [asyncio.create_task(self.probe())]
         tasks += [asyncio.create_task(self.other(k)) for k in range(self.args.connections)]
         await asyncio.gather(*tasks, return_exceptions=False)
@@ -568,11 +638,13 @@ class Fuzz:
         await watcher
 
 
-async def arms_of(target: cg.Target) -> list[str]:
+async def arms_of(target: cg.Target) -> tuple[list[str], tuple[float, float, float]]:
+    """The robot's arms, and the first one's tool position."""
     conn = await cg.Conn.open(target.host, target.port)
     try:
         f = await conn.ok(target.hello("monitor"))
-        return f["arms"].split(",")
+        arms = f["arms"].split(",")
+        return arms, tuple(cg.tcp(await cg.state(conn), arms[0]))
     finally:
         await conn.half_close(5)
         await conn.close()
@@ -602,6 +674,8 @@ def report(f: Fuzz, target: cg.Target, elapsed: float) -> dict:
     print(f"  closed un-greeted after {UNGREETED_GRACE_S:g} s (HELLO deadline) "
           f"{t.closed_ungreeted}; refused at connect (limit) {t.refused_at_connect}; "
           f"owner probe: no rest {t.no_rest}, desync {t.probe_desync}")
+    print(f"  fixed regression lines  {t.regression_failed} of {t.regression} without the "
+          "reply they should get")
     if tracebacks is not None:
         print(f"  decoder output        {tracebacks} tracebacks ({dec.workdir})")
     for kind, texts in t.examples.items():
@@ -612,7 +686,8 @@ def report(f: Fuzz, target: cg.Target, elapsed: float) -> dict:
               "crashes": t.crashes, "decoder_died": t.decoder_died,
               "internal": t.codes.get("INTERNAL", 0), "motion_rejected": t.motion_rejected,
               "motion_checked": t.motion_checked, "closed_ungreeted": t.closed_ungreeted,
-              "tracebacks": tracebacks, "seconds": round(elapsed, 2)}
+              "tracebacks": tracebacks, "regression": t.regression,
+              "regression_failed": t.regression_failed, "seconds": round(elapsed, 2)}
     print("campaign-result " + json.dumps(result))
     return result
 
@@ -630,6 +705,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--window", type=int, default=32,
                     help="lines a connection may have unanswered (default 32)")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--no-regression", dest="regression", action="store_false",
+                    help="skip the fixed sessions of issue 10's findings sent first")
     ap.add_argument("--quick", action="store_true",
                     help="a bounded run: 3000 lines, 4 connections, at most 60 s")
     cg.add_target_arguments(ap)
@@ -650,8 +727,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     with cg.decoder_target(args) as target:
-        arms = asyncio.run(arms_of(target))
+        arms, tcp = asyncio.run(arms_of(target))
         fuzz = Fuzz(args, target, arms)
+        fuzz.tcp = tcp
         start = time.monotonic()
         asyncio.run(fuzz.run())
         elapsed = time.monotonic() - start
@@ -661,7 +739,7 @@ def main(argv: list[str] | None = None) -> int:
             fuzz.t.crashes += 1
     r = report(fuzz, target, elapsed)
     bad = r["crashes"] or r["missing"] or r["unexpected"] or r["internal"] \
-        or r["motion_rejected"]
+        or r["motion_rejected"] or r["regression_failed"] or r["tracebacks"]
     return 1 if bad else 0
 
 
