@@ -330,13 +330,15 @@ async def test_a_reader_that_does_not_read_is_dropped_and_others_are_served(deco
     other = await monitor(decoder)
     worst = 0.0
     t0 = now()
-    while session in decoder.server.connections:
-        assert now() - t0 < 30.0, "a client that reads nothing was never dropped"
-        t = now()
-        await other.ok("PING")
-        worst = max(worst, now() - t)
-        await asyncio.sleep(0.05)
+    try:
+        while session in decoder.server.connections:
+            assert now() - t0 < 30.0, "a client that reads nothing was never dropped"
+            t = now()
+            await other.ok("PING")
+            worst = max(worst, now() - t)
+            await asyncio.sleep(0.05)
+    finally:
+        writer.transport.abort()  # else the decoder's close would wait for it to read
     assert worst < 1.0, f"another client waited {worst:.2f} s for a PING meanwhile"
     assert "t" in await other.ok("PING")
-    writer.close()
     await other.close()
