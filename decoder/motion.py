@@ -593,7 +593,8 @@ class _ArmIk:
         self.upper = np.maximum(model.upper[self.idx] - margin, start)
 
 
-def _reach(model: RobotModel, data: pin.Data, arm: str, q: np.ndarray) -> tuple[np.ndarray, float]:
+def reach_bound(model: RobotModel, data: pin.Data, arm: str,
+                q: np.ndarray) -> tuple[np.ndarray, float]:
     """(origin of the arm's first joint in B, an upper bound of the reach from it (m)).
 
     For revolute joints the distance between consecutive joint origins (and from the last to
@@ -709,7 +710,7 @@ def _cartesian_plan(
 
     # reachability of the end pose, by the reach bound of the chain
     for path in paths:
-        origin, reach = _reach(model, data, path.arm, q_pin0)
+        origin, reach = reach_bound(model, data, path.arm, q_pin0)
         _, p_end = path.pose(1.0)
         beyond = float(np.linalg.norm(p_end - origin)) - reach
         if beyond > 0.0:

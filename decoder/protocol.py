@@ -226,6 +226,27 @@ class Move(Request):
 
 
 @dataclass(frozen=True, slots=True)
+class Servo(Request):
+    """Stream a tool pose target for one arm: the servo loop tracks the latest one.
+
+    ``(x, y, z)`` m and, optionally, the orientation ``quat`` ``(qx, qy, qz, qw)`` (unit
+    within 1e-3, normalized) in ``frame``; without it the tool keeps its orientation.
+    Hold-to-run like JOG: not refreshed within ``ttl`` s (None: 0.1 s), the arm halts
+    (``* STATUS code=SERVO_EXPIRED``). ``speed``: fraction of the speed limit × override.
+    """
+
+    VERB: ClassVar[str] = "SERVO"
+    arm: str = ""
+    x: float = 0.0
+    y: float = 0.0
+    z: float = 0.0
+    quat: tuple[float, float, float, float] | None = None
+    frame: str = "base"
+    ttl: float | None = None
+    speed: float = 1.0
+
+
+@dataclass(frozen=True, slots=True)
 class Grip(Request):
     """Open or close one gripper (``action``), or move it to ``width`` metres."""
 
@@ -294,11 +315,12 @@ PRIMITIVES: frozenset[str] = frozenset(t.VERB for t in PRIMITIVE_TYPES)
 
 REQUEST_TYPES: dict[str, type[Request]] = {
     t.VERB: t for t in (Hello, Ping, State, Jog, Halt, Stop, Enable, Speed, Frame, Subscribe, Quit,
-                        Move, Grip, *PRIMITIVE_TYPES)
+                        Move, Servo, Grip, *PRIMITIVE_TYPES)
 }
 VERBS: frozenset[str] = frozenset(REQUEST_TYPES)
 """Every verb of protocol v1."""
-MOTION_VERBS: frozenset[str] = frozenset({"JOG", "ENABLE", "SPEED", "FRAME", "MOVE", "GRIP"}
+MOTION_VERBS: frozenset[str] = frozenset({"JOG", "ENABLE", "SPEED", "FRAME", "MOVE", "SERVO",
+                                          "GRIP"}
                                          | PRIMITIVES)
 """Verbs that need the control role (HALT and STOP do not: anyone may stop the robot)."""
 
@@ -561,6 +583,30 @@ def _p_move(a: _Args) -> Request:
     return Move(seq=a.seq, arm=arm, x=x, y=y, z=z, frame=frame, approach=approach, speed=speed)
 
 
+def _p_servo(a: _Args) -> Request:
+    arm = a.name("arm=", a.pop("arm"))
+    if len(a.positional) not in (3, 7):
+        raise a.bad(f"needs x y z [qx qy qz qw] (m), got {len(a.positional)} number(s)")
+    x, y, z = (a.number(k, v, -10.0, 10.0) for k, v in zip("xyz", a.positional[:3]))
+    quat = None
+    if len(a.positional) == 7:
+        q = [a.number(k, v, -1.0 - 1e-3, 1.0 + 1e-3)
+             for k, v in zip(("qx", "qy", "qz", "qw"), a.positional[3:])]
+        qn = math.sqrt(sum(v * v for v in q))
+        if abs(qn - 1.0) > 1e-3:
+            raise a.bad(f"quaternion norm is {qn:.4f}, expected 1 (within 1e-3)")
+        quat = (q[0], q[1], q[2], q[3])
+    a.positional = []
+    frame = a.name("frame=", a.pop("frame"), default="base")
+    ttl_raw = a.pop("ttl")
+    ttl = None if ttl_raw is None else a.number("ttl", ttl_raw, 0.0, MAX_TTL, lo_open=True)
+    speed_raw = a.pop("speed")
+    speed = 1.0 if speed_raw is None else a.number("speed", speed_raw, MIN_SPEED, 1.0)
+    a.done()
+    return Servo(seq=a.seq, arm=arm, x=x, y=y, z=z, quat=quat, frame=frame, ttl=ttl,
+                 speed=speed)
+
+
 def _p_grip(a: _Args) -> Request:
     arm = a.name("arm=", a.pop("arm"))
     width_raw = a.pop("width")
@@ -604,6 +650,7 @@ _PARSERS = {
     "SUBSCRIBE": _p_subscribe,
     "QUIT": _p_simple(Quit),
     "MOVE": _p_move,
+    "SERVO": _p_servo,
     "GRIP": _p_grip,
     **{t.VERB: _p_primitive(t) for t in PRIMITIVE_TYPES},
 }
@@ -645,6 +692,16 @@ def format_request(req: Request) -> str:
             parts.append(f"frame={req.frame}")
         if req.approach != 0.0:
             parts.append(f"approach={_num(req.approach)}")
+        if req.speed != 1.0:
+            parts.append(f"speed={_num(req.speed)}")
+    elif isinstance(req, Servo):
+        parts += [f"arm={req.arm}", _num(req.x), _num(req.y), _num(req.z)]
+        if req.quat is not None:
+            parts += [_num(v) for v in req.quat]
+        if req.frame != "base":
+            parts.append(f"frame={req.frame}")
+        if req.ttl is not None:
+            parts.append(f"ttl={_num(req.ttl)}")
         if req.speed != 1.0:
             parts.append(f"speed={_num(req.speed)}")
     elif isinstance(req, Grip):

@@ -67,7 +67,7 @@ from decoder.kinematics import RobotModel
 from decoder.motion import MotionPlan
 from decoder.protocol import ErrorCode
 from decoder.robot_config import RobotConfig, quat_xyzw_to_matrix
-from decoder.servo import JogCommand, JogError, ServoLoop
+from decoder.servo import JogCommand, JogError, ServoLoop, ServoTarget
 
 log = logging.getLogger("gesture_bridge.decoder")
 
@@ -215,6 +215,11 @@ class Robot:
         self._motion_ids = itertools.count(1)
         self._motion_seq: dict[str, str] = {}
         self._joint_of_node = dict(zip(self.model.node_ids, self.model.drive_joints))
+        data = self.model.new_data()
+        q_home = self.model.drive_to_q(self.model.home_drive)
+        self._reach = {arm: motion.reach_bound(self.model, data, arm, q_home)
+                       for arm in self.config.arms}
+        """Per arm: (origin of its first joint in the base frame, reach bound (m))."""
         self._lock = threading.Lock()
         # Owned by _lock (see the module docstring's thread table):
         self._enabled = False          # commanded power state (what we asked the drives for)
@@ -300,6 +305,55 @@ class Robot:
                 self.servo.set_jog(cmd)
         if from_rest:
             self._wake.set()
+
+    def servo_to(self, arm: str, position: tuple[float, float, float],
+                 quat: tuple[float, float, float, float] | None, frame: str, speed: float,
+                 ttl: float) -> float:
+        """Start or refresh a hold-to-run pose target (SERVO); the latest wins.
+
+        ``position`` m and ``quat`` (x, y, z, w; None: keep the orientation) in ``frame``
+        (``base`` or a user frame). A target beyond the arm's reach (the bound of its
+        chain, :func:`decoder.motion.reach_bound`) is pulled onto it: returns how far it was
+        moved (m; 0 when within reach). RobotError before anything moves otherwise.
+        """
+        if arm not in self.config.arms:
+            raise RobotError(ErrorCode.BAD_ARG, f"SERVO: unknown arm {arm!r} (this robot has "
+                             f"{'|'.join(self.arm_names)})")
+        target = np.asarray(position, dtype=float)
+        rotation = None
+        if quat is not None:
+            qn = math.sqrt(sum(c * c for c in quat))
+            rotation = quat_xyzw_to_matrix(tuple(c / qn for c in quat))
+        if frame != "base":
+            if frame not in self.frames:
+                raise RobotError(ErrorCode.BAD_ARG, f"SERVO: unknown frame {frame!r} (known: "
+                                 f"{'|'.join(['base', *self.frames])})")
+            rot, origin = self.frames[frame]
+            target = rot @ target + origin
+            rotation = None if rotation is None else rot @ rotation
+        origin, reach = self._reach[arm]
+        off = target - origin
+        distance = float(np.linalg.norm(off))
+        clamped = max(0.0, distance - reach)
+        if clamped > 0.0:
+            target = origin + off * (reach / distance)
+        self._require_enabled("SERVO")
+        cmd = ServoTarget(arm, target, rotation, speed, self.clock() + ttl)
+        if arm in self.servo.busy_arms():
+            raise RobotError(ErrorCode.STATE, f"SERVO: arm {arm} is running a motion; HALT it "
+                             "or wait for its DONE")
+        try:
+            self.servo.validate_servo(cmd)
+        except JogError as e:
+            raise RobotError(ErrorCode.LIMIT, f"SERVO: {e}") from None
+        with self._lock:
+            self._require_enabled("SERVO")  # again: a STOP may have come in meanwhile
+            from_rest = not self.servo.is_moving()
+            self._halting = False
+            self.servo.set_servo(cmd)
+        if from_rest:
+            self._wake.set()
+        return clamped
 
     def halt(self) -> None:
         """Category 2 stop: decelerate within the configured distance and hold, drives on.

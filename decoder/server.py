@@ -56,7 +56,7 @@ log = logging.getLogger("gesture_bridge.decoder")
 
 DEFAULT_PORT = 5005
 
-_CANCELLED_BY_HALT = (p.Jog, p.Move, p.Grip, p.Primitive)
+_CANCELLED_BY_HALT = (p.Jog, p.Servo, p.Move, p.Grip, p.Primitive)
 _CANCELLED_BY_STOP = (*_CANCELLED_BY_HALT, p.Enable)
 
 
@@ -135,6 +135,13 @@ class Dispatcher:
                 if self.watchdog_s is not None and ttl > self.watchdog_s:
                     # The jog lives its ttl only while its owner keeps talking (PING).
                     return ok(req.seq, (("watchdog", f"{self.watchdog_s:g}"),))
+                return ok(req.seq)
+            case p.Servo():
+                ttl = req.ttl if req.ttl is not None else robot.config.default_jog_ttl
+                clamped = robot.servo_to(req.arm, (req.x, req.y, req.z), req.quat, req.frame,
+                                         req.speed, ttl)
+                if clamped > 0.0:
+                    return ok(req.seq, (("clamped", "1"), ("err", f"{clamped:.4f}")))
                 return ok(req.seq)
             # STOP and HALT are acted on by the server as they are framed (preempt()).
             case p.Enable():
@@ -217,6 +224,15 @@ class Connection:
         self.dropped = 0
         """Lines dropped unanswered in the current over-rate burst (0: under the rate)."""
         self.hello_timer: asyncio.TimerHandle | None = None
+        self.stops: set[asyncio.Task] = set()
+        """STOP replies of this connection still waiting for the drives' confirmation."""
+
+    async def settle_stops(self) -> None:
+        """Wait for this connection's STOP replies (each bounded by ``stop_confirm_s``):
+        a connection that closes right after a STOP (STOP then QUIT in one write) still
+        gets its reply first."""
+        if self.stops:
+            await asyncio.gather(*self.stops, return_exceptions=True)
 
     def enqueue(self, item: p.Request | p.Err) -> None:
         if len(self.queue) >= self.server.limits.max_queue:
@@ -462,6 +478,7 @@ class DecoderServer:
         except (ConnectionError, asyncio.IncompleteReadError):
             pass
         finally:
+            await conn.settle_stops()  # TOO_LONG or EOF right after a STOP: its reply first
             self._drop(conn)
             await _linger(reader, writer)
 
@@ -577,6 +594,8 @@ class DecoderServer:
         task = asyncio.create_task(self._confirm_stop(conn, req, cancelled))
         self._stop_tasks.add(task)
         task.add_done_callback(self._stop_tasks.discard)
+        conn.stops.add(task)
+        task.add_done_callback(conn.stops.discard)
         return task
 
     async def _confirm_stop(self, conn: Connection, req: p.Stop,
@@ -622,6 +641,7 @@ class DecoderServer:
                     # QUIT, or closed by the server (wrong tokens): no further lines, and
                     # the peer sees the end now even if the reader waits for input.
                     conn.quitting = True
+                    await conn.settle_stops()
                     with contextlib.suppress(ConnectionError, RuntimeError, OSError):
                         await conn.writer.drain()
                         if conn.writer.can_write_eof():
@@ -630,6 +650,9 @@ class DecoderServer:
                     return
             finally:
                 conn.current = None
+            # One request per turn (before the next is taken: a STOP or HALT that comes
+            # in meanwhile still cancels it): other connections' lines get in.
+            await asyncio.sleep(0)
 
     async def _handle(self, conn: Connection, req: p.Request) -> bool:
         """Execute one admitted request in its turn; True when the connection must close."""
@@ -643,6 +666,8 @@ class DecoderServer:
             return False
         if isinstance(req, p.Hello):
             return await self._hello(conn, req)
+        if isinstance(req, p.Quit):
+            await conn.settle_stops()  # a STOP before QUIT is answered before it
         try:
             reply = await self.dispatcher.execute(req, session)
         except Exception as e:  # last resort: a bug must not drop the connection or move on

@@ -11,7 +11,14 @@ Per arm and tick (B = base frame, n = arm joints, T = period, o = speed override
 1. Target twist ``t* = [v*; ω*]`` in B: a live jog gives ``R e · speed · o · v_max`` with ``e``
    the jog axis and ``R`` the rotation of the jog frame (identity for ``base``, the current
    ``base_R_tool`` for ``tool``, a user frame's ``base_R_frame``); no jog or an expired one
-   gives 0. Angular jogs rotate about the TCP.
+   gives 0. Angular jogs rotate about the TCP. A live SERVO target (position ``p*``,
+   optionally orientation ``R*``) gives, from the pose error ``e_p = p* − p`` and
+   ``e_R = log(R* Rᵀ)`` (a rotation vector in B; 0 without ``R*``), each part along its
+   error with the speed ``min(cap, brake(0.8 a, |e|))``: the cap is ``speed · o · v_max``
+   (linear, angular), ``brake`` the discrete stopping speed of step 4 at 80 % of the
+   Cartesian acceleration, so the ramp of step 2 (at the full acceleration) always stops
+   it on the target without overshoot. Everything after step 1 treats it as a jog: a jump
+   in the target is a ramp in the twist.
 2. Ramp: ``t = t_prev + clip(t* − t_prev)``, the linear and angular parts each moved by at most
    ``a_lin·T`` and ``a_ang·T`` (a HALT decelerates with ``max(a_lin, |v|²/(2·0.8·d_halt))``
    so the TCP stops within ``d_halt``).
@@ -84,6 +91,7 @@ __all__ = [
     "HALT_COMPLETE",
     "HALT_FOR_SINGULARITY",
     "JOG_EXPIRED",
+    "SERVO_EXPIRED",
     "JOINT_BOUND",
     "JOINT_VELOCITY_LIMIT",
     "NO_WARNING",
@@ -91,6 +99,7 @@ __all__ = [
     "JogCommand",
     "JogError",
     "ServoEvent",
+    "ServoTarget",
     "ServoLoop",
     "ServoStep",
 ]
@@ -101,6 +110,7 @@ HALT_FOR_SINGULARITY = "HALT_FOR_SINGULARITY"
 JOINT_BOUND = "JOINT_BOUND"
 JOINT_VELOCITY_LIMIT = "JOINT_VELOCITY_LIMIT"
 JOG_EXPIRED = "JOG_EXPIRED"
+SERVO_EXPIRED = "SERVO_EXPIRED"
 HALT_COMPLETE = "HALT_COMPLETE"
 PROGRESS = "PROGRESS"
 DONE = "DONE"
@@ -125,6 +135,9 @@ _ZERO6 = np.zeros(6)
 _ZERO6.flags.writeable = False
 _REST = 1e-12
 """Joint speeds (rad/s) and twists below this count as rest."""
+_SERVO_BRAKE = 0.8
+"""A SERVO target is approached at this fraction of the Cartesian acceleration, so that the
+ramp (at the full acceleration) can always stop the arm on it."""
 _ROOM_CLIP = 1e3
 """Distances to a bound (rad) are clipped to this, so unlimited joints cause no overflow."""
 
@@ -147,6 +160,22 @@ class JogCommand:
     arm: str
     axis: np.ndarray
     frame: str | np.ndarray
+    speed: float
+    deadline: float
+
+
+@dataclass(frozen=True)
+class ServoTarget:
+    """Hold-to-run pose target of one arm's tool (SERVO): the servo loop tracks it.
+
+    ``position`` (3,) m and ``rotation`` (3×3, or None: the orientation is left as it is)
+    in the base frame; ``speed`` in (0, 1], the fraction of (max speed × override);
+    ``deadline`` as :class:`JogCommand`'s: past it, the arm decelerates (SERVO_EXPIRED).
+    """
+
+    arm: str
+    position: np.ndarray
+    rotation: np.ndarray | None
     speed: float
     deadline: float
 
@@ -190,6 +219,7 @@ class _Arm:
         "names",
         "q_idx",
         "qd",
+        "servo",
         "status",
         "twist",
         "upper",
@@ -213,6 +243,7 @@ class _Arm:
         self.twist = np.zeros(6)
         self.qd = np.zeros(len(self.idx))
         self.jog: JogCommand | None = None
+        self.servo: ServoTarget | None = None
         self.jog_rows = np.zeros((2, 3))
         self.jog_in_tool = False
         self.halting = False
@@ -224,6 +255,7 @@ class _Arm:
         self.twist[:] = 0.0
         self.qd[:] = 0.0
         self.jog = None
+        self.servo = None
         self.halting = False
         self.status = NO_WARNING
 
@@ -372,6 +404,37 @@ class ServoLoop:
             axis = axis @ np.asarray(cmd.frame, dtype=float).T  # rows R @ a
         arm.jog_rows = axis
         arm.jog = cmd
+        arm.servo = None
+        arm.halting = False
+
+    def validate_servo(self, target: ServoTarget) -> None:
+        """Raise :class:`JogError` saying what is wrong with ``target`` (an unknown arm, one
+        running a plan, a non-finite pose, a rotation that is not one), else None."""
+        if target.arm not in self._arms:
+            raise JogError(f"unknown arm {target.arm!r} (arms: {', '.join(self._arms)})")
+        run = self._busy.get(target.arm)
+        if run is not None:
+            raise JogError(f"arm {target.arm} is running {run.plan.name} ({run.tag})")
+        p = np.asarray(target.position, dtype=float)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise JogError(f"servo position must be 3 finite numbers, got {target.position!r}")
+        if target.rotation is not None:
+            rot = np.asarray(target.rotation, dtype=float)
+            if (rot.shape != (3, 3) or not np.allclose(rot.T @ rot, np.eye(3), atol=1e-6)
+                    or np.linalg.det(rot) < 0.0):
+                raise JogError("servo rotation must be a proper 3x3 rotation matrix")
+        if not (math.isfinite(target.speed) and 0.0 < target.speed <= 1.0):
+            raise JogError(f"servo speed must be in (0, 1], got {target.speed!r}")
+        if not math.isfinite(target.deadline):
+            raise JogError(f"servo deadline must be a finite time, got {target.deadline!r}")
+
+    def set_servo(self, target: ServoTarget) -> None:
+        """Make ``target`` the pose the arm tracks (the latest wins), replacing its jog and
+        resuming after a halt. Raises :class:`JogError` for an invalid target."""
+        self.validate_servo(target)
+        arm = self._arms[target.arm]
+        arm.jog = None
+        arm.servo = target
         arm.halting = False
 
     def halt(self) -> None:
@@ -385,6 +448,7 @@ class ServoLoop:
             if arm.name in self._busy:
                 continue
             arm.jog = None
+            arm.servo = None
             if arm.at_rest:
                 continue
             arm.halting = True
@@ -396,18 +460,20 @@ class ServoLoop:
     def is_moving(self) -> bool:
         """True while any arm has a nonzero commanded velocity (or a live jog, or a plan)."""
         return bool(self._runs) or any(
-            not a.at_rest or a.jog is not None for a in self._arms.values()
+            not a.at_rest or a.jog is not None or a.servo is not None
+            for a in self._arms.values()
         )
 
     def is_jogging(self) -> bool:
-        """True while an arm moves under a jog (live, or still ramping down), not a plan.
+        """True while an arm moves under a jog or SERVO target (live, or still ramping
+        down), not a plan.
 
         The owner's watchdog uses it: a jog is open-ended and lives only while its
         owner is heard; a plan is bounded and validated, and runs to its end.
         """
         busy = self.busy_arms()
-        return any(a.jog is not None or (not a.at_rest and a.name not in busy)
-                   for a in self._arms.values())
+        return any(a.jog is not None or a.servo is not None
+                   or (not a.at_rest and a.name not in busy) for a in self._arms.values())
 
     # ----------------------------------------------------------------- plans
 
@@ -520,7 +586,10 @@ class ServoLoop:
             if arm.jog is not None and now > arm.jog.deadline:
                 arm.jog = None
                 events.append(ServoEvent(JOG_EXPIRED, arm.name))
-            if arm.jog is not None or not arm.at_rest:
+            if arm.servo is not None and now > arm.servo.deadline:
+                arm.servo = None
+                events.append(ServoEvent(SERVO_EXPIRED, arm.name))
+            if arm.jog is not None or arm.servo is not None or not arm.at_rest:
                 active.append(arm)
             else:
                 self._set_status(arm, NO_WARNING, None, events)
@@ -554,6 +623,8 @@ class ServoLoop:
 
     def _target(self, arm: _Arm) -> np.ndarray:
         """Step 1: the target twist t* (6,) in the base frame."""
+        if arm.servo is not None:
+            return self._servo_twist(arm, arm.servo)
         jog = arm.jog
         if jog is None:
             return _ZERO6
@@ -561,6 +632,28 @@ class ServoLoop:
         if arm.jog_in_tool:
             rows = rows @ self.model.tool_pose_in(self._data, arm.name)[0].T
         return rows.ravel() * (jog.speed * self._override)
+
+    def _servo_twist(self, arm: _Arm, target: ServoTarget) -> np.ndarray:
+        """Step 1 for a SERVO target (module docstring)."""
+        rot, pos = self.model.tool_pose_in(self._data, arm.name)
+        out = np.zeros(6)
+        scale = target.speed * self._override
+        out[:3] = self._toward(target.position - pos, self._v_max_rows[0, 0] * scale,
+                               self._a_lin)
+        if target.rotation is not None:
+            out[3:] = self._toward(pin.log3(target.rotation @ rot.T),
+                                   self._v_max_rows[1, 0] * scale, self._a_ang)
+        return out
+
+    def _toward(self, error: np.ndarray, cap: float, accel: float) -> np.ndarray:
+        """The velocity along ``error`` that reaches it without overshoot (step 1)."""
+        d = math.sqrt(float(error @ error))
+        if d < _REST:
+            return np.zeros(3)
+        a = _SERVO_BRAKE * accel
+        c = 0.5 * a * self.period
+        v = min(cap, math.sqrt(c * c + 2.0 * a * d) - c)
+        return error * (v / d)
 
     def _step_arm(self, arm: _Arm, events: list[ServoEvent]) -> None:
         dt = self.period

@@ -273,3 +273,15 @@ def test_the_token_comes_from_the_flag_a_file_or_the_environment(tmp_path):
         resolve_token(parser.parse_args(["decoder", "--token-file", str(path)]), env)
     with pytest.raises(SystemExit):  # one or the other
         parser.parse_args(["decoder", "--token", "x", "--token-file", str(path)])
+
+
+async def test_stop_then_quit_in_one_write_answers_the_stop_before_closing(ur5):
+    # Found by tools/fuzz_decoder.py: QUIT closed the connection before STOP's reply,
+    # which waits for the drives' confirmation, was sent.
+    c = await LineClient.connect(ur5.port)
+    c.write("1 HELLO role=monitor\n2 STOP\n3 QUIT\n")
+    replies = [await c.reply() for _ in range(3)]
+    assert [r.split()[:2] for r in replies] == [["1", "OK"], ["2", "OK"], ["3", "OK"]], replies
+    assert replies[1] == "2 OK drives=disabled"
+    await asyncio.wait_for(c.eof.wait(), 2.0)
+    await c.close()

@@ -70,7 +70,8 @@ def test_every_verb_parses(line, expected):
 
 def test_verbs_are_the_v1_core_set():
     assert p.VERBS == {"HELLO", "PING", "STATE", "JOG", "HALT", "STOP", "ENABLE", "SPEED",
-                       "FRAME", "SUBSCRIBE", "QUIT", "MOVE", "GRIP", "ROTATE", "BI_APPROACH",
+                       "FRAME", "SUBSCRIBE", "QUIT", "MOVE", "SERVO", "GRIP", "ROTATE",
+                       "BI_APPROACH",
                        "BI_INSERT", "BI_EXTRACT", "BI_MOVE_AWAY", "OPEN_GRIPPERS",
                        "CLOSE_GRIPPERS"}
 
@@ -253,6 +254,11 @@ requests = st.one_of(
     st.builds(p.Move, seq=seqs, arm=names, x=st.floats(-10, 10, allow_nan=False),
               y=st.floats(-10, 10, allow_nan=False), z=st.floats(-10, 10, allow_nan=False),
               frame=names, approach=st.floats(0, 1, allow_nan=False), speed=unit),
+    st.builds(p.Servo, seq=seqs, arm=names, x=st.floats(-10, 10, allow_nan=False),
+              y=st.floats(-10, 10, allow_nan=False), z=st.floats(-10, 10, allow_nan=False),
+              quat=st.none() | st.just((0.0, 0.0, 0.0, 1.0)) | st.just((0.5, -0.5, 0.5, 0.5)),
+              frame=names, speed=unit,
+              ttl=st.none() | st.floats(0.0, p.MAX_TTL, exclude_min=True, allow_nan=False)),
     st.builds(p.Grip, seq=seqs, arm=names, action=st.sampled_from(["open", "close"])),
     st.builds(p.Grip, seq=seqs, arm=names, width=st.floats(0, 0.5, allow_nan=False)),
     *[st.builds(t, seq=seqs, arm=st.none() | names.filter(lambda n: n != "both"))

@@ -1,0 +1,110 @@
+"""SERVO over real sockets against a real decoder: track, clamp, expire, refuse, stop."""
+
+from __future__ import annotations
+
+import asyncio
+
+import numpy as np
+import pytest
+from conftest import LineClient, unique_channel
+
+from decoder import protocol as p
+
+
+@pytest.fixture
+async def ur5():
+    from decoder.daemon import Decoder, DecoderOptions
+
+    d = Decoder(DecoderOptions(robot="ur5", port=0, can_channel=unique_channel()))
+    await d.start()
+    yield d
+    await d.close()
+
+
+async def owner(decoder) -> LineClient:
+    c = await LineClient.connect(decoder.port)
+    await c.ok("HELLO role=control")
+    return c
+
+
+def tcp(st: dict[str, str]) -> np.ndarray:
+    return np.array([float(v) for v in st["arm.tcp"].split(",")])
+
+
+async def stream(c: LineClient, line: str, seconds: float, every: float = 0.01) -> list[str]:
+    """Refresh a SERVO like a 100 Hz hand source would; the replies."""
+    loop = asyncio.get_running_loop()
+    end = loop.time() + seconds
+    replies = []
+    while loop.time() < end:
+        replies.append(await c.request(line))
+        await asyncio.sleep(every)
+    return replies
+
+
+def test_servo_lines_round_trip_and_bad_ones_say_what_is_wrong():
+    req = p.parse_request("5 SERVO arm=arm 0.4 0.1 0.3 0 0 0.7071068 0.7071068 ttl=0.2 speed=0.5")
+    assert isinstance(req, p.Servo) and req.quat == (0.0, 0.0, 0.7071068, 0.7071068)
+    assert p.parse_request(p.format_request(req)) == req
+    for line, what in (("SERVO arm=arm 0.4 0.1", "x y z"),
+                       ("SERVO arm=arm 1 2 3 1 0 0 0.5", "norm"),
+                       ("SERVO arm=arm 1 2 3 ttl=9", "ttl=9"), ("SERVO 1 2 3", "arm="),
+                       ("SERVO arm=arm 1 2 nan", "finite")):
+        with pytest.raises(p.ProtocolError) as e:
+            p.parse_request(line)
+        assert e.value.code is p.ErrorCode.BAD_ARG and what in e.value.message, (line, e.value)
+
+
+async def test_a_streamed_target_is_reached_within_1_mm_and_then_expires(ur5):
+    c = await owner(ur5)
+    start = tcp(await c.ok("STATE"))
+    goal = start[:3] + [0.04, -0.05, 0.03]
+    quat = " ".join(f"{v:.7f}" for v in start[3:])
+    line = f"SERVO arm=arm {goal[0]:.6f} {goal[1]:.6f} {goal[2]:.6f} {quat}"
+    replies = await stream(c, line, 2.0)
+    assert all(r == "- OK" for r in replies), replies[:3]
+    event = await c.wait_event("* STATUS code=SERVO_EXPIRED", timeout=2.0)
+    assert "arm=arm" in event
+    for _ in range(100):  # the drives catch up with the last setpoints
+        st = await c.ok("STATE")
+        if st["mode"] == "idle":
+            break
+        await asyncio.sleep(0.02)
+    assert float(np.linalg.norm(tcp(st)[:3] - goal)) < 1e-3
+    await c.close()
+
+
+async def test_an_unreachable_target_is_clamped_and_said_so(ur5):
+    c = await owner(ur5)
+    fields = await c.ok("SERVO arm=arm 5 0 0.5 ttl=0.05")
+    assert fields["clamped"] == "1" and float(fields["err"]) > 3.0
+    await c.close()
+
+
+async def test_servo_on_an_arm_running_a_plan_is_refused_and_stop_disables_the_drives(ur5):
+    c = await owner(ur5)
+    st = tcp(await c.ok("STATE"))
+    await c.ok(f"MOVE arm=arm {st[0]:.4f} {st[1] - 0.2:.4f} {st[2]:.4f} speed=0.2")
+    reply = await c.request(f"SERVO arm=arm {st[0]:.4f} {st[1]:.4f} {st[2]:.4f}")
+    assert reply.startswith("- ERR STATE SERVO: arm arm is running a motion"), reply
+    await c.ok("HALT")
+    await asyncio.sleep(0.5)
+    await c.ok(f"SERVO arm=arm {st[0]:.4f} {st[1] + 0.2:.4f} {st[2]:.4f} ttl=2")
+    assert await c.request("STOP") == "- OK drives=disabled"
+    reply = await c.request(f"SERVO arm=arm {st[0]:.4f} {st[1]:.4f} {st[2]:.4f}")
+    assert reply.startswith("- ERR STATE"), reply
+    await c.close()
+
+
+async def test_a_monitor_may_not_servo_and_a_silent_owner_is_halted_by_the_watchdog(ur5):
+    mon = await LineClient.connect(ur5.port)
+    await mon.ok("HELLO role=monitor")
+    assert (await mon.request("SERVO arm=arm 0.4 0.1 0.4")).startswith(
+        "- ERR STATE SERVO needs the control role")
+    c = await owner(ur5)
+    st = tcp(await c.ok("STATE"))
+    await c.ok(f"SERVO arm=arm {st[0]:.4f} {st[1] + 0.3:.4f} {st[2]:.4f} ttl=5 speed=0.2")
+    event = await mon.wait_event("* WATCHDOG session=", timeout=3.0)
+    assert "silent=" in event
+    await c.close()
+    await mon.close()
