@@ -505,9 +505,9 @@ def shipped_robots() -> tuple[str, ...]:
 def load_robot_config(name_or_path: str | Path) -> RobotConfig:
     """Load and validate a robot config.
 
-    ``name_or_path`` is a shipped robot name (``"baxter"``, ``"ur5"``) or a path to a YAML
-    file. Raises :class:`RobotConfigError` (``file:line: message``) for any invalid content
-    and for a missing file.
+    ``name_or_path`` is a shipped robot name (``"baxter"``, ``"ur5"``, ``"ur10"``) or a path
+    to a YAML file. Raises :class:`RobotConfigError` (``file:line: message``) for any
+    invalid content and for a missing file.
     """
     text_name = str(name_or_path)
     if (

@@ -46,7 +46,7 @@ def _decoder(args: argparse.Namespace) -> int:
 
 def _decoder_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--robot", default="baxter",
-                    help="robot config: baxter (default), ur5, or a PATH.yaml")
+                    help="robot config: baxter (default), ur5, ur10, or a PATH.yaml")
     ap.add_argument("--host", default="127.0.0.1",
                     help="address to bind (default 127.0.0.1; any other needs --token)")
     ap.add_argument("--port", type=int, default=5005, help="TCP port (default 5005)")
@@ -81,7 +81,7 @@ def _drives(args: argparse.Namespace) -> int:
 
 def _drives_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--robot", default="baxter",
-                    help="robot config: baxter (default), ur5, or a PATH.yaml")
+                    help="robot config: baxter (default), ur5, ur10, or a PATH.yaml")
     ap.add_argument("--can-interface", required=True,
                     help="python-can interface that crosses processes: remote "
                          "(python-can-remote, served here), socketcan, udp_multicast")

@@ -20,7 +20,7 @@ from decoder.kinematics import (
 )
 from decoder.robot_config import ROBOTS_DIR, RobotConfigError, load_robot_config
 
-ROBOTS = ["baxter", "ur5"]
+ROBOTS = ["baxter", "ur5", "ur10"]
 
 
 @pytest.fixture(scope="module", params=ROBOTS)

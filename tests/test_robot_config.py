@@ -50,7 +50,7 @@ def expect_error(path: Path, line: int, *fragments: str) -> RobotConfigError:
 
 
 def test_shipped_robots_are_baxter_and_ur5() -> None:
-    assert set(shipped_robots()) >= {"baxter", "ur5"}
+    assert set(shipped_robots()) >= {"baxter", "ur5", "ur10"}
 
 
 def test_baxter_config_loads_with_the_issue_defaults() -> None:
@@ -80,7 +80,7 @@ def test_ur5_config_loads() -> None:
     assert cfg.model.description == "ur_description"
 
 
-@pytest.mark.parametrize("name", ["baxter", "ur5"])
+@pytest.mark.parametrize("name", ["baxter", "ur5", "ur10"])
 def test_every_actuated_joint_has_a_unique_node_id_and_the_drive_order_is_node_id_order(
     name: str,
 ) -> None:
