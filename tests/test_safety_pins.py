@@ -342,3 +342,55 @@ async def test_a_reader_that_does_not_read_is_dropped_and_others_are_served(deco
     assert worst < 1.0, f"another client waited {worst:.2f} s for a PING meanwhile"
     assert "t" in await other.ok("PING")
     await other.close()
+
+
+# --- point and go: the tool, not the controller's word ----------------------------------
+
+async def test_point_and_go_puts_the_tool_above_the_pointed_spot(decoder, tmp_path):
+    """README: point at a spot, confirm with the pistol, the tool goes there with one
+    MOVE. test_pointing_e2e takes the controller's own "reached" line as proof; here the
+    MOVE's target is compared with the spot the performer pointed at (G → base through the
+    cell file) and the tool the drives report with the MOVE's end pose (approach above
+    the target, tool pointing down)."""
+    from gesture_bridge.cell import parse_cell
+    from gesture_bridge.controller import Controller, ControllerOptions
+
+    root = ROBOTS_DIR.parents[1]
+    cell_path = root / "vocabularies" / "cells" / "cocohrip.yaml"
+    spot_g = np.array([0.67, 0.30, 0.0])
+    script = tmp_path / "s.yaml"
+    script.write_text("performer: {seed: 5, hand: right, hand_origin: [0.67, 0.015, 0.011], "
+                      "sensors: [hand]}\nsteps:\n  - gesture: idle, for: 0.5s\n"
+                      f"  - gesture: POINT, at: [{spot_g[0]}, {spot_g[1]}, {spot_g[2]}], "
+                      "for: 1.5s\n"
+                      "  - gesture: PISTOL, for: 0.6s\n  - gesture: PISTOL, for: 0.6s\n"
+                      "  - gesture: idle, for: 5.5s\n")
+    out: list[str] = []
+    ctl = Controller(ControllerOptions(
+        vocabularies=[str(root / "vocabularies" / v) for v in ("hand_jog.yaml", "pointing.yaml")],
+        source=f"synthetic:{script}", decoder=f"127.0.0.1:{decoder.port}",
+        cell=str(cell_path)), out=out.append)
+    report = await ctl.run()
+    moves = [r for r in report.commands if r.command.line.startswith("MOVE")]
+    assert len(moves) == 1 and moves[0].ok, [r.command.line for r in report.commands]
+    words = moves[0].command.line.split()
+    opts = dict(w.split("=", 1) for w in words[1:] if "=" in w)
+    arm = opts["arm"]
+    target = np.array([float(w) for w in words[1:] if "=" not in w])
+    approach = float(opts.get("approach", 0.0))
+    cell = parse_cell(cell_path.read_text(encoding="utf-8"), str(cell_path))
+    g_base = cell.robot_transform(decoder.config.name)  # T_G_base (eq. 9)
+    spot_base = g_base[:3, :3].T @ (spot_g - g_base[:3, 3])
+    pointing_error = float(np.linalg.norm(target - spot_base))
+    assert pointing_error < 0.015, (target, spot_base)  # the performer's tremor and noise
+    mon = await monitor(decoder)
+    st = await settled(mon, timeout=10.0)
+    pose = tcp(st, arm)
+    reached = np.array(pose[:3])
+    goal = target + np.array([0.0, 0.0, approach])
+    assert float(np.linalg.norm(reached - goal)) < 0.005, (reached, goal)
+    qx, qy, qz, qw = pose[3:]
+    tool_z = np.array([2 * (qx * qz + qy * qw), 2 * (qy * qz - qx * qw),
+                       1 - 2 * (qx * qx + qy * qy)])
+    assert float(tool_z @ np.array([0.0, 0.0, -1.0])) > 0.999, tool_z
+    await mon.close()

@@ -173,6 +173,17 @@ MUTANTS: tuple[Mutant, ...] = (
            "ttl = req.ttl if req.ttl is not None else 1.0",
            "a JOG without ttl= gets the robot's default_jog_ttl",
            pins("test_a_jog_without_ttl_lasts_the_default_tenth_of_a_second")),
+    # --- point and go: the tool goes above the pointed spot ----------------------------
+    Mutant("move_approach_ignored", "decoder/motion.py",
+           "    p1 = target + np.array([0.0, 0.0, approach])\n",
+           "    p1 = target\n",
+           "MOVE puts the tool approach m above its target, not on it",
+           pins("test_point_and_go_puts_the_tool_above_the_pointed_spot")),
+    Mutant("cell_to_base_sign", "gesture_bridge/cell.py",
+           "m[:3, :3].T @ (np.asarray(p_G, dtype=float) - m[:3, 3])",
+           "m[:3, :3].T @ (np.asarray(p_G, dtype=float) + m[:3, 3])",
+           "the pointed spot reaches the robot in its base frame (cell G -> base)",
+           pins("test_point_and_go_puts_the_tool_above_the_pointed_spot")),
     # --- rate limiter -------------------------------------------------------------------
     Mutant("rate_bucket_uncapped", "decoder/session.py",
            "self._tokens = min(self.burst, self._tokens + (now - self._last) * self.rate)",
