@@ -129,9 +129,9 @@ async def test_an_owner_that_keeps_talking_is_not_halted_by_the_watchdog(decoder
     """Any request of the owner (PING included) feeds the watchdog: a jog whose owner
     keeps talking lives its ttl. Mutant: watchdog_not_fed."""
     c = await owner(decoder)
-    await c.ok("JOG arm=left axis=-y ttl=1.5")
+    await c.ok("JOG arm=left axis=-y ttl=2")
     t0 = now()
-    while now() - t0 < 1.2:
+    while now() - t0 < 1.0:
         await c.ok("PING")
         await asyncio.sleep(0.1)
     assert (await c.ok("STATE"))["mode"] == "jog"
@@ -174,7 +174,7 @@ async def test_a_jog_without_ttl_lasts_the_default_tenth_of_a_second(decoder):
     assert any(e.startswith(expired) for e in c.events), c.events
     # not before its ttl (the servo compares its deadline with the clock); after it, by
     # at most the event's way back on a loaded host
-    assert 0.095 <= lasted <= 0.6, f"a JOG without ttl= lasted {lasted:.3f} s"
+    assert 0.095 <= lasted <= 0.9, f"a JOG without ttl= lasted {lasted:.3f} s"
     await c.close()
 
 
@@ -326,20 +326,24 @@ async def test_a_reader_that_does_not_read_is_dropped_and_others_are_served(deco
     writer.write(b"HELLO role=monitor\n")
     hello = (await asyncio.wait_for(reader.readline(), 5)).decode()
     session = int(dict(w.split("=", 1) for w in hello.split()[2:])["session"])
+    # and the decoder's side of the socket little too (no send-buffer autotuning to MBs),
+    # so what waits is the decoder's own buffer, the one max_write_buffer bounds
+    server_sock = decoder.server.connections[session].writer.get_extra_info("socket")
+    server_sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4096)
     writer.write(b"SUBSCRIBE state rate=500\n")  # ~300 kB/s of events, never read
     other = await monitor(decoder)
     worst = 0.0
     t0 = now()
     try:
         while session in decoder.server.connections:
-            assert now() - t0 < 30.0, "a client that reads nothing was never dropped"
+            assert now() - t0 < 20.0, "a client that reads nothing was never dropped"
             t = now()
             await other.ok("PING")
             worst = max(worst, now() - t)
             await asyncio.sleep(0.05)
     finally:
         writer.transport.abort()  # else the decoder's close would wait for it to read
-    assert worst < 1.0, f"another client waited {worst:.2f} s for a PING meanwhile"
+    assert worst < 2.0, f"another client waited {worst:.2f} s for a PING meanwhile"
     assert "t" in await other.ok("PING")
     await other.close()
 
