@@ -61,7 +61,7 @@ import numpy as np
 
 from decoder import motion
 from decoder import protocol as p
-from decoder.can.cia402 import DISABLED_STATES
+from decoder.can.cia402 import DISABLED_STATES, Cia402State
 from decoder.can.master import DriveBus, DriveError
 from decoder.kinematics import RobotModel
 from decoder.motion import MotionPlan
@@ -530,14 +530,14 @@ class Robot:
         return self.servo.is_jogging()
 
     def snapshot(self) -> RobotSnapshot:
-        q = self.bus.actual_positions()
-        if self._fault is not None or self.bus.faults():
+        q, states, faults = self.bus.report()  # one lock: STATE competes with the bus threads
+        if self._fault is not None or faults:
             drives = "fault"
-        elif self.bus.all_disabled():
+        elif all(s in DISABLED_STATES for s in states):
             drives = "disabled"
         elif not self._enabled:
             drives = "disabling"  # commanded off (STOP), not yet confirmed by every drive
-        elif self.bus.all_enabled():
+        elif all(s is Cia402State.OPERATION_ENABLED for s in states):
             drives = "enabled"
         else:
             drives = "enabling"

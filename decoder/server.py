@@ -262,6 +262,8 @@ class Connection:
         if self.closed:
             return
         transport = self.writer.transport
+        if transport.is_closing():  # the peer went (uvloop raises on a write then)
+            return
         if transport.get_write_buffer_size() > self.server.limits.max_write_buffer:
             log.warning("session %d: slow reader, dropped", self.session.session_id)
             self.abort()
@@ -457,13 +459,14 @@ class DecoderServer:
                 data = await reader.read(4096)
                 if not data:
                     break
+                arrived = self.clock()  # the rate is measured at arrival, not when framed
                 for n, line in enumerate(framer.feed(data), 1):
                     if isinstance(line, p.TooLong):
                         conn.enqueue(p.Err(None, p.ErrorCode.TOO_LONG,
                                            f"line over {p.MAX_LINE} bytes; closing"))
                         conn.quitting = True
                     elif not p.is_blank(line):  # blank lines are ignored (README)
-                        self._frame(conn, line)
+                        self._frame(conn, line, arrived)
                     if conn.quitting or conn.closed:
                         break
                     if n % per_turn == 0:  # a full read is ~800 lines: let the others in
@@ -482,11 +485,10 @@ class DecoderServer:
             self._drop(conn)
             await _linger(reader, writer)
 
-    def _frame(self, conn: Connection, line: bytes) -> None:
-        """One framed line, in the reader: rate-limit (at arrival, before parsing), parse,
-        then preempt or queue."""
+    def _frame(self, conn: Connection, line: bytes, now: float) -> None:
+        """One framed line, in the reader: rate-limit (at ``now``, when its bytes arrived;
+        before parsing), parse, then preempt or queue."""
         session = conn.session
-        now = self.clock()
         seq, verb = p.peek_verb(line)
         # In an over-rate burst, lines stay dropped until the bucket is half full again:
         # the client slowed down, not merely let one token trickle back.

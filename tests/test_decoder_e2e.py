@@ -4,6 +4,7 @@ limits."""
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import math
 
 import numpy as np
@@ -171,10 +172,13 @@ async def test_rate_limit_answers_rate_but_never_blocks_stop(decoder, client):
     await client.ok("HELLO role=control")
     n = int(decoder.server.limits.burst) + 100
     client.write("PING\n" * n + "STOP\n")
-    replies = [await client.reply()]
-    while not replies[-1].startswith("- OK drives=disabled"):
-        replies.append(await client.reply())
-    # Over the rate, lines are dropped unanswered: one ERR RATE for the burst (issue 10).
+    # STOP's reply overtakes the PINGs queued before it; over the rate, lines are dropped
+    # unanswered: one ERR RATE for the burst (issue 10), in its place among the PINGs.
+    replies = []
+    with contextlib.suppress(TimeoutError):
+        while True:
+            replies.append(await client.reply(timeout=1.0))
+    assert "- OK drives=disabled" in replies
     assert [r for r in replies if r.startswith("- ERR RATE")] == [
         "- ERR RATE over 500 requests/s: this and further lines are dropped unanswered until "
         "the rate falls"]

@@ -537,6 +537,14 @@ class DriveBus:
         with self._rx:
             return np.array(self._positions, dtype=np.float64)
 
+    def report(self) -> tuple[np.ndarray, list[Cia402State | None], dict[int, int]]:
+        """What the drives last reported, read at once (one lock, for STATE): positions
+        (rad or m, NaN before a TPDO1), power states (None before a TPDO1) and active EMCY
+        codes by node."""
+        with self._rx:
+            return (np.array(self._positions, dtype=np.float64), list(self._states),
+                    dict(self._faults))
+
     def states(self) -> list[Cia402State]:
         """Last reported power state per node (NOT_READY_TO_SWITCH_ON before any)."""
         return [
