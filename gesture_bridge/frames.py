@@ -17,6 +17,7 @@ by calibrated sources: +z up, and the person's own left/right (a joint named
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal, Union
 
@@ -163,6 +164,25 @@ class Hand:
     @property
     def extended_count(self) -> int:
         return sum(1 for f in self.fingers if f.extended)
+
+
+def mirrored_hand(hand: Hand, x0: float = 0.0, id_offset: int = 1_000_000,
+                  extended: Sequence[bool] | None = None) -> Hand:
+    """``hand`` reflected in the plane x = ``x0`` of its frame: the other side, ``hand_id``
+    + ``id_offset``; ``extended`` (five flags) replaces the fingers' flags when given."""
+    m = np.array([-1.0, 1.0, 1.0])
+    shift = np.array([2.0 * x0, 0.0, 0.0])
+    flags = list(extended) if extended is not None else [f.extended for f in hand.fingers]
+    return Hand(
+        side="left" if hand.side == "right" else "right",
+        palm_position=hand.palm_position * m + shift, palm_normal=hand.palm_normal * m,
+        direction=hand.direction * m, palm_velocity=hand.palm_velocity * m,
+        grab_strength=hand.grab_strength,
+        fingers=tuple(Finger(name=f.name, extended=bool(e), joints=f.joints * m + shift,
+                             direction=f.direction * m)
+                      for f, e in zip(hand.fingers, flags, strict=True)),
+        pinch_strength=hand.pinch_strength, confidence=hand.confidence,
+        hand_id=hand.hand_id + id_offset)
 
 
 @dataclass(slots=True)

@@ -53,13 +53,15 @@ gestures:
     max_speed: 300mm/s
     # A deliberate act: out of a steady POINT of the same hand (POINT active when the
     # thumb came out, or at most 200 ms before; one confirm per POINT), the thumb really
-    # moving (its tip 20 mm or more from where it was, in palm coordinates: a relaxed
-    # hand's thumb flag flips with the thumb where it was), and held 300 ms with no flip
-    # back (the Leap's flag dropouts last tens of ms; a thumb-out takes 0.1-0.2 s).
+    # moving (its tip 20 mm or more from where it was while pointing, in palm coordinates:
+    # a relaxed hand's thumb flag flips with the thumb where it was), and held 300 ms
+    # (a Leap flag dropout lasts tens of ms; flips back of up to 60 ms are ridden out and
+    # not counted).
     after: POINT
     within: 200ms
     travel: 20mm
     hold: 300ms
+    flicker: 60ms
     progress: true
 
 bindings:

@@ -20,6 +20,7 @@ from .performer import Performer, random_performer_params
 from .script import (
     ALL_GESTURES,
     BODY_GESTURES,
+    HAND_ACTS,
     HAND_GESTURES,
     POINTING_GESTURES,
     SPECIAL_GESTURES,
@@ -33,7 +34,8 @@ from .script import (
 )
 
 __all__ = [
-    "ALL_GESTURES", "BODY_GESTURES", "HAND_GESTURES", "POINTING_GESTURES", "SPECIAL_GESTURES",
+    "ALL_GESTURES", "BODY_GESTURES", "HAND_ACTS", "HAND_GESTURES", "POINTING_GESTURES",
+    "SPECIAL_GESTURES",
     "Performer", "PerformerSpec", "Script", "ScriptError", "Step",
     "load_script", "make_script", "parse_duration", "random_performer_params",
 ]

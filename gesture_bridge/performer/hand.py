@@ -18,7 +18,8 @@ direction cos A_j u₀ + sin A_j m, m = unit(n − (n·u₀)u₀) (for the thumb
 0.55 n − 0.85 t, across the palm). Joint positions: MCP, PIP, DIP, tip.
 
 Derived quantities, consistent with that geometry:
-- extended: the chord MCP→tip is within 40° of u₀;
+- extended: the chord MCP→tip is within 40° of u₀ (``chord_deg``: that angle, so a
+  finger near 40° is one whose sensor flag flickers, see ``PerformerSpec.flicker``);
 - grab strength = clip((mean curl of the four fingers − 0.05) / 0.85, 0, 1);
 - pinch strength = clip(1 − (d − 0.02 s) / (0.05 s), 0, 1), d the shortest thumb-tip to
   finger-tip distance, s the hand size.
@@ -42,6 +43,7 @@ import numpy as np
 __all__ = [
     "CURL_CURLED",
     "CURL_EXTENDED",
+    "CURL_FLAG_EDGE",
     "CURL_FIST",
     "CURL_RELAXED",
     "CURL_THUMB_TUCKED",
@@ -93,6 +95,9 @@ CURL_CURLED = (0.78, 1.0)
 CURL_FIST = (0.9, 1.0)
 CURL_THUMB_TUCKED = (0.68, 1.0)
 CURL_RELAXED = (0.38, 0.6)
+#: Curl at which each finger's extended flag turns off (its chord at 40°), for a resting
+#: hand whose flags sit on the edge.
+CURL_FLAG_EDGE = np.array([0.54, 0.28, 0.29, 0.28, 0.28])
 
 
 def orientation(yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray, side: str
@@ -135,6 +140,8 @@ class HandGeometry:
     """(F,) in [0, 1]."""
     pinch: np.ndarray
     """(F,) in [0, 1]."""
+    chord_deg: np.ndarray
+    """(F, 5) angle (deg) between each finger's MCP→tip chord and its base direction u₀."""
 
 
 def hand_geometry(state: np.ndarray, side: str, size: float = 1.0) -> HandGeometry:
@@ -146,6 +153,7 @@ def hand_geometry(state: np.ndarray, side: str, size: float = 1.0) -> HandGeomet
     nf = state.shape[0]
     joints = np.empty((nf, 5, 4, 3))
     extended = np.empty((nf, 5), dtype=bool)
+    chord_deg = np.empty((nf, 5))
     cos_thr = np.cos(np.radians(EXTENDED_CHORD_DEG))
     for i in range(5):
         a, b, c = _MCP[i] * size
@@ -166,14 +174,15 @@ def hand_geometry(state: np.ndarray, side: str, size: float = 1.0) -> HandGeomet
             pos = pos + _SEG[i, j] * size * seg
             joints[:, i, j + 1] = pos
         chord = joints[:, i, 3] - base
-        extended[:, i] = (np.sum(chord * u0, axis=1)
-                          >= cos_thr * np.linalg.norm(chord, axis=1))
+        cos_c = np.sum(chord * u0, axis=1) / np.linalg.norm(chord, axis=1)
+        extended[:, i] = cos_c >= cos_thr
+        chord_deg[:, i] = np.degrees(np.arccos(np.clip(cos_c, -1.0, 1.0)))
     grab = np.clip((curls[:, 1:].mean(axis=1) - 0.05) / 0.85, 0.0, 1.0)
     tips = joints[:, :, 3]
     dmin = np.linalg.norm(tips[:, 1:] - tips[:, 0:1], axis=2).min(axis=1)
     pinch = np.clip(1.0 - (dmin - 0.02 * size) / (0.05 * size), 0.0, 1.0)
     return HandGeometry(palm=p.copy(), direction=d, normal=n, joints=joints,
-                        extended=extended, grab=grab, pinch=pinch)
+                        extended=extended, grab=grab, pinch=pinch, chord_deg=chord_deg)
 
 
 def _az_el(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -36,6 +36,23 @@ aimed one. The aim error is explicit: ``aim_bias`` (a constant per pointing),
 all zero by default, so the noise-free ray of a pointing frame passes through ``at``.
 Pointing labels carry ``extra["at"]``.
 
+Hand acts (``wave``, ``flap``, ``rest``, ``away``: what people do over a sensor without
+meaning a command). ``wave``: the open hand (curls ≤ 0.12) swings side to side, 5–10 cm
+each way at 1.4–2.5 Hz, the wrist yawing with it. ``flap``: both hands open, palms down,
+10–16 cm either side of the sensor, flapping up and down 4–8 cm at 1.4–2.8 Hz with a wing
+roll; the second hand is the first mirrored in the plane x = ``hand_origin`` x (its own
+id, its own flag flicker). ``rest``: a relaxed hand resting still, each finger bent to
+about where its extended flag turns over (:data:`~.hand.CURL_FLAG_EDGE`, the ring and
+pinky a little more bent), drifting slowly as in ``idle``. ``away``: the hand moves out
+past the field's edge and is gone for the step; the next hand step brings it back in,
+with a new id.
+
+Flag flicker (``flicker``): the Leap SDK's extended flags flip for a few frames, most on a
+finger near its flag's edge; each finger's flag is flipped in runs of ~:data:`FLICKER_RUN`
+frames starting with a per-frame chance ``flicker × w × exp(−|chord − 40°| / 8°)``, ``w``
+per finger (:data:`FLICKER_WEIGHT`: thumb, ring, pinky most). Only the flag flips; the
+joints stay where the hand is.
+
 Realism: postural sway (inverted pendulum about the ankles), slow drift of every arm
 angle, head turns, 8–12 Hz tremor on the wrists and hand, Gaussian sensor noise,
 dropouts (body: a joint's confidence 0 and NaN position for ~3 frames; hand: the hand
@@ -62,6 +79,7 @@ from gesture_bridge.frames import (
     GroundTruth,
     Hand,
     HandFrame,
+    mirrored_hand,
 )
 
 from .body import (
@@ -75,6 +93,7 @@ from .hand import (
     CURL_CURLED,
     CURL_EXTENDED,
     CURL_FIST,
+    CURL_FLAG_EDGE,
     CURL_RELAXED,
     CURL_THUMB_TUCKED,
     FINGERS,
@@ -124,6 +143,14 @@ AIM_RELEASE = 0.15
 #: Index curl of a pointing finger (straight) and palm roll (thumb up) while pointing.
 POINT_INDEX_CURL = (0.0, 0.04)
 POINT_ROLL_DEG = (5.0, 35.0)
+#: Flag flicker: mean run (frames) and per-finger weight (thumb, index, middle, ring, pinky).
+FLICKER_RUN = 4.0
+FLICKER_WEIGHT = np.array([1.0, 0.5, 0.4, 0.8, 1.0])
+#: ``rest``: curl offsets from each finger's flag edge (low, high).
+REST_CURL_OFFSET = np.array([[-0.10, 0.10], [-0.08, 0.06], [-0.05, 0.08], [-0.03, 0.12],
+                             [-0.03, 0.12]])
+#: Id offset of the mirrored second hand of a ``flap``.
+TWIN_ID_OFFSET = 500_000
 #: Curls at which a finger is bent well past its extended limit, drift included.
 _CLEARLY_BENT = np.array([0.75, 0.45, 0.45, 0.45, 0.45])
 
@@ -148,6 +175,8 @@ class _Timeline:
         self.hand = MoveTrack(self._hand_rest())
         self.arc = ArcTrack(3)
         self.presence: list[list[float]] = []
+        self.twins: list[list[float]] = []
+        """Spans (s) in which a second hand, the first mirrored, is in view (``flap``)."""
         self.labels: list[GroundTruth] = []
         self.focus: str | None = None
         # pointing: where the finger aims, its aim error (az, el), and how much the aim
@@ -261,6 +290,9 @@ class _Timeline:
             t_start = self.t
             if self.aim_active and step.gesture not in POINTING_GESTURES:
                 self._stop_aiming()
+            if step.gesture == "away":
+                self._away(step, i, t_start)
+                continue
             if mod == "hand" and self.focus != "hand":
                 if self.focus is None:
                     self.body = MoveTrack(self._over_sensor())
@@ -383,13 +415,19 @@ class _Timeline:
             self.label(step, i, t_on, t_on + dur, "hand", t_start)
             self.t = t_on + dur
             return
-        if g == "idle":
-            t_on = self.hand_move(self.t, self._hand_rest(), min_time=self._min_transition())
+        if g in ("wave", "flap"):
+            t_on, t_end = self._wave(dur) if g == "wave" else self._flap(dur)
+            self.label(step, i, t_on, t_end, "hand", t_start)
+            self.t = t_end
+            return
+        if g in ("idle", "rest"):
+            pose = self._hand_rest if g == "idle" else self._rest_state
+            t_on = self.hand_move(self.t, pose(), min_time=self._min_transition())
             t_end = t_on + dur
             t = t_on
             while True:
                 tb = t + float(r.uniform(0.8, 2.0))
-                target = self._hand_rest()
+                target = pose()
                 target[0:3] = self.hand.current[0:3] + r.uniform(-0.02, 0.02, 3)
                 target[0:3] += 0.3 * (self.hand_center - target[0:3])
                 tau = self.hand_move_time(target, min_time=float(r.uniform(0.6, 1.2)), speed=0.15)
@@ -411,6 +449,75 @@ class _Timeline:
                 t = self.hand_move(tb, target, min_time=tau, speed=v)
         self.label(step, i, t_on, t_end, "hand", t_start)
         self.t = t_end
+
+    def _away(self, step: Step, i: int, t_start: float) -> None:
+        """The hand leaves the field past its edge and stays out for the step."""
+        dur = step.duration if step.duration is not None else DEFAULT_HOLD_S
+        r = self.rng
+        t_gone = self.t
+        if self.focus == "hand":
+            edge = self.hand.current.copy()
+            edge[0:3] = self.hand_origin + [float(r.choice([-1.0, 1.0])) * r.uniform(0.25, 0.35),
+                                            r.uniform(-0.1, 0.1), r.uniform(0.35, 0.5)]
+            t_gone = self.hand_move(self.t, edge, min_time=self._min_transition(), speed=0.5)
+            self.hand_leave(t_gone)
+            self.focus = "away"
+        self.label(step, i, t_gone, t_gone + dur, "hand", t_start)
+        self.t = t_gone + dur
+
+    def _rest_state(self) -> np.ndarray:
+        """A relaxed hand whose fingers sit about at their flags' edges."""
+        r = self.rng
+        st = self._hand_rest()
+        st[6:] = np.clip(CURL_FLAG_EDGE + r.uniform(REST_CURL_OFFSET[:, 0], REST_CURL_OFFSET[:, 1]),
+                         0.0, 1.0)
+        return st
+
+    def _open_curls(self) -> np.ndarray:
+        return self.rng.uniform(0.0, 0.12, 5)
+
+    def _wave(self, dur: float) -> tuple[float, float]:
+        """An open hand waved side to side; returns (start, end) of the waving."""
+        r = self.rng
+        base = self.hand_center + [r.uniform(-0.02, 0.02), r.uniform(-0.02, 0.03),
+                                   r.uniform(0.04, 0.10)]
+        amp, half = float(r.uniform(0.05, 0.10)), 0.5 / float(r.uniform(1.4, 2.5))
+        yaw = _deg(10, 25, r)
+        prep = np.concatenate([base - [amp, 0.0, 0.0], [-yaw, _deg(-10, 20, r), _deg(-10, 10, r)],
+                               self._open_curls()])
+        t_on = self.hand_move(self.t, prep, min_time=self._min_transition())
+        t, sign = t_on, 1.0
+        while t + half <= t_on + dur + 1e-9:
+            tgt = prep.copy()
+            tgt[0] = base[0] + sign * amp
+            tgt[3] = sign * yaw
+            tgt[6:] = self._open_curls()
+            self.hand.move(t, t + half, tgt)
+            t, sign = t + half, -sign
+        return t_on, max(t, t_on + dur)
+
+    def _flap(self, dur: float) -> tuple[float, float]:
+        """Both hands open, flapping up and down; the second is the first mirrored."""
+        r = self.rng
+        side = 1.0 if self.spec.hand == "right" else -1.0
+        base = self.hand_origin + [side * r.uniform(0.10, 0.16), r.uniform(-0.03, 0.03),
+                                   r.uniform(0.22, 0.28)]
+        amp, half = float(r.uniform(0.04, 0.08)), 0.5 / float(r.uniform(1.4, 2.8))
+        roll = _deg(10, 25, r)
+        prep = np.concatenate([base + [0.0, 0.0, amp], [_deg(-8, 8, r), _deg(-5, 10, r), roll],
+                               self._open_curls()])
+        t_on = self.hand_move(self.t, prep, min_time=self._min_transition())
+        t, sign = t_on, -1.0
+        while t + half <= t_on + dur + 1e-9:
+            tgt = prep.copy()
+            tgt[2] = base[2] + sign * amp
+            tgt[5] = sign * roll
+            tgt[6:] = self._open_curls()
+            self.hand.move(t, t + half, tgt)
+            t, sign = t + half, -sign
+        t_end = max(t, t_on + dur)
+        self.twins.append([t_on, t_end])
+        return t_on, t_end
 
     def _swipe(self, step: Step, i: int, t_start: float) -> None:
         r = self.rng
@@ -497,10 +604,10 @@ class Performer:
         self.layout = spec.layout
         self.body_rate, self.hand_rate, self.start = float(body_rate), float(hand_rate), float(t0)
 
-        # the sixth stream (pointing aim) leaves the first five, and so every older script's
-        # frames, unchanged
-        plan_ss, self._body_ss, self._hand_ss, self._clock_ss, self._drop_ss, aim_ss = \
-            np.random.SeedSequence(spec.seed).spawn(6)
+        # the sixth stream (pointing aim) and the seventh (flag flicker) leave the first
+        # five, and so every older script's frames, unchanged
+        plan_ss, self._body_ss, self._hand_ss, self._clock_ss, self._drop_ss, aim_ss, \
+            self._flicker_ss = np.random.SeedSequence(spec.seed).spawn(7)
         rng = np.random.default_rng(plan_ss)
         self.model = BodyModel.of_height(spec.height, rng)
         x0 = float(rng.uniform(-0.3, 0.3))
@@ -532,6 +639,7 @@ class Performer:
         self.labels: list[GroundTruth] = sorted(self._timeline.labels, key=lambda g: g.start)
         """Ground truth: one label per step, the span the gesture is held/performed."""
         self._presence = np.array(self._timeline.presence, dtype=float).reshape(-1, 2)
+        self._twins = np.array(self._timeline.twins, dtype=float).reshape(-1, 2)
 
     @property
     def duration(self) -> float:
@@ -616,6 +724,7 @@ class Performer:
         tb, th = self._times()
         rb = np.random.default_rng(self._body_ss)
         rh = np.random.default_rng(self._hand_ss)
+        rf = np.random.default_rng(self._flicker_ss)
         n_joints = len(LAYOUTS[self.layout])
         if clean:
             keep_b = np.ones(tb.size, dtype=bool)
@@ -625,7 +734,8 @@ class Performer:
             keep_b = rc.random(tb.size) >= self.spec.frame_drop
             keep_h = rc.random(th.size) >= self.spec.frame_drop
         body_state = np.zeros(n_joints, dtype=int)
-        hand_state = {"left": 0, "was_lost": False}
+        hand_state = {"left": 0, "was_lost": False, "rng": rf,
+                      "flips": np.zeros(5, dtype=int), "twin_flips": np.zeros(5, dtype=int)}
         n_chunks = max(1, math.ceil(self.duration / CHUNK_S))
         for c in range(n_chunks):
             a, b = self.start + c * CHUNK_S, self.start + (c + 1) * CHUNK_S
@@ -707,20 +817,59 @@ class Performer:
             fdir = joints[:, :, 3] - joints[:, :, 2]
             fdir = fdir / np.linalg.norm(fdir, axis=2, keepdims=True)
             ids = np.searchsorted(self._presence[:, 0], t[idx], side="right")
+            extended = geom.extended
+            twin = self._in(self._twins, t[idx])
+            if not clean and self.spec.flicker > 0.0:
+                extended = self._flicker(geom.extended, geom.chord_deg, state["rng"],
+                                         state["flips"])
+                twin_ext = self._flicker(geom.extended, geom.chord_deg, state["rng"],
+                                         state["twin_flips"], only=twin)
+            else:
+                twin_ext = geom.extended
+            x0 = float(self.spec.hand_origin[0])
             for k, f in enumerate(idx):
                 fingers = tuple(
-                    Finger(name=FINGERS[i], extended=bool(geom.extended[k, i]),
+                    Finger(name=FINGERS[i], extended=bool(extended[k, i]),
                            joints=joints[k, i], direction=fdir[k, i])
                     for i in range(5))
-                hands[int(f)] = Hand(
+                h = Hand(
                     side=self.spec.hand, palm_position=palm[k], palm_normal=n[k],  # type: ignore[arg-type]
                     direction=d[k], palm_velocity=vel[k], grab_strength=float(geom.grab[k]),
                     fingers=fingers, pinch_strength=float(geom.pinch[k]),
                     confidence=float(conf[f]), hand_id=int(ids[k]))
+                hands[int(f)] = (h, mirrored_hand(h, x0, TWIN_ID_OFFSET, twin_ext[k])) \
+                    if twin[k] else (h,)
         out = []
         for f in np.flatnonzero(keep):
-            h = hands.get(int(f))
-            out.append(HandFrame(timestamp=float(t[f]), hands=(h,) if h is not None else ()))
+            out.append(HandFrame(timestamp=float(t[f]), hands=hands.get(int(f), ())))
+        return out
+
+    @staticmethod
+    def _in(spans: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """(F,) bool: ``t`` inside one of the [start, end) ``spans``."""
+        if spans.size == 0:
+            return np.zeros(t.shape, dtype=bool)
+        k = np.searchsorted(spans[:, 0], t, side="right") - 1
+        ok = k >= 0
+        ok[ok] = t[ok] < spans[k[ok], 1]
+        return ok
+
+    def _flicker(self, extended: np.ndarray, chord_deg: np.ndarray, rng: np.random.Generator,
+                 run_left: np.ndarray, only: np.ndarray | None = None) -> np.ndarray:
+        """The flags (F, 5) with the sensor's flips (see the module docstring); ``run_left``
+        (5,) carries the flips in progress from one call to the next; ``only`` (F,): the
+        frames that have this hand (others leave the runs as they are)."""
+        p = self.spec.flicker * FLICKER_WEIGHT * np.exp(-np.abs(chord_deg - 40.0) / 8.0)
+        starts = rng.random(extended.shape) < p
+        lengths = rng.geometric(1.0 / FLICKER_RUN, extended.shape)
+        out = extended.copy()
+        for k in range(extended.shape[0]):
+            if only is not None and not only[k]:
+                continue
+            np.maximum(run_left - 1, 0, out=run_left)
+            new = starts[k] & (run_left == 0)
+            run_left[new] = lengths[k, new]
+            out[k] ^= run_left > 0
         return out
 
 
@@ -730,7 +879,8 @@ def random_performer_params(rng: np.random.Generator) -> dict:
     Height 1.5–1.95 m (segments proportional), hand size following height ±7 %, body
     noise σ 6–18 mm, hand noise σ 1–4 mm, tremor 1–5 mm, dropouts 0–3 %, missing frames
     0–1 %, transitions 0.3–0.7 s, peak hand speed 1.6–3.0 m/s, facing ±20°, distance
-    1.5–3 m, left-handed one time in seven, and a seed for everything else.
+    1.5–3 m, left-handed one time in seven, a seed for everything else, and extended-flag
+    flicker 0.02–0.15 (drawn last, so the draws before it are those of earlier versions).
     """
     height = float(rng.uniform(1.5, 1.95))
     return {
@@ -747,4 +897,5 @@ def random_performer_params(rng: np.random.Generator) -> dict:
         "distance": float(rng.uniform(1.5, 3.0)),
         "hand": "left" if rng.random() < 1.0 / 7.0 else "right",
         "seed": int(rng.integers(0, 2**31 - 1)),
+        "flicker": float(rng.uniform(0.02, 0.15)),
     }

@@ -43,6 +43,7 @@ import yaml
 __all__ = [
     "ALL_GESTURES",
     "BODY_GESTURES",
+    "HAND_ACTS",
     "HAND_GESTURES",
     "POINTING_GESTURES",
     "SPECIAL_GESTURES",
@@ -110,8 +111,16 @@ POINTING_GESTURES: dict[str, HandGestureSpec] = {
 #: :func:`gesture_modality`.
 SPECIAL_GESTURES: tuple[str, ...] = ("idle", "random")
 
+#: What real people do with their hands over a sensor without meaning a command (the
+#: false-decision tests), all hand steps: ``wave`` (an open hand waved side to side, 1.4–2.5
+#: Hz), ``flap`` (both hands open, flapping up and down together, a second hand mirroring
+#: the first), ``rest`` (a relaxed hand resting in view, its fingers half bent where the
+#: sensor's extended flags sit on the edge and flicker), ``away`` (the hand leaves the
+#: sensor's field past its edge and stays out; the next hand step brings it back in).
+HAND_ACTS: tuple[str, ...] = ("wave", "flap", "rest", "away")
+
 ALL_GESTURES: tuple[str, ...] = (*BODY_GESTURES, *HAND_GESTURES, *POINTING_GESTURES,
-                                 *SPECIAL_GESTURES)
+                                 *SPECIAL_GESTURES, *HAND_ACTS)
 
 Modality = Literal["body", "hand"]
 
@@ -127,7 +136,7 @@ def gesture_modality(gesture: str) -> Modality | None:
     """``"body"`` or ``"hand"`` for a named gesture; None for ``idle``/``random``."""
     if gesture in BODY_GESTURES:
         return "body"
-    if gesture in HAND_GESTURES or gesture in POINTING_GESTURES:
+    if gesture in HAND_GESTURES or gesture in POINTING_GESTURES or gesture in HAND_ACTS:
         return "hand"
     if gesture in SPECIAL_GESTURES:
         return None
@@ -187,6 +196,11 @@ class PerformerSpec:
     """Pointing: amplitude (deg) of a slow (0.2–1 Hz) drift of the aim while pointing."""
     pistol_shift: float = 0.0
     """Pointing: σ (deg) of the aim jump when the thumb comes out for the pistol."""
+    flicker: float = 0.0
+    """Hand sensor: how often a finger's extended flag flips for a few frames, as the Leap
+    SDK's do: the per-frame chance of a flip of a finger right at its flag's edge (its
+    chord at 40°), less the clearer the finger is (× exp(−|chord − 40°| / 8°)), the thumb,
+    ring and pinky the most; runs of ~4 frames. 0: the flags are the geometry's."""
 
     def validate(self, where: str = "performer") -> None:
         """Raise :class:`ScriptError` (prefixed by ``where``) if a value is out of range."""
@@ -224,7 +238,7 @@ _RANGES: tuple[tuple[str, float, float], ...] = (
     ("tremor", 0.0, 0.02), ("dropout", 0.0, 0.5), ("frame_drop", 0.0, 0.5),
     ("transition", 0.05, 5.0), ("arm_speed", 0.3, 5.0), ("hand_size", 0.6, 1.4),
     ("distance", 0.5, 6.0), ("aim_bias", 0.0, 20.0), ("aim_wander", 0.0, 20.0),
-    ("pistol_shift", 0.0, 20.0),
+    ("pistol_shift", 0.0, 20.0), ("flicker", 0.0, 0.5),
 )
 _PERFORMER_KEYS = tuple(f.name for f in fields(PerformerSpec))
 
@@ -453,7 +467,7 @@ def _make_step(gesture: Any, duration: Any, modality: Any, line: int | None,
             seconds = parse_duration(duration)
         except (TypeError, ValueError) as e:
             raise _StepError("for", str(e)) from None
-    if modality is not None:
+    if modality is not None and not (gesture in HAND_ACTS and modality == "hand"):
         if gesture not in SPECIAL_GESTURES:
             raise _StepError("modality", f"modality is only for idle and random, not {gesture}")
         if modality not in ("body", "hand"):

@@ -13,8 +13,9 @@ enforces it on the events the recognizers decide, with the frames beside them; i
 3. **A real transition** (``travel``, when given). The fingers that differ between A and G
    (extended in one, curled in the other: the thumb for POINT → PISTOL) must have moved:
    the largest displacement of their tips in palm coordinates (origin the palm centre,
-   axes the hand's direction, palm normal and their cross product) between the last frame
-   at or before ``t − hold_G − LEAD`` and ``t`` is at least ``travel``. A sensor's flag
+   axes the hand's direction, palm normal and their cross product) between the first
+   frame of A's activation (A held: the finger where A has it; at most :data:`HISTORY`
+   s back) and ``t`` is at least ``travel``. A sensor's flag
    that flips while the finger stays where it was (the Leap SDK's extended flags do, on a
    relaxed hand) is no transition.
 
@@ -35,12 +36,10 @@ import numpy as np
 from ..frames import FINGER_NAMES, HandFrame
 from .events import GestureEvent
 
-__all__ = ["LEAD", "SequenceGate", "SequenceRule"]
+__all__ = ["HISTORY", "SequenceGate", "SequenceRule"]
 
-LEAD = 0.05
-"""The travel reference is taken this long (s) before G's pose began: before its first frame."""
-HISTORY = 2.0
-"""Seconds of finger-tip history kept beyond the longest rule's hold + within."""
+HISTORY = 3.0
+"""Seconds of finger-tip history kept (the travel reference is at most this old)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,7 +76,7 @@ class SequenceGate:
         self.rules = {r.gesture: r for r in rules}
         self._prereq = {r.after for r in rules}
         self._fingers = sorted({FINGER_NAMES.index(f) for r in rules for f in r.fingers})
-        self._keep = max((r.hold + r.within for r in rules), default=0.0) + HISTORY
+        self._keep = HISTORY
         self.refused = 0
         self.reset()
 
@@ -106,20 +105,16 @@ class SequenceGate:
             while buf and buf[0][0] < t - self._keep:
                 buf.popleft()
 
-    def _travel(self, rule: SequenceRule, side: str, t: float) -> float:
-        """Largest tip displacement (m) of ``rule``'s fingers since before its pose began."""
+    def _travel(self, rule: SequenceRule, side: str, t_ref: float) -> float:
+        """Largest tip displacement (m) of ``rule``'s fingers from the first frame at or after
+        ``t_ref`` (A's start) to now; 0 when that hand was not seen then."""
         buf = self._tips.get(side)
         if not buf:
             return 0.0
-        t_ref = t - rule.hold - LEAD
         now_t, now_id, now = buf[-1]
-        ref = None
-        for ts, hid, rel in reversed(buf):
-            if ts <= t_ref + 1e-9:
-                ref = rel if hid == now_id else None
-                break
+        ref = next((rel for ts, hid, rel in buf if ts >= t_ref - 1e-9 and hid == now_id), None)
         if ref is None:
-            return 0.0  # the hand was not seen before the pose: no transition to measure
+            return 0.0
         rows = [self._fingers.index(FINGER_NAMES.index(f)) for f in rule.fingers]
         return float(np.max(np.linalg.norm(now[rows] - ref[rows], axis=1)))
 
@@ -138,7 +133,7 @@ class SequenceGate:
         if not self._licensed(rule, ev):
             return False
         act = self._act[key]
-        if rule.travel is not None and self._travel(rule, ev.side or "", ev.t) \
+        if rule.travel is not None and self._travel(rule, ev.side or "", act[1]) \
                 < rule.travel - 1e-12:
             return False
         self._used[key] = act[0]
