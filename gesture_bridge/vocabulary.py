@@ -45,8 +45,14 @@ Postures: ``max_speed`` (stillness gate), ``all`` (list of conditions:
 Swipes: ``fingers``, ``extended``, ``hand``, ``direction`` (up/down/left/right/forward/backward or
 ``[x, y, z]`` in G), ``within``, ``min_length``, ``min_speed``, ``max_duration``,
 ``refractory``, ``return_window`` (see :mod:`gesture_bridge.recognizers.swipe`).
+Timed gestures also take ``flicker`` (false spells this short neither restart nor count
+towards the hold) and ``progress`` (bool: ``progress`` events while building up; see
+:mod:`gesture_bridge.recognizers.debounce`).
 Hand poses: ``hand``, ``extended``, ``curled``, ``count``, ``grab``, ``pinch``,
-``max_speed``.
+``max_speed``, ``still`` (the palm's drift over 0.2 s, a speed), and ``after`` (only right
+after that gesture of the same hand) with ``within`` (a duration) and ``travel`` (a length:
+the fingers that differ between the two must move; see
+:mod:`gesture_bridge.recognizers.sequence`).
 Pointing (see :mod:`gesture_bridge.recognizers.pointing`): ``hand``, ``finger``
 (index, middle, ring or pinky; default index), ``joints`` (the two joints of that
 finger the ray goes through, ``[mcp, tip]`` by default; any two of mcp, pip, dip,

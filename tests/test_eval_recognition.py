@@ -303,3 +303,22 @@ def test_a_gesture_label_is_scored_in_its_gesture_s_modality_and_the_change_note
     assert len(notes) == 2
     assert "r.jsonl: labels rest are no gestures" in notes[0]
     assert "r.jsonl: label SWIPE_UP" in notes[1]
+
+
+def test_starts_that_change_the_controller_s_state_in_background_are_counted_by_kind():
+    vocab = merge([load_vocabulary(REPO / "vocabularies" / "hand_jog.yaml"),
+                   load_vocabulary(REPO / "vocabularies" / "pointing.yaml")])
+    changes = ev.state_changing_gestures(vocab)
+    assert changes == {"OPEN_PALM": "arm switch", "PISTOL": "pointing confirm"}
+    labels = [GroundTruth("rest", 0.0, 60.0, modality="hand")]
+    events = [GestureEvent("OPEN_PALM", "start", 10.0, 0, "hand", side="right"),
+              GestureEvent("PISTOL", "start", 20.0, 0, "hand", side="right"),
+              GestureEvent("FIST", "start", 30.0, 0, "hand", side="right", is_stop=True)]
+    s = ev.score_run(labels, events, modality="hand", gestures=vocab.gestures,
+                     moving=ev.moving_gestures(vocab), stops={"FIST"}, span=(0.0, 60.0),
+                     changes=changes)
+    assert [(row, kind) for row, kind, _ in s.state_changes] == [
+        ("rest", "arm switch"), ("rest", "pointing confirm")]
+    tally = ev.Tally()
+    tally.add(s, vocab, stops={"FIST"}, frame_period=1 / 110, where="x")
+    assert tally.changes_by_kind == {"arm switch": 1, "pointing confirm": 1}

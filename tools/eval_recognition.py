@@ -8,7 +8,10 @@ Streams (synthetic, the default): K seeded random performers
 dropouts, facing, handedness), each performing every gesture of the vocabularies that the
 performer knows, N times (a seeded order per round, one idle second after each), and
 after each round a block of ``random`` motion and a block of ``idle`` so that each
-modality gets ``--idle-minutes`` of idle and as many of random motion in all. Body and
+modality gets ``--idle-minutes`` of idle and as many of random motion in all; the hand also
+gets as long a ``rest`` (a relaxed hand whose extended flags sit on their edge) and a third
+as long each of ``wave``, ``flap`` (two hands) and ``away`` (the hand leaves the field and
+comes back), with the sensor's extended-flag flicker on (``random_performer_params``). Body and
 hand are separate streams (``sensors=[modality]``); body performers alternate between
 the COCO-18 and Kinect v2-25 layouts (``--layout``). With ``--jsonl`` the streams are
 labelled recordings instead (``gesture-bridge record`` writes them), one per file; a
@@ -40,6 +43,12 @@ Scoring (per stream and modality; events and labels of the other modality are ap
   STOP/HALT) is a *false trigger*; the rate is false triggers per background minute.
   Starts there of the other gestures are *spurious* (listed; a spurious STOP stops the
   robot needlessly, which costs time, not safety).
+- *Unintended state changes*: starts in background time of the gestures that change what
+  the controller will do next (:func:`state_changing_gestures`: a binding to ``@arm``, an
+  arm switch; to ``@mode``, a mode change; to ``@task``/``@save``, a program change; a
+  ``{target}`` binding, a pointing confirm: the pistol, when ``--vocabulary`` includes
+  ``vocabularies/pointing.yaml``), per background minute, by kind and by background row.
+  The next swipe after an arm nobody chose moves the wrong arm.
 - Confusion matrix rows are the performed gestures and the background labels (``idle``,
   ``random``, ...; ``unlabelled`` for background time no label covers), columns the
   recognized gestures and ``none``. A gesture row counts each performance once. A
@@ -75,9 +84,11 @@ from typing import Any, TextIO
 import numpy as np
 
 from gesture_bridge.filters import PRESETS, FrameFilter
-from gesture_bridge.frames import BodyFrame, Finger, Frame, GroundTruth, Hand, HandFrame
+from gesture_bridge.frames import BodyFrame, Frame, GroundTruth, Hand, HandFrame
+from gesture_bridge.frames import mirrored_hand as reflect_hand
 from gesture_bridge.performer import (
     BODY_GESTURES,
+    HAND_ACTS,
     HAND_GESTURES,
     Performer,
     make_script,
@@ -91,7 +102,7 @@ __all__ = [
     "NON_MOVING_VERBS", "CostMeter", "Outcome", "Report", "RunScore", "StreamResult",
     "SyntheticRun", "Tally", "Window", "build_report", "confusion_text", "evaluate",
     "frame_key", "gesture_windows", "latency_bound", "main", "mirrored_hand",
-    "moving_gestures", "run_stream", "score_run", "synthetic_runs",
+    "moving_gestures", "run_stream", "score_run", "state_changing_gestures", "synthetic_runs",
 ]
 
 REPO = Path(__file__).resolve().parents[1]
@@ -112,7 +123,7 @@ UNLABELLED = "unlabelled"
 NON_MOVING_VERBS: frozenset[str] = frozenset(
     {"STOP", "HALT", "ENABLE", "SPEED", "FRAME", "PING", "STATE", "HELLO", "QUIT", "SUBSCRIBE"})
 """Verbs that do not move the robot; a gesture bound to any other verb can trigger motion."""
-PLACEHOLDER_SAMPLES = {"arm": "left", "speed": "0.5"}
+PLACEHOLDER_SAMPLES = {"arm": "left", "speed": "0.5", "target": "0.5 0 -0.1", "approach": "0.1"}
 
 GOAL_RATE = 0.99
 GOAL_FALSE_PER_MIN = 0.1
@@ -168,6 +179,8 @@ class RunScore:
     """(background row, event) of every moving gesture's start outside the windows."""
     spurious: list[tuple[str, GestureEvent]] = field(default_factory=list)
     """Likewise for gestures that do not move the robot."""
+    state_changes: list[tuple[str, str, GestureEvent]] = field(default_factory=list)
+    """(background row, kind, event) of every state-changing gesture's start there."""
 
     @property
     def background_s(self) -> float:
@@ -219,12 +232,14 @@ def _outside_length(a: float, b: float, windows: Sequence[Window]) -> float:
 def score_run(labels: Sequence[GroundTruth], events: Iterable[GestureEvent], *,
               modality: str, gestures: Collection[str], moving: Collection[str],
               stops: Collection[str], span: tuple[float, float] | None = None,
-              lead: float = LEAD_S, slack: float = SLACK_S) -> RunScore:
+              lead: float = LEAD_S, slack: float = SLACK_S,
+              changes: Mapping[str, str] | None = None) -> RunScore:
     """Score one stream's ``start`` events of ``modality`` against its labels.
 
     ``gestures``: the vocabulary's gesture names (labels of others are background);
     ``moving``: those whose start can move the robot; ``stops``: the stop gestures;
-    ``span``: (first, last) frame time of the modality, seconds (None: the labels' extent).
+    ``span``: (first, last) frame time of the modality, seconds (None: the labels' extent);
+    ``changes``: the state-changing gestures and their kind (:func:`state_changing_gestures`).
     Events of other phases or modalities are ignored. See the module docstring.
     """
     mine = [lab for lab in labels if lab.modality == modality]
@@ -269,6 +284,8 @@ def score_run(labels: Sequence[GroundTruth], events: Iterable[GestureEvent], *,
             quiet[k] = False
         score.background[(row, e.gesture)] += 1
         (score.false_triggers if e.gesture in moving else score.spurious).append((row, e))
+        if changes and e.gesture in changes:
+            score.state_changes.append((row, changes[e.gesture], e))
     for (row, _, _), q in zip(regions, quiet, strict=True):
         if q:
             score.background[(row, NONE)] += 1
@@ -290,6 +307,27 @@ def moving_gestures(vocab: Vocabulary) -> frozenset[str]:
             if verb.upper() not in NON_MOVING_VERBS:
                 out.add(name)
     return frozenset(out)
+
+
+STATE_KINDS = ("arm switch", "mode change", "program change", "pointing confirm")
+"""Kinds of unintended state change, in report order."""
+
+
+def state_changing_gestures(vocab: Vocabulary) -> dict[str, str]:
+    """Gesture → kind of state change its start makes in some mode (see the module
+    docstring); gestures that change nothing are left out."""
+    out: dict[str, str] = {}
+    for name, b in vocab.bindings.items():
+        templates = [b.template] if b.per_mode is None else list(b.per_mode.values())
+        for tpl in (t for t in templates if t):
+            word = tpl.split()[0] if tpl.split() else ""
+            kind = {"@arm": "arm switch", "@mode": "mode change", "@task": "program change",
+                    "@save": "program change"}.get(word)
+            if kind is None and "{target}" in tpl:
+                kind = "pointing confirm"
+            if kind is not None:
+                out.setdefault(name, kind)
+    return out
 
 
 def latency_bound(gesture: Gesture, frame_period: float, stroke: float) -> float:
@@ -322,6 +360,9 @@ class Tally:
     false_triggers: list[str] = field(default_factory=list)
     spurious: list[str] = field(default_factory=list)
     false_by_row: dict[str, Counter] = field(default_factory=dict)
+    state_changes: list[str] = field(default_factory=list)
+    changes_by_kind: Counter = field(default_factory=Counter)
+    changes_by_row: Counter = field(default_factory=Counter)
 
     def add(self, score: RunScore, vocab: Vocabulary, *, stops: Collection[str],
             frame_period: float, where: str) -> None:
@@ -350,6 +391,10 @@ class Tally:
             self.false_triggers.append(f"{e.gesture}@{e.t:.2f}s in {row} ({where})")
         for row, e in score.spurious:
             self.spurious.append(f"{e.gesture}@{e.t:.2f}s in {row} ({where})")
+        for row, kind, e in score.state_changes:
+            self.state_changes.append(f"{kind}: {e.gesture}@{e.t:.2f}s in {row} ({where})")
+            self.changes_by_kind[kind] += 1
+            self.changes_by_row[row] += 1
 
     def rate(self, gesture: str) -> float:
         n = self.performed[gesture]
@@ -392,21 +437,12 @@ def frame_key(frame: Frame) -> str:
     return f"hand:{len(frame.hands)}"
 
 
-_MIRROR = np.array([-1.0, 1.0, 1.0])
 MIRROR_ID_OFFSET = 1_000_000
 
 
 def mirrored_hand(hand: Hand) -> Hand:
     """``hand`` reflected in the plane x = 0 of G: the other side, ``hand_id`` + 10⁶."""
-    return Hand(
-        side="left" if hand.side == "right" else "right",
-        palm_position=hand.palm_position * _MIRROR, palm_normal=hand.palm_normal * _MIRROR,
-        direction=hand.direction * _MIRROR, palm_velocity=hand.palm_velocity * _MIRROR,
-        grab_strength=hand.grab_strength,
-        fingers=tuple(Finger(name=f.name, extended=f.extended, joints=f.joints * _MIRROR,
-                             direction=f.direction * _MIRROR) for f in hand.fingers),
-        pinch_strength=hand.pinch_strength, confidence=hand.confidence,
-        hand_id=hand.hand_id + MIRROR_ID_OFFSET)
+    return reflect_hand(hand, 0.0, MIRROR_ID_OFFSET)
 
 
 @dataclass(slots=True)
@@ -510,6 +546,10 @@ def synthetic_runs(gestures: Sequence[str], *, seed: int, performers: int, repet
                 for g in rng.permutation(names):
                     steps += [(str(g), None), ("idle", GAP_IDLE_S, modality)]
                 steps += _blocks("random", block, modality) + _blocks("idle", block, modality)
+                if modality == "hand":
+                    steps += (_blocks("rest", block, modality)
+                              + [s for act in HAND_ACTS if act != "rest"
+                                 for s in _blocks(act, block / 3.0, modality)])
             layout = layouts[k % len(layouts)] if modality == "body" else None
             performer = Performer(make_script(steps, **params), sensors=[modality],  # type: ignore[arg-type]
                                   layout=layout)
@@ -622,6 +662,17 @@ def build_report(tally: Tally, cost: CostMeter, vocab: Vocabulary, *,
     lines += [f"  {s}" for s in tally.false_triggers[:20]]
     if n_false > 20:
         lines.append(f"  ... and {n_false - 20} more")
+    n_chg = len(tally.state_changes)
+    cpm = n_chg / minutes if minutes > 0 else math.nan
+    kinds = ", ".join(f"{k} {tally.changes_by_kind.get(k, 0)}" for k in STATE_KINDS)
+    lines.append(f"unintended state changes: {n_chg} in {minutes:.1f} background min = "
+                 f"{cpm:.3f} per min ({kinds})")
+    if tally.changes_by_row:
+        lines.append("  by background: " + ", ".join(
+            f"{r} {c}" for r, c in sorted(tally.changes_by_row.items())))
+    lines += [f"  {s}" for s in tally.state_changes[:20]]
+    if n_chg > 20:
+        lines.append(f"  ... and {n_chg - 20} more")
     lines.append(f"spurious non-moving starts (null-bound, STOP/HALT): {len(tally.spurious)}")
     lines += [f"  {s}" for s in tally.spurious[:10]]
     n_stop = sum(tally.performed[g] for g in stops)
@@ -671,6 +722,10 @@ def build_report(tally: Tally, cost: CostMeter, vocab: Vocabulary, *,
         "background_s": {m: dict(rows) for m, rows in tally.exposure_s.items()},
         "false_triggers": {"count": n_false, "per_minute": fpm, "list": tally.false_triggers},
         "spurious": tally.spurious,
+        "state_changes": {"count": n_chg, "per_minute": cpm,
+                          "by_kind": {k: tally.changes_by_kind.get(k, 0) for k in STATE_KINDS},
+                          "by_background": dict(tally.changes_by_row),
+                          "list": tally.state_changes},
         "stop_misses": {"count": len(tally.stop_misses), "performed": n_stop,
                         "list": tally.stop_misses},
         "repeats": tally.repeats, "frame_period_s": dict(periods), "cost": costs,
@@ -798,6 +853,7 @@ def evaluate(vocab: Vocabulary, streams: Iterable[tuple[str, Iterable[Frame],
     notes = notes if notes is not None else []
     tally, cost = Tally(), CostMeter()
     moving = moving_gestures(vocab)
+    changes = state_changing_gestures(vocab)
     stops = frozenset(vocab.stop_gestures)
     periods: dict[str, list[float]] = {}
     frames = 0
@@ -813,7 +869,7 @@ def evaluate(vocab: Vocabulary, streams: Iterable[tuple[str, Iterable[Frame],
             periods.setdefault(m, []).append(period)
             score = score_run(labels, res.events, modality=m, gestures=vocab.gestures,
                               moving=moving, stops=stops, span=res.span.get(m), lead=lead,
-                              slack=slack)
+                              slack=slack, changes=changes)
             tally.add(score, vocab, stops=stops, frame_period=period, where=name)
     med = {m: float(np.nanmedian(v)) for m, v in periods.items() if not all(map(math.isnan, v))}
     return tally, cost, med, frames
