@@ -79,6 +79,11 @@ class ServerLimits:
     within a cycle or two (a few ms); the bound is wide so that a loaded host's late
     frames are not reported as a faulty drive, and longer than the heartbeat consumer's
     0.3 s, so a drive that is gone is reported as lost too."""
+    stop_inline_s: float = 0.003
+    """How long the reader that framed a STOP waits, blocking the event loop, for the drives'
+    confirmation before it hands the wait to a thread: a CiA 402 drive answers within a
+    cycle (2 ms), so STOP's reply usually leaves without another turn of the loop, which
+    under a flood of other connections is several milliseconds."""
     max_queue: int = 256
     """Requests (and replies to send in their place) that may wait on one connection
     behind the one being executed: beyond, ``ERR BUSY``. Above ``burst``, so a burst is
@@ -592,6 +597,12 @@ class DecoderServer:
             conn.send(p.Err(req.seq, e.code, e.message))
             _send_all(cancelled)
             self.broadcast(p.Event("FAULT", (("reason", "stop_not_sent"),)))
+            return None
+        if self.robot.bus.wait_all_disabled(self.limits.stop_inline_s):
+            # Confirmed at once (the usual case: a drive answers within a cycle): the
+            # reply leaves now, without waiting for another turn of a busy event loop.
+            conn.send(p.Ok(req.seq, (("drives", "disabled"),)))
+            _send_all(cancelled)
             return None
         task = asyncio.create_task(self._confirm_stop(conn, req, cancelled))
         self._stop_tasks.add(task)

@@ -275,13 +275,18 @@ def test_the_token_comes_from_the_flag_a_file_or_the_environment(tmp_path):
         parser.parse_args(["decoder", "--token", "x", "--token-file", str(path)])
 
 
-async def test_stop_then_quit_in_one_write_answers_the_stop_before_closing(ur5):
+async def test_stop_then_quit_in_one_write_answers_the_stop_before_closing():
     # Found by tools/fuzz_decoder.py: QUIT closed the connection before STOP's reply,
-    # which waits for the drives' confirmation, was sent.
+    # which waits for the drives' confirmation, was sent. stop_inline_s=0: the reply
+    # always waits for the confirmation off the loop (as when the drives are slow).
+    ur5 = ur5_decoder(stop_inline_s=0.0)
+    await ur5.start()
     c = await LineClient.connect(ur5.port)
     c.write("1 HELLO role=monitor\n2 STOP\n3 QUIT\n")
     replies = [await c.reply() for _ in range(3)]
-    assert [r.split()[:2] for r in replies] == [["1", "OK"], ["2", "OK"], ["3", "OK"]], replies
-    assert replies[1] == "2 OK drives=disabled"
+    # STOP's reply may overtake HELLO's (README); QUIT's comes last, after it.
+    assert sorted(r.split()[0] for r in replies) == ["1", "2", "3"], replies
+    assert "2 OK drives=disabled" in replies and replies[-1] == "3 OK bye=1"
     await asyncio.wait_for(c.eof.wait(), 2.0)
     await c.close()
+    await ur5.close()
