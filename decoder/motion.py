@@ -513,6 +513,20 @@ def _pct(s: float) -> str:
 # --------------------------------------------------------------------------- gripper plans
 
 
+def gripper_positions(model: RobotModel, arm: str, width: float) -> np.ndarray:
+    """The finger positions (rad or m, ``model.gripper_drive_indices(arm)`` order) of an
+    opening of ``width`` m: the fingers move proportionally between the config's closed
+    and open positions, ``q = closed + (open − closed) · width / open_width`` (open_width:
+    the sum of the finger travels). MotionError LIMIT outside 0..open_width."""
+    g = model.config.grippers[arm]
+    opened, closed = np.asarray(g.open), np.asarray(g.closed)
+    open_width = float(np.abs(opened - closed).sum())
+    if not (math.isfinite(width) and 0.0 <= width <= open_width + 1e-12):
+        raise MotionError("LIMIT", f"{arm}: gripper width {width:g} m outside "
+                                   f"0..{open_width:g} m")
+    return closed + (opened - closed) * (width / open_width)
+
+
 def _grip_plan(
     model: RobotModel,
     q0: np.ndarray,
@@ -535,17 +549,10 @@ def _grip_plan(
     for a in arms:
         g = cfg.grippers[a]
         idx = model.gripper_drive_indices(a)
-        opened, closed = np.asarray(g.open), np.asarray(g.closed)
         if width is not None:
-            open_width = float(np.abs(opened - closed).sum())
-            if not (math.isfinite(width) and 0.0 <= width <= open_width + 1e-12):
-                raise MotionError(
-                    "LIMIT",
-                    f"{a}: gripper width {width:g} m outside 0..{open_width:g} m",
-                )
-            q1[idx] = closed + (opened - closed) * (width / open_width)
+            q1[idx] = gripper_positions(model, a, width)
         else:
-            q1[idx] = opened if action == "open" else closed
+            q1[idx] = np.asarray(g.open if action == "open" else g.closed)
         idx_all.append(idx)
     drive_idx = np.concatenate(idx_all).astype(int)
     delta = np.abs(q1[drive_idx] - q0[drive_idx])

@@ -227,20 +227,22 @@ class Move(Request):
 
 @dataclass(frozen=True, slots=True)
 class Servo(Request):
-    """Stream a tool pose target for one arm: the servo loop tracks the latest one.
+    """Stream a tool pose target and/or a gripper opening for one arm: the servo loop
+    tracks the latest ones.
 
-    ``(x, y, z)`` m and, optionally, the orientation ``quat`` ``(qx, qy, qz, qw)`` (unit
+    ``xyz`` (m) and, optionally, the orientation ``quat`` ``(qx, qy, qz, qw)`` (unit
     within 1e-3, normalized) in ``frame``; without it the tool keeps its orientation.
-    Hold-to-run like JOG: not refreshed within ``ttl`` s (None: 0.1 s), the arm halts
-    (``* STATUS code=SERVO_EXPIRED``). ``speed``: fraction of the speed limit × override.
+    ``grip``: the gripper opening (m), its fingers moving at their velocity limits.
+    At least one of ``xyz`` and ``grip``. Hold-to-run like JOG: not refreshed within
+    ``ttl`` s (None: 0.1 s), the arm (or gripper) halts (``* STATUS code=SERVO_EXPIRED``).
+    ``speed``: fraction of the speed limit × override.
     """
 
     VERB: ClassVar[str] = "SERVO"
     arm: str = ""
-    x: float = 0.0
-    y: float = 0.0
-    z: float = 0.0
+    xyz: tuple[float, float, float] | None = None
     quat: tuple[float, float, float, float] | None = None
+    grip: float | None = None
     frame: str = "base"
     ttl: float | None = None
     speed: float = 1.0
@@ -585,9 +587,15 @@ def _p_move(a: _Args) -> Request:
 
 def _p_servo(a: _Args) -> Request:
     arm = a.name("arm=", a.pop("arm"))
-    if len(a.positional) not in (3, 7):
-        raise a.bad(f"needs x y z [qx qy qz qw] (m), got {len(a.positional)} number(s)")
-    x, y, z = (a.number(k, v, -10.0, 10.0) for k, v in zip("xyz", a.positional[:3]))
+    grip_raw = a.pop("grip")
+    grip = None if grip_raw is None else a.number("grip", grip_raw, 0.0, 0.5)
+    if len(a.positional) not in (3, 7) and not (grip is not None and not a.positional):
+        raise a.bad(f"needs x y z [qx qy qz qw] (m) and/or grip=M, got "
+                    f"{len(a.positional)} number(s)")
+    xyz = None
+    if a.positional:
+        x, y, z = (a.number(k, v, -10.0, 10.0) for k, v in zip("xyz", a.positional[:3]))
+        xyz = (x, y, z)
     quat = None
     if len(a.positional) == 7:
         q = [a.number(k, v, -1.0 - 1e-3, 1.0 + 1e-3)
@@ -603,7 +611,7 @@ def _p_servo(a: _Args) -> Request:
     speed_raw = a.pop("speed")
     speed = 1.0 if speed_raw is None else a.number("speed", speed_raw, MIN_SPEED, 1.0)
     a.done()
-    return Servo(seq=a.seq, arm=arm, x=x, y=y, z=z, quat=quat, frame=frame, ttl=ttl,
+    return Servo(seq=a.seq, arm=arm, xyz=xyz, quat=quat, grip=grip, frame=frame, ttl=ttl,
                  speed=speed)
 
 
@@ -695,9 +703,13 @@ def format_request(req: Request) -> str:
         if req.speed != 1.0:
             parts.append(f"speed={_num(req.speed)}")
     elif isinstance(req, Servo):
-        parts += [f"arm={req.arm}", _num(req.x), _num(req.y), _num(req.z)]
-        if req.quat is not None:
-            parts += [_num(v) for v in req.quat]
+        parts.append(f"arm={req.arm}")
+        if req.xyz is not None:
+            parts += [_num(v) for v in req.xyz]
+            if req.quat is not None:
+                parts += [_num(v) for v in req.quat]
+        if req.grip is not None:
+            parts.append(f"grip={_num(req.grip)}")
         if req.frame != "base":
             parts.append(f"frame={req.frame}")
         if req.ttl is not None:

@@ -306,51 +306,74 @@ class Robot:
         if from_rest:
             self._wake.set()
 
-    def servo_to(self, arm: str, position: tuple[float, float, float],
+    def servo_to(self, arm: str, position: tuple[float, float, float] | None,
                  quat: tuple[float, float, float, float] | None, frame: str, speed: float,
-                 ttl: float) -> float:
-        """Start or refresh a hold-to-run pose target (SERVO); the latest wins.
+                 ttl: float, grip: float | None = None) -> float:
+        """Start or refresh a hold-to-run pose target and/or gripper opening (SERVO); the
+        latest wins.
 
         ``position`` m and ``quat`` (x, y, z, w; None: keep the orientation) in ``frame``
-        (``base`` or a user frame). A target beyond the arm's reach (the bound of its
-        chain, :func:`decoder.motion.reach_bound`) is pulled onto it: returns how far it was
-        moved (m; 0 when within reach). RobotError before anything moves otherwise.
+        (``base`` or a user frame); ``grip`` m (the gripper's opening). A position beyond
+        the arm's reach (the bound of its chain, :func:`decoder.motion.reach_bound`) is
+        pulled onto it: returns how far it was moved (m; 0 when within reach). RobotError
+        before anything moves otherwise.
         """
         if arm not in self.config.arms:
             raise RobotError(ErrorCode.BAD_ARG, f"SERVO: unknown arm {arm!r} (this robot has "
                              f"{'|'.join(self.arm_names)})")
-        target = np.asarray(position, dtype=float)
-        rotation = None
-        if quat is not None:
-            qn = math.sqrt(sum(c * c for c in quat))
-            rotation = quat_xyzw_to_matrix(tuple(c / qn for c in quat))
-        if frame != "base":
-            if frame not in self.frames:
-                raise RobotError(ErrorCode.BAD_ARG, f"SERVO: unknown frame {frame!r} (known: "
-                                 f"{'|'.join(['base', *self.frames])})")
-            rot, origin = self.frames[frame]
-            target = rot @ target + origin
-            rotation = None if rotation is None else rot @ rotation
-        origin, reach = self._reach[arm]
-        off = target - origin
-        distance = float(np.linalg.norm(off))
-        clamped = max(0.0, distance - reach)
-        if clamped > 0.0:
-            target = origin + off * (reach / distance)
+        fingers = None
+        if grip is not None:
+            if arm not in self.config.grippers:
+                raise RobotError(ErrorCode.BAD_ARG, f"SERVO: arm {arm} has no gripper")
+            try:
+                fingers = motion.gripper_positions(self.model, arm, grip)
+            except motion.MotionError as e:
+                raise RobotError(ErrorCode.LIMIT, f"SERVO: {e.reason}") from None
+        target = None
+        clamped = 0.0
+        cmd = None
+        if position is not None:
+            target = np.asarray(position, dtype=float)
+            rotation = None
+            if quat is not None:
+                qn = math.sqrt(sum(c * c for c in quat))
+                rotation = quat_xyzw_to_matrix(tuple(c / qn for c in quat))
+            if frame != "base":
+                if frame not in self.frames:
+                    raise RobotError(ErrorCode.BAD_ARG, f"SERVO: unknown frame {frame!r} "
+                                     f"(known: {'|'.join(['base', *self.frames])})")
+                rot, origin = self.frames[frame]
+                target = rot @ target + origin
+                rotation = None if rotation is None else rot @ rotation
+            origin, reach = self._reach[arm]
+            off = target - origin
+            distance = float(np.linalg.norm(off))
+            clamped = max(0.0, distance - reach)
+            if clamped > 0.0:
+                target = origin + off * (reach / distance)
         self._require_enabled("SERVO")
-        cmd = ServoTarget(arm, target, rotation, speed, self.clock() + ttl)
+        deadline = self.clock() + ttl
+        if target is not None:
+            cmd = ServoTarget(arm, target, rotation, speed, deadline)
         if arm in self.servo.busy_arms():
             raise RobotError(ErrorCode.STATE, f"SERVO: arm {arm} is running a motion; HALT it "
                              "or wait for its DONE")
         try:
-            self.servo.validate_servo(cmd)
+            if cmd is not None:
+                self.servo.validate_servo(cmd)
         except JogError as e:
             raise RobotError(ErrorCode.LIMIT, f"SERVO: {e}") from None
         with self._lock:
             self._require_enabled("SERVO")  # again: a STOP may have come in meanwhile
             from_rest = not self.servo.is_moving()
             self._halting = False
-            self.servo.set_servo(cmd)
+            try:
+                if cmd is not None:  # first: it checks all that set_grip would
+                    self.servo.set_servo(cmd)
+                if fingers is not None:
+                    self.servo.set_grip(arm, fingers, deadline)
+            except JogError as e:
+                raise RobotError(ErrorCode.STATE, f"SERVO: {e}") from None
         if from_rest:
             self._wake.set()
         return clamped

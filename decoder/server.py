@@ -143,8 +143,8 @@ class Dispatcher:
                 return ok(req.seq)
             case p.Servo():
                 ttl = req.ttl if req.ttl is not None else robot.config.default_jog_ttl
-                clamped = robot.servo_to(req.arm, (req.x, req.y, req.z), req.quat, req.frame,
-                                         req.speed, ttl)
+                clamped = robot.servo_to(req.arm, req.xyz, req.quat, req.frame, req.speed,
+                                         ttl, grip=req.grip)
                 if clamped > 0.0:
                     return ok(req.seq, (("clamped", "1"), ("err", f"{clamped:.4f}")))
                 return ok(req.seq)

@@ -264,6 +264,19 @@ class _Arm:
         return not (self.twist.any() or self.qd.any())
 
 
+class _Grip:
+    """A streamed gripper target (SERVO grip=): finger positions and their deadline."""
+
+    __slots__ = ("arm", "deadline", "idx", "target", "vmax")
+
+    def __init__(self, arm: str, model: RobotModel) -> None:
+        self.arm = arm
+        self.idx = model.gripper_drive_indices(arm)
+        self.vmax = model.velocity_limit[self.idx]
+        self.target: np.ndarray | None = None
+        self.deadline = 0.0
+
+
 class _PlanRun:
     """A plan being played back: its clock τ (s), path parameter s and, while halting, the
     path rate σ̇ (1/s) and its deceleration (1/s²)."""
@@ -312,6 +325,7 @@ class ServoLoop:
         self._lambda2 = sing.damping**2
         self._sigma0 = sing.damping_onset
         self._arms = {name: _Arm(name, model, lim.joint_position_margin) for name in model.arms}
+        self._grips = {name: _Grip(name, model) for name in self.config.grippers}
         self._data = model.new_data()
         self._probe_data = model.new_data()
         self._q = model.q_template.copy()
@@ -359,6 +373,8 @@ class ServoLoop:
         self._busy.clear()
         for arm in self._arms.values():
             arm.clear()
+        for grip in self._grips.values():
+            grip.target = None
 
     def validate_jog(self, cmd: JogCommand) -> None:
         """Raise :class:`JogError` saying what is wrong with ``cmd`` (including an arm that is
@@ -437,6 +453,26 @@ class ServoLoop:
         arm.servo = target
         arm.halting = False
 
+    def set_grip(self, arm: str, positions: np.ndarray, deadline: float) -> None:
+        """Make ``positions`` (the finger positions of ``arm``'s gripper) the target its
+        fingers move to, at their velocity limits × override, until ``deadline`` (then they
+        stop where they are: SERVO_EXPIRED with ``part=grip``). JogError if the arm has no
+        gripper, runs a plan, or the positions are not finite ones for its fingers."""
+        grip = self._grips.get(arm)
+        if grip is None:
+            raise JogError(f"arm {arm!r} has no gripper (grippers: "
+                           f"{', '.join(self._grips) or 'none'})")
+        run = self._busy.get(arm)
+        if run is not None:
+            raise JogError(f"arm {arm} is running {run.plan.name} ({run.tag})")
+        q = np.asarray(positions, dtype=float)
+        if q.shape != grip.idx.shape or not np.all(np.isfinite(q)):
+            raise JogError(f"gripper target must be {len(grip.idx)} finite finger positions")
+        if not math.isfinite(deadline):
+            raise JogError(f"grip deadline must be a finite time, got {deadline!r}")
+        grip.target = q.copy()
+        grip.deadline = deadline
+
     def halt(self) -> None:
         """Category 2 stop of every arm: end the jogs and decelerate so that each TCP stops
         within ``limits.halt_distance``, then hold. Running plans decelerate along their path
@@ -444,6 +480,8 @@ class ServoLoop:
         for run in self._runs:
             if not run.halting:
                 self._halt_plan(run)
+        for grip in self._grips.values():
+            grip.target = None  # fingers stop where they are (no inertia in the model)
         for arm in self._arms.values():
             if arm.name in self._busy:
                 continue
@@ -462,7 +500,7 @@ class ServoLoop:
         return bool(self._runs) or any(
             not a.at_rest or a.jog is not None or a.servo is not None
             for a in self._arms.values()
-        )
+        ) or any(g.target is not None for g in self._grips.values())
 
     def is_jogging(self) -> bool:
         """True while an arm moves under a jog or SERVO target (live, or still ramping
@@ -473,7 +511,8 @@ class ServoLoop:
         """
         busy = self.busy_arms()
         return any(a.jog is not None or a.servo is not None
-                   or (not a.at_rest and a.name not in busy) for a in self._arms.values())
+                   or (not a.at_rest and a.name not in busy) for a in self._arms.values()
+                   ) or any(g.target is not None for g in self._grips.values())
 
     # ----------------------------------------------------------------- plans
 
@@ -507,8 +546,12 @@ class ServoLoop:
             run = self._busy.get(name)
             if run is not None:
                 raise JogError(f"arm {name} is running {run.plan.name} ({run.tag})")
-            if arm.jog is not None or not arm.at_rest:
+            if arm.jog is not None or arm.servo is not None or not arm.at_rest:
                 raise JogError(f"arm {name} is moving (jog or halt); wait until it is still")
+            grip = self._grips.get(name)
+            if grip is not None and grip.target is not None:
+                raise JogError(f"the gripper of arm {name} is being servoed; wait until it "
+                               "expires or HALT")
             arms.append(arm)
         idx = plan.drive_idx
         off = np.abs(q[0, idx] - self._q_cmd[idx])
@@ -610,6 +653,19 @@ class ServoLoop:
         for run in self._runs:
             self._qd[run.plan.drive_idx] = run.qd
             moving = moving or bool(run.qd.any())
+        for grip in self._grips.values():
+            if grip.target is not None and now > grip.deadline:
+                grip.target = None
+                events.append(ServoEvent(SERVO_EXPIRED, grip.arm, {"part": "grip"}))
+            if grip.target is None:
+                if grip.arm not in self._busy:
+                    self._qd[grip.idx] = 0.0
+                continue
+            reach = grip.vmax * (self._override * self.period)
+            step_q = np.clip(grip.target - self._q_cmd[grip.idx], -reach, reach)
+            self._q_cmd[grip.idx] += step_q
+            self._qd[grip.idx] = step_q / self.period
+            moving = moving or bool(step_q.any())
         for run in ended:
             self._runs.remove(run)
             for arm in run.arms:

@@ -49,7 +49,9 @@ def test_servo_lines_round_trip_and_bad_ones_say_what_is_wrong():
     for line, what in (("SERVO arm=arm 0.4 0.1", "x y z"),
                        ("SERVO arm=arm 1 2 3 1 0 0 0.5", "norm"),
                        ("SERVO arm=arm 1 2 3 ttl=9", "ttl=9"), ("SERVO 1 2 3", "arm="),
-                       ("SERVO arm=arm 1 2 nan", "finite")):
+                       ("SERVO arm=arm 1 2 nan", "finite"), ("SERVO arm=arm", "grip=M"),
+                       ("SERVO arm=arm grip=0.6", "grip=0.6"),
+                       ("SERVO arm=arm 1 2 grip=0", "x y z")):
         with pytest.raises(p.ProtocolError) as e:
             p.parse_request(line)
         assert e.value.code is p.ErrorCode.BAD_ARG and what in e.value.message, (line, e.value)
@@ -108,3 +110,43 @@ async def test_a_monitor_may_not_servo_and_a_silent_owner_is_halted_by_the_watch
     assert "silent=" in event
     await c.close()
     await mon.close()
+
+
+@pytest.fixture
+async def baxter():
+    from decoder.daemon import Decoder, DecoderOptions
+
+    d = Decoder(DecoderOptions(robot="baxter", port=0, can_channel=unique_channel()))
+    await d.start()
+    yield d
+    await d.close()
+
+
+async def test_a_streamed_grip_opening_is_reached_and_expires(baxter):
+    from decoder.motion import gripper_positions
+
+    c = await owner(baxter)
+    start = [float(v) for v in (await c.ok("STATE"))["left.grip"].split(",")]
+    expected = gripper_positions(baxter.robot.model, "left", 0.01)
+    assert max(abs(a - b) for a, b in zip(start, expected)) > 5e-3  # it has to move
+    for _ in range(60):
+        await c.ok("SERVO arm=left grip=0.01")
+        await asyncio.sleep(0.01)
+    await c.wait_event("* STATUS code=SERVO_EXPIRED arm=left part=grip", timeout=2.0)
+    for _ in range(50):
+        st = await c.ok("STATE")
+        if st["mode"] == "idle":
+            break
+        await asyncio.sleep(0.02)
+    fingers = [float(v) for v in st["left.grip"].split(",")]
+    assert max(abs(a - b) for a, b in zip(fingers, expected)) < 1e-4, (fingers, expected)
+    reply = await c.request("SERVO arm=left grip=0.3")
+    assert reply.startswith("- ERR LIMIT SERVO: left: gripper width 0.3 m outside"), reply
+    await c.close()
+
+
+async def test_grip_on_an_arm_without_a_gripper_is_refused(ur5):
+    c = await owner(ur5)
+    assert (await c.request("SERVO arm=arm grip=0.02")).startswith(
+        "- ERR BAD_ARG SERVO: arm arm has no gripper")
+    await c.close()
