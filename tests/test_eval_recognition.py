@@ -298,10 +298,11 @@ def test_nan_figures_are_written_as_null():
 def test_a_gesture_label_is_scored_in_its_gesture_s_modality_and_the_change_noted(shipped):
     notes: list[str] = []
     labels = ev._own_modality([label("SWIPE_UP", 1.0, 1.3), label("idle", 2.0, 3.0),
-                               label("rest", 3.0, 4.0)], shipped, "r.jsonl", notes)
-    assert [lab.modality for lab in labels] == ["hand", "body", "body"]
-    assert len(notes) == 2
-    assert "r.jsonl: labels rest are no gestures" in notes[0]
+                               label("stretch", 3.0, 4.0), label("wave", 4.0, 5.0)],
+                              shipped, "r.jsonl", notes)
+    assert [lab.modality for lab in labels] == ["hand", "body", "body", "body"]
+    assert len(notes) == 2   # the performer's hand acts (wave...) are known background
+    assert "r.jsonl: labels stretch are no gestures" in notes[0]
     assert "r.jsonl: label SWIPE_UP" in notes[1]
 
 

@@ -826,10 +826,11 @@ def _own_modality(labels: Sequence[GroundTruth], vocab: Vocabulary, where: str,
                   notes: list[str]) -> list[GroundTruth]:
     """Labels with each vocabulary gesture's label in that gesture's modality (a label
     written without ``modality`` reads as body); every change is noted, and so are label
-    names other than idle/random that the vocabulary does not define (scored as background)."""
+    names other than idle/random and the performer's hand acts that the vocabulary does not
+    define (scored as background)."""
     out = []
     foreign = sorted({lab.gesture for lab in labels if lab.gesture not in vocab.gestures}
-                     - {"idle", "random"})
+                     - {"idle", "random", *HAND_ACTS})
     if foreign:
         notes.append(f"{where}: labels {', '.join(foreign)} are no gestures of the vocabulary; "
                      "scored as background")

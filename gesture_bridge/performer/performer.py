@@ -105,6 +105,7 @@ from .motion import MINJERK_PEAK, ArcTrack, MoveTrack, Tremor, Wander
 from .script import (
     BODY_GESTURES,
     DEFAULT_HOLD_S,
+    DELIBERATE_HOLD_S,
     HAND_GESTURES,
     POINTING_GESTURES,
     PerformerSpec,
@@ -404,7 +405,8 @@ class _Timeline:
         if g in HAND_GESTURES and HAND_GESTURES[g].direction is not None:
             self._swipe(step, i, t_start)
             return
-        dur = step.duration if step.duration is not None else DEFAULT_HOLD_S
+        dur = step.duration if step.duration is not None else \
+            DELIBERATE_HOLD_S.get(g, DEFAULT_HOLD_S)
         if g in HAND_GESTURES:  # a held hand pose
             cur = self.hand.current
             p = cur[0:3] + 0.5 * (self.hand_center - cur[0:3]) + r.uniform(-0.015, 0.015, 3)

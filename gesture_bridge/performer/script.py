@@ -126,6 +126,9 @@ Modality = Literal["body", "hand"]
 
 #: Hold time of a posture, a hand pose, idle or random when the step gives no ``for:``.
 DEFAULT_HOLD_S = 1.0
+#: Hold times of deliberate acts when the step gives no ``for:``: a person holds the open
+#: palm that switches the arm until it switches (a 1 s hold with feedback), about 1.6 s.
+DELIBERATE_HOLD_S: dict[str, float] = {"OPEN_PALM": 1.6}
 
 
 class ScriptError(ValueError):

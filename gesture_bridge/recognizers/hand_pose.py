@@ -51,16 +51,28 @@ def palm_drift(samples: Sequence[tuple[float, float, float, float]]) -> float | 
     if len(samples) < 4 or samples[-1][0] - samples[0][0] < 0.8 * STILL_WINDOW - 1e-9:
         return None
     mid = 0.5 * (samples[0][0] + samples[-1][0])
-    a = [s for s in samples if s[0] < mid]
-    b = [s for s in samples if s[0] >= mid]
-    if not a or not b:
+    na = nb = 0
+    ta = xa = ya = za = tb = xb = yb = zb = 0.0
+    for t, x, y, z in samples:
+        if t < mid:
+            na += 1
+            ta += t
+            xa += x
+            ya += y
+            za += z
+        else:
+            nb += 1
+            tb += t
+            xb += x
+            yb += y
+            zb += z
+    if not na or not nb:
         return None
-    ma = [sum(s[k] for s in a) / len(a) for k in range(4)]
-    mb = [sum(s[k] for s in b) / len(b) for k in range(4)]
-    dt = mb[0] - ma[0]
+    dt = tb / nb - ta / na
     if dt <= 0.0:
         return None
-    return math.sqrt((mb[1] - ma[1]) ** 2 + (mb[2] - ma[2]) ** 2 + (mb[3] - ma[3]) ** 2) / dt
+    return math.sqrt((xb / nb - xa / na) ** 2 + (yb / nb - ya / na) ** 2
+                     + (zb / nb - za / na) ** 2) / dt
 
 
 def finger_mask(names: Sequence[str]) -> int:

@@ -13,9 +13,9 @@ enforces it on the events the recognizers decide, with the frames beside them; i
 3. **A real transition** (``travel``, when given). The fingers that differ between A and G
    (extended in one, curled in the other: the thumb for POINT → PISTOL) must have moved:
    the largest displacement of their tips in palm coordinates (origin the palm centre,
-   axes the hand's direction, palm normal and their cross product) between the first
-   frame of A's activation (A held: the finger where A has it; at most :data:`HISTORY`
-   s back) and ``t`` is at least ``travel``. A sensor's flag
+   axes the hand's direction, palm normal and their cross product) between the frame of
+   A's ``start`` (A held: the finger where A has it) and the frame of G's ``start`` is at
+   least ``travel``. A sensor's flag
    that flips while the finger stays where it was (the Leap SDK's extended flags do, on a
    relaxed hand) is no transition.
 
@@ -27,7 +27,6 @@ them. Other events pass unchanged, in order.
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -36,10 +35,7 @@ import numpy as np
 from ..frames import FINGER_NAMES, HandFrame
 from .events import GestureEvent
 
-__all__ = ["HISTORY", "SequenceGate", "SequenceRule"]
-
-HISTORY = 3.0
-"""Seconds of finger-tip history kept (the travel reference is at most this old)."""
+__all__ = ["SequenceGate", "SequenceRule"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,7 +72,6 @@ class SequenceGate:
         self.rules = {r.gesture: r for r in rules}
         self._prereq = {r.after for r in rules}
         self._fingers = sorted({FINGER_NAMES.index(f) for r in rules for f in r.fingers})
-        self._keep = HISTORY
         self.refused = 0
         self.reset()
 
@@ -86,37 +81,29 @@ class SequenceGate:
         self._act: dict[tuple[str, str], list[float]] = {}
         self._used: dict[tuple[str, str], float] = {}
         self._dropping: set[tuple[str, str]] = set()
-        self._tips: dict[str, deque[tuple[float, int, np.ndarray]]] = {}
+        # (after, side) -> (hand id, finger tips in palm coordinates) at A's start
+        self._ref: dict[tuple[str, str], tuple[int, np.ndarray]] = {}
 
-    def _record(self, frame: HandFrame) -> None:
-        t = frame.timestamp
-        for hand in frame.hands:
-            if hand.confidence <= 0.0:
-                continue
-            d = hand.direction
-            n = hand.palm_normal
-            basis = np.stack([d, n, np.cross(d, n)])
-            rel = np.array([basis @ (hand.fingers[i].tip - hand.palm_position)
-                            for i in self._fingers])
-            if not np.all(np.isfinite(rel)):
-                continue
-            buf = self._tips.setdefault(hand.side, deque())
-            buf.append((t, hand.hand_id, rel))
-            while buf and buf[0][0] < t - self._keep:
-                buf.popleft()
+    def _tips(self, frame: HandFrame, side: str) -> tuple[int, np.ndarray] | None:
+        """(hand id, tips (K, 3) of the rules' fingers in palm coordinates) of ``side``."""
+        hand = frame.hand(side)
+        if hand is None or hand.confidence <= 0.0:
+            return None
+        d, n = hand.direction, hand.palm_normal
+        basis = np.stack([d, n, np.cross(d, n)])
+        rel = np.array([basis @ (hand.fingers[i].tip - hand.palm_position)
+                        for i in self._fingers])
+        return (hand.hand_id, rel) if np.all(np.isfinite(rel)) else None
 
-    def _travel(self, rule: SequenceRule, side: str, t_ref: float) -> float:
-        """Largest tip displacement (m) of ``rule``'s fingers from the first frame at or after
-        ``t_ref`` (A's start) to now; 0 when that hand was not seen then."""
-        buf = self._tips.get(side)
-        if not buf:
-            return 0.0
-        now_t, now_id, now = buf[-1]
-        ref = next((rel for ts, hid, rel in buf if ts >= t_ref - 1e-9 and hid == now_id), None)
-        if ref is None:
+    def _travel(self, rule: SequenceRule, frame: HandFrame, side: str) -> float:
+        """Largest tip displacement (m) of ``rule``'s fingers from A's start to this frame;
+        0 when either is unknown or it is another hand."""
+        ref = self._ref.get((rule.after, side))
+        now = self._tips(frame, side)
+        if ref is None or now is None or ref[0] != now[0]:
             return 0.0
         rows = [self._fingers.index(FINGER_NAMES.index(f)) for f in rule.fingers]
-        return float(np.max(np.linalg.norm(now[rows] - ref[rows], axis=1)))
+        return float(np.max(np.linalg.norm(now[1][rows] - ref[1][rows], axis=1)))
 
     def _licensed(self, rule: SequenceRule, ev: GestureEvent) -> bool:
         """Rules 1 and 2 for an event of G at ``ev.t`` whose pose began ``hold`` before."""
@@ -128,12 +115,12 @@ class SequenceGate:
             return False  # A was not active when G's pose began
         return self._used.get(key) != act[0]  # one G per activation of A
 
-    def _allowed(self, rule: SequenceRule, ev: GestureEvent) -> bool:
+    def _allowed(self, rule: SequenceRule, ev: GestureEvent, frame: HandFrame) -> bool:
         key = (rule.after, ev.side or "")
         if not self._licensed(rule, ev):
             return False
         act = self._act[key]
-        if rule.travel is not None and self._travel(rule, ev.side or "", act[1]) \
+        if rule.travel is not None and self._travel(rule, frame, ev.side or "") \
                 < rule.travel - 1e-12:
             return False
         self._used[key] = act[0]
@@ -143,8 +130,6 @@ class SequenceGate:
         """The events of ``frame`` that the rules let through (see the module docstring)."""
         if not self.rules:
             return events
-        if self._fingers:
-            self._record(frame)
         out: list[GestureEvent] = []
         for ev in events:
             side = ev.side or ""
@@ -153,6 +138,12 @@ class SequenceGate:
                 if ev.phase == "start":
                     n = self._act[key][0] + 1 if key in self._act else 1.0
                     self._act[key] = [n, ev.t, math.inf]
+                    if self._fingers:
+                        tips = self._tips(frame, side)
+                        if tips is None:
+                            self._ref.pop(key, None)
+                        else:
+                            self._ref[key] = tips
                 elif ev.phase == "end" and key in self._act:
                     self._act[key][2] = ev.t
             rule = self.rules.get(ev.gesture)
@@ -161,7 +152,7 @@ class SequenceGate:
                 if ev.phase == "progress" and not self._licensed(rule, ev):
                     continue  # no build-up shown for a G that could not start
                 if ev.phase == "start":
-                    if not self._allowed(rule, ev):
+                    if not self._allowed(rule, ev, frame):
                         self.refused += 1
                         self._dropping.add(key)
                         continue
