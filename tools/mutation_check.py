@@ -10,7 +10,8 @@ and reports the mutant *killed* (a test failed, or the run timed out) or *surviv
 test passed: the claim is not pinned). A snippet that no longer matches is reported as
 *snippet not found*: a failure, not a skip, so that the list is kept true as the code
 changes. Before the mutants, the named tests run once unmutated: a test that fails
-without a mutant would kill every mutant and prove nothing.
+without a mutant would kill every mutant it is named for and prove nothing, so those
+mutants are reported as *baseline fails* (a failure too) and the others judged.
 
     .venv/bin/python tools/mutation_check.py            # every mutant; exit 1 unless all killed
     .venv/bin/python tools/mutation_check.py --list     # the mutants, their claims, whether
@@ -90,8 +91,8 @@ MUTANTS: tuple[Mutant, ...] = (
            "the server acts on a framed STOP at once (robot.stop from the reader)",
            (f"{E2E}::test_motion_when_stopped_is_refused_until_enable",)),
     Mutant("stop_rate_limited", "decoder/server.py",
-           "if not isinstance(req, p.Stop) and not conn.limiter.allow(now):",
-           "if not conn.limiter.allow(now):",
+           "if verb != \"STOP\" and not conn.limiter.allow(now, need):",
+           "if not conn.limiter.allow(now, need):",
            "STOP is never rate-limited",
            (f"{E2E}::test_rate_limit_answers_rate_but_never_blocks_stop",)),
     Mutant("preempt_cancels_nothing", "decoder/server.py",
@@ -116,10 +117,10 @@ MUTANTS: tuple[Mutant, ...] = (
            "the server acts on a framed HALT at once (robot.halt from the reader)",
            pins("test_halt_stops_a_long_jog_within_the_halt_distance_and_at_once")),
     Mutant("servo_halt_keeps_jog", "decoder/servo.py",
-           "            arm.jog = None\n            if arm.at_rest:\n                continue\n"
-           "            arm.halting = True\n",
-           "            if arm.at_rest:\n                continue\n"
-           "            arm.halting = True\n",
+           "            arm.jog = None\n            arm.servo = None\n"
+           "            if arm.at_rest:\n                continue\n",
+           "            arm.servo = None\n"
+           "            if arm.at_rest:\n                continue\n",
            "HALT ends the running jogs",
            pins("test_halt_stops_a_long_jog_within_the_halt_distance_and_at_once")),
     Mutant("halt_decel_halved", "decoder/servo.py",
@@ -135,9 +136,9 @@ MUTANTS: tuple[Mutant, ...] = (
            "a silent owner's jog is halted after 0.5 s of silence",
            pins("test_watchdog_fires_after_half_a_second_of_silence_and_halts")),
     Mutant("watchdog_does_not_halt", "decoder/server.py",
-           "                    self._watchdog_fired = True\n"
-           "                    self.robot.halt()\n",
-           "                    self._watchdog_fired = True\n",
+           "                self._watchdog_fired = True\n"
+           "                self.robot.halt()\n",
+           "                self._watchdog_fired = True\n",
            "WATCHDOG halts the robot, not only reports",
            pins("test_watchdog_fires_after_half_a_second_of_silence_and_halts")),
     Mutant("watchdog_not_fed", "decoder/server.py",
@@ -146,11 +147,10 @@ MUTANTS: tuple[Mutant, ...] = (
            "an owner that keeps talking is never halted by the watchdog",
            pins("test_an_owner_that_keeps_talking_is_not_halted_by_the_watchdog")),
     Mutant("disconnect_does_not_halt", "decoder/server.py",
-           "        if conn.session.close(self.ownership) and self.robot.is_moving():\n"
-           "            self.robot.halt()\n",
-           "        if conn.session.close(self.ownership) and self.robot.is_moving():\n"
-           "            pass\n",
-           "the owner disconnecting while the robot moves halts it",
+           "        if not self.robot.is_moving():\n            return\n"
+           "        self.robot.halt()\n",
+           "        if not self.robot.is_moving():\n            return\n",
+           "the owner leaving (disconnect, step-down, re-HELLO) halts what it set moving",
            pins("test_owner_disconnect_halts_a_long_jog_at_once")),
     # --- hold-to-run: a jog lasts its ttl, 0.1 s by default -----------------------------
     Mutant("jog_never_expires", "decoder/servo.py",
@@ -169,8 +169,10 @@ MUTANTS: tuple[Mutant, ...] = (
            "a robot config without default_jog_ttl jogs for 0.1 s",
            pins("test_a_robot_config_without_default_jog_ttl_gets_a_tenth_of_a_second")),
     Mutant("default_ttl_not_used", "decoder/server.py",
-           "ttl = req.ttl if req.ttl is not None else robot.config.default_jog_ttl",
-           "ttl = req.ttl if req.ttl is not None else 1.0",
+           "ttl = req.ttl if req.ttl is not None else robot.config.default_jog_ttl\n"
+           "                robot.jog(",
+           "ttl = req.ttl if req.ttl is not None else 1.0\n"
+           "                robot.jog(",
            "a JOG without ttl= gets the robot's default_jog_ttl",
            pins("test_a_jog_without_ttl_lasts_the_default_tenth_of_a_second")),
     # --- point and go: the tool goes above the pointed spot ----------------------------
@@ -197,8 +199,8 @@ MUTANTS: tuple[Mutant, ...] = (
            ("tests/test_session.py::test_rate_limiter_bursts_then_refills_with_time",
             f"{E2E}::test_rate_limit_answers_rate_but_never_blocks_stop")),
     Mutant("rate_limiter_bypassed", "decoder/server.py",
-           "if not isinstance(req, p.Stop) and not conn.limiter.allow(now):",
-           "if not isinstance(req, p.Stop) and False:",
+           "if verb != \"STOP\" and not conn.limiter.allow(now, need):",
+           "if verb != \"STOP\" and False:",
            "a connection over 500 requests/s gets ERR RATE",
            (f"{E2E}::test_rate_limit_answers_rate_but_never_blocks_stop",)),
     # --- line limit: 512 bytes including the terminator ---------------------------------
@@ -352,9 +354,12 @@ def check_imports_from(repo: Path) -> None:
                          f"{repo}: the mutants would not be tested")
 
 
-def run_tests(repo: Path, tests: tuple[str, ...], timeout: float) -> tuple[str, float, str]:
-    """``("passed" | "failed" | "timeout" | "error", seconds, output tail)``."""
-    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests]
+def run_tests(repo: Path, tests: tuple[str, ...], timeout: float, *,
+              first_failure: bool = True) -> tuple[str, float, str]:
+    """``("passed" | "failed" | "timeout" | "error", seconds, output)``; the output is the
+    tail only when ``first_failure`` (``-x``: a mutant's run stops at its first kill)."""
+    cmd = [sys.executable, "-m", "pytest", "-q", "-rfE", "-p", "no:cacheprovider",
+           *(["-x"] if first_failure else []), *tests]
     t0 = time.monotonic()
     try:
         proc = subprocess.run(cmd, cwd=repo, env=test_env(repo), capture_output=True,
@@ -363,10 +368,27 @@ def run_tests(repo: Path, tests: tuple[str, ...], timeout: float) -> tuple[str, 
         out = e.stdout.decode(errors="replace") if isinstance(e.stdout, bytes) else e.stdout
         return "timeout", time.monotonic() - t0, (out or "")[-2000:]
     seconds = time.monotonic() - t0
-    tail = (proc.stdout + proc.stderr)[-3000:]
+    tail = proc.stdout + proc.stderr
+    if first_failure:
+        tail = tail[-3000:]
     # pytest: 0 all passed, 1 some failed; 2-5 interrupted, internal error, usage, none run
     status = {0: "passed", 1: "failed"}.get(proc.returncode, "error")
     return status, seconds, tail
+
+
+def failing_tests(output: str) -> list[str]:
+    """Node ids of pytest's short summary (``-rfE``): ``FAILED id - why``, ``ERROR id``."""
+    ids = []
+    for line in output.splitlines():
+        for tag in ("FAILED ", "ERROR "):
+            if line.startswith(tag):
+                ids.append(line[len(tag):].split(" - ", 1)[0].strip())
+    return ids
+
+
+def selects(selection: str, node: str) -> bool:
+    """Whether the pytest selection (a file or ``file::test``) covers node id ``node``."""
+    return node == selection or node.startswith((selection + "::", selection + "["))
 
 
 def read_source(root: Path, file: str, rev: str | None = None) -> str | None:
@@ -448,15 +470,29 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 runnable.append(m)
         if runnable and not args.no_baseline:
+            # A test that fails unmutated would "kill" every mutant it is named for: those
+            # mutants are reported (a failure) and the others judged.
             tests = tuple(dict.fromkeys(t for m in runnable for t in m.tests))
             print(f"baseline: {len(tests)} test selections, unmutated ...", flush=True)
-            status, seconds, tail = run_tests(repo, tests, args.timeout * 2)
-            if status != "passed":
-                print(tail)
-                print(f"mutation_check: the named tests do not pass unmutated ({status}, "
-                      f"{seconds:.0f} s): no mutant can be judged")
+            status, seconds, output = run_tests(repo, tests, args.timeout * 4,
+                                                first_failure=False)
+            broken = failing_tests(output)
+            if status in ("timeout", "error") or (status == "failed" and not broken):
+                print(output[-3000:])
+                print(f"mutation_check: the unmutated run of the named tests ended {status} "
+                      f"({seconds:.0f} s): no mutant can be judged")
                 return 2
-            print(f"baseline: passed in {seconds:.0f} s", flush=True)
+            for node in broken:
+                print(f"baseline: FAILS unmutated: {node}", flush=True)
+            print(f"baseline: {status} in {seconds:.0f} s", flush=True)
+            judged = []
+            for m in runnable:
+                fails = [n for n in broken if any(selects(t, n) for t in m.tests)]
+                if fails:
+                    rows.append((m, "baseline fails", 0.0))
+                else:
+                    judged.append(m)
+            runnable = judged
         for m in runnable:
             path = repo / m.file
             original = path.read_text(encoding="utf-8")
