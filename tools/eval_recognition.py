@@ -11,7 +11,8 @@ after each round a block of ``random`` motion and a block of ``idle`` so that ea
 modality gets ``--idle-minutes`` of idle and as many of random motion in all; the hand also
 gets as long a ``rest`` (a relaxed hand whose extended flags sit on their edge) and a third
 as long each of ``wave``, ``flap`` (two hands) and ``away`` (the hand leaves the field and
-comes back), with the sensor's extended-flag flicker on (``random_performer_params``). Body and
+comes back); every performer's hand sensor flickers its extended flags (``flicker`` drawn
+in :data:`FLICKER`). Body and
 hand are separate streams (``sensors=[modality]``); body performers alternate between
 the COCO-18 and Kinect v2-25 layouts (``--layout``). With ``--jsonl`` the streams are
 labelled recordings instead (``gesture-bridge record`` writes them), one per file; a
@@ -118,6 +119,8 @@ GAP_IDLE_S = 1.0
 MAX_BLOCK_S = 600.0
 """Longest single idle/random step of a synthetic script (s); longer blocks are split."""
 LAYOUTS = ("coco18", "kinect_v2")
+FLICKER = (0.02, 0.15)
+"""Range of the performers' extended-flag flicker (``PerformerSpec.flicker``)."""
 NONE = "none"
 UNLABELLED = "unlabelled"
 NON_MOVING_VERBS: frozenset[str] = frozenset(
@@ -537,6 +540,7 @@ def synthetic_runs(gestures: Sequence[str], *, seed: int, performers: int, repet
     for k, ss in enumerate(np.random.SeedSequence(seed).spawn(performers)):
         rng = np.random.default_rng(ss)
         params = random_performer_params(rng)
+        params["flicker"] = float(rng.uniform(*FLICKER))
         for modality in ("body", "hand"):
             names = by_mod[modality]
             if not names:

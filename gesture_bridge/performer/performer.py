@@ -49,7 +49,8 @@ with a new id.
 
 Flag flicker (``flicker``): the Leap SDK's extended flags flip for a few frames, most on a
 finger near its flag's edge; each finger's flag is flipped in runs of ~:data:`FLICKER_RUN`
-frames starting with a per-frame chance ``flicker × w × exp(−|chord − 40°| / 8°)``, ``w``
+frames (at most :data:`FLICKER_MAX_RUN`, then at least FLICKER_RUN frames unflipped)
+starting with a per-frame chance ``flicker × w × exp(−|chord − 40°| / 8°)``, ``w``
 per finger (:data:`FLICKER_WEIGHT`: thumb, ring, pinky most). Only the flag flips; the
 joints stay where the hand is.
 
@@ -146,6 +147,9 @@ POINT_INDEX_CURL = (0.0, 0.04)
 POINT_ROLL_DEG = (5.0, 35.0)
 #: Flag flicker: mean run (frames) and per-finger weight (thumb, index, middle, ring, pinky).
 FLICKER_RUN = 4.0
+#: A flip lasts at most this many frames (~0.1 s) and is followed by at least FLICKER_RUN
+#: frames of the true flag: the SDK's flips are short dropouts, not a changed reading.
+FLICKER_MAX_RUN = 12
 FLICKER_WEIGHT = np.array([1.0, 0.5, 0.4, 0.8, 1.0])
 #: ``rest``: curl offsets from each finger's flag edge (low, high).
 REST_CURL_OFFSET = np.array([[-0.10, 0.10], [-0.08, 0.06], [-0.05, 0.08], [-0.03, 0.12],
@@ -864,11 +868,15 @@ class Performer:
         p = self.spec.flicker * FLICKER_WEIGHT * np.exp(-np.abs(chord_deg - 40.0) / 8.0)
         starts = rng.random(extended.shape) < p
         lengths = rng.geometric(1.0 / FLICKER_RUN, extended.shape)
+        np.minimum(lengths, FLICKER_MAX_RUN, out=lengths)
         out = extended.copy()
         for k in range(extended.shape[0]):
             if only is not None and not only[k]:
                 continue
-            np.maximum(run_left - 1, 0, out=run_left)
+            flipped = run_left > 0
+            run_left[flipped] -= 1
+            run_left[run_left < 0] += 1                     # resting after a flip
+            run_left[flipped & (run_left == 0)] = -int(FLICKER_RUN)
             new = starts[k] & (run_left == 0)
             run_left[new] = lengths[k, new]
             out[k] ^= run_left > 0
@@ -881,8 +889,8 @@ def random_performer_params(rng: np.random.Generator) -> dict:
     Height 1.5–1.95 m (segments proportional), hand size following height ±7 %, body
     noise σ 6–18 mm, hand noise σ 1–4 mm, tremor 1–5 mm, dropouts 0–3 %, missing frames
     0–1 %, transitions 0.3–0.7 s, peak hand speed 1.6–3.0 m/s, facing ±20°, distance
-    1.5–3 m, left-handed one time in seven, a seed for everything else, and extended-flag
-    flicker 0.02–0.15 (drawn last, so the draws before it are those of earlier versions).
+    1.5–3 m, left-handed one time in seven, and a seed for everything else. No flag
+    flicker (``flicker`` 0): add it where it is wanted (tools/eval_recognition.py does).
     """
     height = float(rng.uniform(1.5, 1.95))
     return {
@@ -899,5 +907,4 @@ def random_performer_params(rng: np.random.Generator) -> dict:
         "distance": float(rng.uniform(1.5, 3.0)),
         "hand": "left" if rng.random() < 1.0 / 7.0 else "right",
         "seed": int(rng.integers(0, 2**31 - 1)),
-        "flicker": float(rng.uniform(0.02, 0.15)),
     }
