@@ -352,9 +352,10 @@ class Robot:
             if clamped > 0.0:
                 target = origin + off * (reach / distance)
         self._require_enabled("SERVO")
-        deadline = self.clock() + ttl
+        sent = self.clock()
+        deadline = sent + ttl
         if target is not None:
-            cmd = ServoTarget(arm, target, rotation, speed, deadline)
+            cmd = ServoTarget(arm, target, rotation, speed, deadline, sent)
         if arm in self.servo.busy_arms():
             raise RobotError(ErrorCode.STATE, f"SERVO: arm {arm} is running a motion; HALT it "
                              "or wait for its DONE")

@@ -135,6 +135,14 @@ _ZERO6 = np.zeros(6)
 _ZERO6.flags.writeable = False
 _REST = 1e-12
 """Joint speeds (rad/s) and twists below this count as rest."""
+_SERVO_FF_MIN_DT = 1e-3
+_SERVO_FF_MAX_DT = 0.25
+"""Two SERVO targets this far apart in time (s) are a stream: their motion is fed forward."""
+_SERVO_FF_TAU = 0.02
+"""Time constant (s) of the low-pass on the fed-forward target velocity."""
+_SERVO_FF_HOLD = 1.5
+"""The fed-forward velocity holds for this many update intervals after the latest target:
+a stream that pauses stops being extrapolated."""
 _SERVO_BRAKE = 0.8
 """A SERVO target is approached at this fraction of the Cartesian acceleration, so that the
 ramp (at the full acceleration) can always stop the arm on it."""
@@ -171,6 +179,8 @@ class ServoTarget:
     ``position`` (3,) m and ``rotation`` (3×3, or None: the orientation is left as it is)
     in the base frame; ``speed`` in (0, 1], the fraction of (max speed × override);
     ``deadline`` as :class:`JogCommand`'s: past it, the arm decelerates (SERVO_EXPIRED).
+    ``sent`` (s, the same clock): when the target was given; successive targets' motion
+    over their ``sent`` times is the target velocity the loop feeds forward.
     """
 
     arm: str
@@ -178,6 +188,7 @@ class ServoTarget:
     rotation: np.ndarray | None
     speed: float
     deadline: float
+    sent: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -220,6 +231,7 @@ class _Arm:
         "q_idx",
         "qd",
         "servo",
+        "servo_ff",
         "status",
         "twist",
         "upper",
@@ -244,6 +256,9 @@ class _Arm:
         self.qd = np.zeros(len(self.idx))
         self.jog: JogCommand | None = None
         self.servo: ServoTarget | None = None
+        self.servo_ff = (np.zeros(3), np.zeros(3), math.inf)
+        """The SERVO target's velocity (linear, angular; base frame) and until when it
+        holds (the next update is due by then)."""
         self.jog_rows = np.zeros((2, 3))
         self.jog_in_tool = False
         self.halting = False
@@ -335,6 +350,7 @@ class ServoLoop:
         self._runs: list[_PlanRun] = []
         self._busy: dict[str, _PlanRun] = {}
         self._pending: list[ServoEvent] = []
+        self._now = -math.inf  # the time of the tick being computed (step's ``now``)
 
     # ----------------------------------------------------------------- commands
 
@@ -449,6 +465,22 @@ class ServoLoop:
         resuming after a halt. Raises :class:`JogError` for an invalid target."""
         self.validate_servo(target)
         arm = self._arms[target.arm]
+        prev = arm.servo
+        lin, ang, until = np.zeros(3), np.zeros(3), -math.inf
+        if prev is not None:
+            dt = target.sent - prev.sent
+            if _SERVO_FF_MIN_DT <= dt <= _SERVO_FF_MAX_DT:  # a stream, not a new target
+                # The target's velocity, low-passed (time constant _SERVO_FF_TAU): the
+                # times are when the requests were handled, which jitter by milliseconds.
+                k = dt / (dt + _SERVO_FF_TAU)
+                lin_prev, ang_prev, _ = arm.servo_ff
+                lin = lin_prev + k * ((np.asarray(target.position) - prev.position) / dt
+                                      - lin_prev)
+                if target.rotation is not None and prev.rotation is not None:
+                    ang = ang_prev + k * (pin.log3(target.rotation @ prev.rotation.T) / dt
+                                          - ang_prev)
+                until = target.sent + _SERVO_FF_HOLD * dt
+        arm.servo_ff = (lin, ang, until)
         arm.jog = None
         arm.servo = target
         arm.halting = False
@@ -616,6 +648,7 @@ class ServoLoop:
 
     def step(self, now: float) -> ServoStep:
         """Advance one period: returns the new setpoint, velocities and events."""
+        self._now = now
         events: list[ServoEvent] = self._pending
         self._pending = []
         ended: list[_PlanRun] = []
@@ -694,22 +727,28 @@ class ServoLoop:
         rot, pos = self.model.tool_pose_in(self._data, arm.name)
         out = np.zeros(6)
         scale = target.speed * self._override
-        out[:3] = self._toward(target.position - pos, self._v_max_rows[0, 0] * scale,
-                               self._a_lin)
+        lin_cap, ang_cap = self._v_max_rows[0, 0] * scale, self._v_max_rows[1, 0] * scale
+        ff_lin, ff_ang, until = arm.servo_ff
+        fresh = self._now <= until
+        out[:3] = self._toward(target.position - pos, lin_cap, self._a_lin,
+                               ff_lin if fresh else None)
         if target.rotation is not None:
-            out[3:] = self._toward(pin.log3(target.rotation @ rot.T),
-                                   self._v_max_rows[1, 0] * scale, self._a_ang)
+            out[3:] = self._toward(pin.log3(target.rotation @ rot.T), ang_cap, self._a_ang,
+                                   ff_ang if fresh else None)
         return out
 
-    def _toward(self, error: np.ndarray, cap: float, accel: float) -> np.ndarray:
-        """The velocity along ``error`` that reaches it without overshoot (step 1)."""
+    def _toward(self, error: np.ndarray, cap: float, accel: float,
+                feed: np.ndarray | None) -> np.ndarray:
+        """The velocity that closes ``error`` without overshoot, plus the target's own
+        velocity ``feed`` while the stream is fresh; at most ``cap`` (step 1)."""
         d = math.sqrt(float(error @ error))
-        if d < _REST:
-            return np.zeros(3)
-        a = _SERVO_BRAKE * accel
-        c = 0.5 * a * self.period
-        v = min(cap, math.sqrt(c * c + 2.0 * a * d) - c)
-        return error * (v / d)
+        out = np.zeros(3) if feed is None else feed.copy()
+        if d >= _REST:
+            a = _SERVO_BRAKE * accel
+            c = 0.5 * a * self.period
+            out += error * ((math.sqrt(c * c + 2.0 * a * d) - c) / d)
+        n = math.sqrt(float(out @ out))
+        return out * (cap / n) if n > cap else out
 
     def _step_arm(self, arm: _Arm, events: list[ServoEvent]) -> None:
         dt = self.period

@@ -144,3 +144,21 @@ def test_the_tool_settles_on_the_target_without_overshoot(name, arm):
         p, _ = tool(servo, servo.step(now).q_setpoint, arm)
         past = max(past, float(p[2] - goal[2]))
     assert past < 1e-4, f"overshot the target by {past * 1e3:.2f} mm"
+
+
+@pytest.mark.parametrize("name, arm", ARMS)
+def test_a_streamed_moving_target_is_followed_with_its_velocity_fed_forward(name, arm):
+    servo = servo_for(name)
+    p0, r0 = tool(servo, servo.q_setpoint, arm)
+    u = np.array([0.0, 0.1, 0.0])  # m/s, streamed at the Leap's 110 Hz
+    now, every, next_send, lag = 0.0, 1 / 110, 0.0, []
+    while now < 1.5:
+        if now >= next_send:
+            servo.set_servo(ServoTarget(arm, p0 + u * now, r0, 1.0, deadline=now + 0.2,
+                                        sent=now))
+            next_send += every
+        now += servo.period
+        p, _ = tool(servo, servo.step(now).q_setpoint, arm)
+        if now > 1.0:
+            lag.append(float(np.linalg.norm(p0 + u * now - p)) / 0.1)
+    assert max(lag) < 0.02, f"tool {max(lag) * 1e3:.0f} ms behind the target"
