@@ -19,9 +19,9 @@ mutants are reported as *baseline fails* (a failure too) and the others judged.
     .venv/bin/python tools/mutation_check.py --only halt_noop --only watchdog_3s
 
 The tests run one mutant at a time, with the interpreter running this script (the
-project's ``.venv``), the copy first on ``PYTHONPATH`` (checked: ``decoder`` must import
-from the copy) and no bytecode written (a mutant and its original can share a size and a
-second of mtime).
+project's ``.venv``), the copy first on ``PYTHONPATH`` (checked: ``decoder`` and
+``gesture_bridge`` must import from the copy) and no bytecode written (a mutant and its
+original can share a size and a second of mtime).
 """
 
 from __future__ import annotations
@@ -345,13 +345,15 @@ def test_env(repo: Path) -> dict[str, str]:
 
 
 def check_imports_from(repo: Path) -> None:
-    """The tests must see the copy's ``decoder``, not an installed one."""
-    where = subprocess.run([sys.executable, "-c", "import decoder; print(decoder.__file__)"],
-                           cwd=repo, env=test_env(repo), capture_output=True, text=True,
-                           check=True).stdout.strip()
-    if not Path(where).resolve().is_relative_to(repo.resolve()):
-        raise SystemExit(f"mutation_check: decoder imports from {where}, not from the copy "
-                         f"{repo}: the mutants would not be tested")
+    """The tests must see the copy's packages, not the installed (editable) ones."""
+    for package in ("decoder", "gesture_bridge"):
+        where = subprocess.run(
+            [sys.executable, "-c", f"import {package}; print({package}.__file__)"],
+            cwd=repo, env=test_env(repo), capture_output=True, text=True, check=True,
+        ).stdout.strip()
+        if not Path(where).resolve().is_relative_to(repo.resolve()):
+            raise SystemExit(f"mutation_check: {package} imports from {where}, not from the "
+                             f"copy {repo}: the mutants would not be tested")
 
 
 def run_tests(repo: Path, tests: tuple[str, ...], timeout: float, *,
