@@ -41,6 +41,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PINS = "tests/test_safety_pins.py"
 E2E = "tests/test_decoder_e2e.py"
 PREEMPTS = "tests/test_stop_preempts.py"
+HARDENING = "tests/test_hardening.py"
+SERVO = "tests/test_servo_target.py"
 
 
 @dataclass(frozen=True)
@@ -307,6 +309,77 @@ MUTANTS: tuple[Mutant, ...] = (
            "        self.withheld_ticks += 1\n        return True\n",
            "drives that answer no SYNC at all fault the robot",
            (f"{PREEMPTS}::test_no_sync_queues_towards_drives_that_do_not_answer_and_the_robot_faults",)),
+    # --- issue 10: what no client can do (tests/test_hardening.py) ------------------------
+    Mutant("over_rate_lines_parsed", "decoder/server.py",
+           "        if verb != \"STOP\" and not conn.limiter.allow(now, need):\n",
+           "        if False:\n",
+           "a flood gets one ERR RATE, then silence, then a close; STOP still works",
+           (f"{HARDENING}::test_a_flood_gets_one_err_rate_then_silence_then_is_closed_and_stop_"
+            "still_works",)),
+    Mutant("rate_burst_no_hysteresis", "decoder/server.py",
+           "        need = 1.0 + self.limits.burst / 2 if conn.dropped else 1.0\n",
+           "        need = 1.0\n",
+           "one ERR RATE per over-rate burst, not one per refilled token",
+           (f"{HARDENING}::test_a_flood_gets_one_err_rate_then_silence_then_is_closed_and_stop_"
+            "still_works",)),
+    Mutant("step_down_keeps_motion", "decoder/server.py",
+           "        if was_owner:\n            self._owner_left(session, \"stepped_down\" if not "
+           "session.is_owner else \"rehello\")\n",
+           "        pass\n",
+           "stepping down, re-HELLO or a wrong token of the owner halts its motion",
+           (f"{HARDENING}::test_stepping_down_halts_the_jog_it_started",
+            f"{HARDENING}::test_an_owner_that_re_hellos_with_a_wrong_token_loses_control_and_its_"
+            "jog_halts")),
+    Mutant("silent_sockets_kept", "decoder/server.py",
+           "        if conn.closed or conn.session.greeted or conn.session.state is "
+           "SessionState.CLOSED:\n",
+           "        if True:\n",
+           "a connection without HELLO within 5 s is closed",
+           (f"{HARDENING}::test_silent_sockets_are_closed_and_a_stop_past_the_limit_is_still_"
+            "honoured",)),
+    Mutant("overflow_refuses_stop", "decoder/server.py",
+           "            if isinstance(req, (p.Stop, p.Halt)):\n                session",
+           "            if False:\n                session",
+           "a STOP past the connection limit is honoured and answered",
+           (f"{HARDENING}::test_silent_sockets_are_closed_and_a_stop_past_the_limit_is_still_"
+            "honoured",)),
+    Mutant("short_token_accepted", "decoder/server.py",
+           "        if token is not None and len(token) < MIN_TOKEN:\n",
+           "        if token is not None and len(token) < 1:\n",
+           "a token under 16 characters is refused at start-up",
+           (f"{HARDENING}::test_an_empty_or_short_token_is_refused_at_start_up",)),
+    Mutant("auth_never_closes", "decoder/server.py",
+           "                if session.auth_failures >= self.limits.max_auth_failures:\n",
+           "                if False:\n",
+           "the third wrong token closes the connection",
+           (f"{HARDENING}::test_wrong_tokens_are_answered_late_and_close_the_connection_after_"
+            "three",)),
+    Mutant("last_resort_does_not_halt", "decoder/server.py",
+           "            with contextlib.suppress(Exception):\n                self.robot.halt()\n",
+           "            pass\n",
+           "a bug inside a request answers ERR INTERNAL and halts the robot",
+           (f"{HARDENING}::test_a_bug_inside_a_request_answers_internal_halts_and_keeps_the_"
+            "connection",)),
+    Mutant("quit_before_stop_reply", "decoder/server.py",
+           "        if isinstance(req, p.Quit):\n            await conn.settle_stops()",
+           "        if False:\n            await conn.settle_stops()",
+           "a STOP before QUIT is answered before the connection closes",
+           (f"{HARDENING}::test_stop_then_quit_in_one_write_answers_the_stop_before_closing",)),
+    Mutant("absurd_speed_accepted", "decoder/protocol.py",
+           "MIN_SPEED = 0.01\n", "MIN_SPEED = 0.0\n",
+           "MOVE speed=5e-324 (and other absurd speeds) is refused, not planned",
+           (f"{HARDENING}::test_absurd_speeds_are_refused_and_the_connection_lives_on",)),
+    # --- SERVO: hold-to-run and the speed cap (tests/test_servo_target.py) --------------
+    Mutant("servo_never_expires", "decoder/servo.py",
+           "            if arm.servo is not None and now > arm.servo.deadline:\n",
+           "            if False:\n",
+           "an unrefreshed SERVO target halts the arm after its ttl",
+           (f"{SERVO}::test_a_target_not_refreshed_expires_and_the_arm_stops",)),
+    Mutant("servo_cap_dropped", "decoder/servo.py",
+           "        return out * (cap / n) if n > cap else out\n",
+           "        return out\n",
+           "a SERVO target never moves the tool faster than the speed cap",
+           (f"{SERVO}::test_a_target_a_metre_away_never_moves_the_tool_faster_than_the_cap",)),
     # --- a slow reader is dropped, never waited for -------------------------------------
     Mutant("slow_reader_kept", "decoder/server.py",
            "        if transport.get_write_buffer_size() > self.server.limits.max_write_buffer:\n",
