@@ -144,7 +144,7 @@ async def f_sigkill(target: cg.Target, args: argparse.Namespace) -> dict:
         arms = await ready(target)
         obs = await monitor(target)
         axis = "+z" if k % 2 == 0 else "-z"
-        jogger = cg.helper("jogger", target.host, target.port, arms[0], axis, 5)
+        jogger = cg.helper("jogger", target.host, target.port, arms[0], "--", axis, 5)  # "-z"
         try:
             await asyncio.to_thread(cg.wait_line, jogger, "jogging")
             await asyncio.sleep(0.3)
