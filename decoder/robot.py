@@ -233,6 +233,7 @@ class Robot:
         self._wake = threading.Event()
         self._observers: tuple[TickObserver, ...] = ()
         self.tick_count = 0
+        self._snapshot: tuple[tuple, RobotSnapshot] | None = None
         self.withheld_ticks = 0
         """Slots withheld because the drives were behind (see :meth:`_withhold`)."""
         self._withheld_run = 0  # withheld slots in a row (servo thread only)
@@ -554,6 +555,18 @@ class Robot:
         return self.servo.is_jogging()
 
     def snapshot(self) -> RobotSnapshot:
+        """What STATE reports. Reused while nothing it depends on changed (no drive report,
+        no servo tick, no command since): a flood of STATE costs a tuple compare each."""
+        key = (self.bus.feedback_seq, self.servo.version, self._epoch, self._stops,
+               self._enabled, self._fault, self._halting)
+        cached = self._snapshot
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        snap = self._take_snapshot()
+        self._snapshot = (key, snap)
+        return snap
+
+    def _take_snapshot(self) -> RobotSnapshot:
         q, states, faults = self.bus.report()  # one lock: STATE competes with the bus threads
         if self._fault is not None or faults:
             drives = "fault"

@@ -190,9 +190,21 @@ def _floats(values: tuple[float, ...], digits: int = 6) -> str:
     return ",".join(f"{v:.{digits}f}" for v in values)
 
 
+_FIELDS_CACHE: list = [None, ()]
+"""The last snapshot formatted, and its fields (a flood of STATE formats it once)."""
+
+
 def state_fields(robot: Robot) -> p.Fields:
     """``STATE`` reply fields: mode, drives, speed, and per arm tcp and q (from the drives)."""
     snap = robot.snapshot()
+    if _FIELDS_CACHE[0] is snap:
+        return _FIELDS_CACHE[1]
+    fields = _format_state(snap)
+    _FIELDS_CACHE[0], _FIELDS_CACHE[1] = snap, fields
+    return fields
+
+
+def _format_state(snap) -> p.Fields:
     fields: list[tuple[str, str]] = [("mode", snap.mode), ("drives", snap.drives),
                                      ("speed", f"{snap.speed:g}")]
     for name, arm in snap.arms.items():

@@ -351,6 +351,8 @@ class ServoLoop:
         self._busy: dict[str, _PlanRun] = {}
         self._pending: list[ServoEvent] = []
         self._now = -math.inf  # the time of the tick being computed (step's ``now``)
+        self.version = 0
+        """Bumped by every call that changes the commanded state (a cache key for STATE)."""
 
     # ----------------------------------------------------------------- commands
 
@@ -361,6 +363,7 @@ class ServoLoop:
 
     @override.setter
     def override(self, value: float) -> None:
+        self.version += 1
         value = float(value)
         if not (0.01 <= value <= 1.0):
             raise ValueError(f"speed override must be in 0.01..1.0, got {value:g}")
@@ -375,6 +378,7 @@ class ServoLoop:
         """Set the setpoint to the measured drive positions ``q_drive``; zero every velocity,
         end every jog and halt (after ENABLE, or a STOP). Running plans end: ``ABORTED
         reason=stop``, reported by the next :meth:`step` (or :meth:`drain_events`)."""
+        self.version += 1
         q_drive = np.asarray(q_drive, dtype=float)
         if q_drive.shape != (self.model.n_drive,) or not np.all(np.isfinite(q_drive)):
             raise ValueError(
@@ -426,6 +430,7 @@ class ServoLoop:
         """Start or refresh the jog of ``cmd.arm``, replacing its previous jog (and resuming
         motion after a halt). Raises :class:`JogError` for an invalid command."""
         self.validate_jog(cmd)
+        self.version += 1
         arm = self._arms[cmd.arm]
         # the twist at speed 1 and 100 %, as rows (linear, angular), in the jog frame
         axis = np.asarray(cmd.axis, dtype=float).reshape(2, 3) * self._v_max_rows
@@ -464,6 +469,7 @@ class ServoLoop:
         """Make ``target`` the pose the arm tracks (the latest wins), replacing its jog and
         resuming after a halt. Raises :class:`JogError` for an invalid target."""
         self.validate_servo(target)
+        self.version += 1
         arm = self._arms[target.arm]
         prev = arm.servo
         lin, ang, until = np.zeros(3), np.zeros(3), -math.inf
@@ -502,6 +508,7 @@ class ServoLoop:
             raise JogError(f"gripper target must be {len(grip.idx)} finite finger positions")
         if not math.isfinite(deadline):
             raise JogError(f"grip deadline must be a finite time, got {deadline!r}")
+        self.version += 1
         grip.target = q.copy()
         grip.deadline = deadline
 
@@ -509,6 +516,7 @@ class ServoLoop:
         """Category 2 stop of every arm: end the jogs and decelerate so that each TCP stops
         within ``limits.halt_distance``, then hold. Running plans decelerate along their path
         (module docstring) and end with ``ABORTED reason=halt`` once still."""
+        self.version += 1
         for run in self._runs:
             if not run.halting:
                 self._halt_plan(run)
@@ -594,6 +602,7 @@ class ServoLoop:
                 f"{self.model.drive_joints[i]}; plan again from the current setpoint"
             )
         run = _PlanRun(plan, tag, arms)
+        self.version += 1
         self._runs.append(run)
         for arm in arms:
             self._busy[arm.name] = run
@@ -649,6 +658,7 @@ class ServoLoop:
     def step(self, now: float) -> ServoStep:
         """Advance one period: returns the new setpoint, velocities and events."""
         self._now = now
+        self.version += 1
         events: list[ServoEvent] = self._pending
         self._pending = []
         ended: list[_PlanRun] = []

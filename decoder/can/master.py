@@ -197,6 +197,9 @@ class DriveBus:
         self._tpdo_seq = [-1] * n  # value of _sync_seq when the last TPDO arrived
         self._tpdo_count = [0] * n  # TPDO1s heard per node (unanswered_syncs)
         self._answer_base: tuple[int, list[int]] = (0, [0] * n)
+        self.feedback_seq = 0
+        """TPDO1s received (any node): what the drives report changes only when it does.
+        A plain counter, read without the lock (STATE's cache key)."""
         self._heartbeat_at: list[float | None] = [None] * n
         self._nmt: list[NmtState | None] = [None] * n
         self._faults: dict[int, int] = {}
@@ -782,6 +785,7 @@ class DriveBus:
             self._positions[i] = counts * frames.POSITION_UNIT
             self._tpdo_seq[i] = self._sync_seq
             self._tpdo_count[i] += 1
+            self.feedback_seq += 1
             self._rx.notify_all()
         callback = self.on_state_change
         if old is not None and state is not old and callback is not None:
