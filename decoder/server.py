@@ -252,11 +252,18 @@ class Connection:
             await asyncio.gather(*self.stops, return_exceptions=True)
 
     def enqueue(self, item: p.Request | p.Err) -> None:
-        if len(self.queue) >= self.server.limits.max_queue:
-            seq = item.seq
-            self.send(p.Err(seq, p.ErrorCode.BUSY, f"{len(self.queue)} requests are waiting "
-                            "on this connection; wait for their replies"))
-            return
+        """Queue a request (or the reply that takes its place). Past ``max_queue`` waiting,
+        it is refused ``ERR BUSY`` in its turn (the replies keep their order); past four
+        times that the client does not read its replies at all: closed."""
+        limit = self.server.limits.max_queue
+        if len(self.queue) >= limit:
+            if len(self.queue) >= 4 * limit:
+                log.warning("session %d: %d requests waiting; closed",
+                            self.session.session_id, len(self.queue))
+                self.abort()
+                return
+            item = p.Err(item.seq, p.ErrorCode.BUSY, f"{limit} requests are waiting on this "
+                         "connection; wait for their replies")
         self.queue.append(item)
         self.queued.set()
 

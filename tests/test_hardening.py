@@ -290,3 +290,23 @@ async def test_stop_then_quit_in_one_write_answers_the_stop_before_closing():
     await asyncio.wait_for(c.eof.wait(), 2.0)
     await c.close()
     await ur5.close()
+
+
+async def test_past_the_queue_bound_requests_get_busy_in_their_turn():
+    # Found by tools/soak.py: ERR BUSY went out at once, ahead of the replies queued
+    # before it (19 776 replies out of order in a 16-client soak).
+    ur5 = ur5_decoder(max_queue=4)
+    await ur5.start()
+    c = await owner(ur5)
+    st = await c.ok("STATE")
+    x, y, z = (float(v) for v in st["arm.tcp"].split(",")[:3])
+    lines = [f"1 MOVE arm=arm {x} {y - 0.1} {z}"] + [f"{n} PING" for n in range(2, 14)]
+    c.write("\n".join(lines) + "\n")
+    replies = [await c.reply() for _ in lines]
+    seqs = [int(r.split()[0]) for r in replies]
+    assert seqs == sorted(seqs), seqs
+    busy = [r for r in replies if " ERR BUSY " in r]
+    assert busy and all("4 requests are waiting" in r for r in busy)
+    await c.ok("HALT")
+    await c.close()
+    await ur5.close()
