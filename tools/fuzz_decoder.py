@@ -142,6 +142,14 @@ class Generator:
                               y=self._r(-0.5, 0.5), z=self._r(-0.3, 0.4),
                               frame=a(["base", "fz"]), approach=a([0.0, 0.05]),
                               speed=a([1.0, 0.5, self._r(0.05, 1)]))
+            case "SERVO":
+                ang = r.uniform(-math.pi, math.pi)
+                return p.Servo(seq=seq, arm=a(self.arms),
+                               xyz=(self._r(0.3, 0.8), self._r(-0.5, 0.5), self._r(-0.3, 0.4)),
+                               quat=a([None, (0.0, 0.0, math.sin(ang / 2), math.cos(ang / 2))]),
+                               grip=a([None, None, self._r(0, 0.08)]),
+                               frame=a(["base", "fz"]), ttl=a([None, 0.05, 0.2]),
+                               speed=a([1.0, 0.5, self._r(0.05, 1)]))
             case "GRIP":
                 if r.random() < 0.3:
                     return p.Grip(seq=seq, arm=a(self.arms), width=self._r(0, 0.08))
@@ -262,10 +270,10 @@ def regression_sessions(arm: str, tcp: tuple[float, float, float]
     ]
 
 
-OWNER_WEIGHTS = {"JOG": 6, "MOVE": 3, "GRIP": 2, "SPEED": 2, "FRAME": 2, "ROTATE": 1,
+OWNER_WEIGHTS = {"JOG": 6, "SERVO": 3, "MOVE": 3, "GRIP": 2, "SPEED": 2, "FRAME": 2, "ROTATE": 1,
                  "HELLO": 0.5, "STOP": 0.2, "ENABLE": 0.5, "QUIT": 0.2, "SUBSCRIBE": 0.3}
 OTHER_WEIGHTS = {"STOP": 0.05, "QUIT": 0.3, "SUBSCRIBE": 0.3}
-MOTION_REQUESTS = (p.Jog, p.Move, p.Grip, p.Primitive, p.Enable)
+MOTION_REQUESTS = (p.Jog, p.Servo, p.Move, p.Grip, p.Primitive, p.Enable)
 
 
 # --- the run ------------------------------------------------------------------------------
