@@ -56,6 +56,9 @@ log = logging.getLogger("gesture_bridge.decoder")
 
 DEFAULT_PORT = 5005
 
+SLOW_REQUEST_S = 1.0
+"""A request that takes longer than this (s) to execute is logged with the queue behind it."""
+
 _CANCELLED_BY_HALT = (p.Jog, p.Servo, p.Move, p.Grip, p.Primitive)
 _CANCELLED_BY_STOP = (*_CANCELLED_BY_HALT, p.Enable)
 
@@ -700,6 +703,7 @@ class DecoderServer:
             return await self._hello(conn, req)
         if isinstance(req, p.Quit):
             await conn.settle_stops()  # a STOP before QUIT is answered before it
+        began = time.monotonic()
         try:
             reply = await self.dispatcher.execute(req, session)
         except Exception as e:  # last resort: a bug must not drop the connection or move on
@@ -708,6 +712,10 @@ class DecoderServer:
                 self.robot.halt()
             reply = p.Err(req.seq, p.ErrorCode.INTERNAL, f"{req.VERB} failed in the decoder "
                           f"({type(e).__name__}: {e}); the robot is halted")
+        took = time.monotonic() - began
+        if took > SLOW_REQUEST_S:  # everything behind it on this connection waited as long
+            log.warning("session %d: %s took %.2f s (%d requests waiting behind it)",
+                        session.session_id, req.VERB, took, len(conn.queue))
         conn.send(reply)
         if isinstance(req, p.Subscribe):
             self._restart_state_stream(conn)

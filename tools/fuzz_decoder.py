@@ -356,6 +356,11 @@ class Fuzz:
                     terminal: bool, greeted: bool) -> None:
         self.t.sessions[kind] += 1
         got = conn.received
+        if any("no HELLO within" in text for text in conn.texts):
+            # A session whose HELLO was mutated (or never sent) is un-greeted: the decoder
+            # closes it at its HELLO deadline, saying so; what came after is not owed.
+            self.t.closed_ungreeted += 1
+            return
         if got < owed:
             self.t.missing += owed - got
             self.t.example("missing", f"{kind} session: {owed - got} of {owed} replies "
