@@ -373,7 +373,9 @@ def peek_verb(line: bytes) -> tuple[int | None, str]:
     if m is None:
         return None, ""
     seq = int(m[1]) if m[1] is not None else None
-    return (seq if seq is None or seq <= MAX_SEQ else None), m[2].decode().upper()
+    if seq is not None and seq > MAX_SEQ:  # the parser refuses it: no STOP, rate-limited
+        return None, ""
+    return seq, m[2].decode().upper()
 
 
 def _split(text: str, seq: int | None) -> list[Token]:

@@ -310,3 +310,18 @@ async def test_past_the_queue_bound_requests_get_busy_in_their_turn():
     await c.ok("HALT")
     await c.close()
     await ur5.close()
+
+
+async def test_a_line_that_only_looks_like_stop_is_rate_limited(ur5):
+    # A seq past MAX_SEQ makes the line no STOP (the parser refuses it), so it must not get
+    # STOP's exemption from the rate limit: before, every one of them was parsed and answered.
+    c = await LineClient.connect(ur5.port)
+    c.write(b"99999999999999999999 STOP\n" * 1500)
+    replies = []
+    with contextlib.suppress(TimeoutError):
+        while True:
+            replies.append(await c.reply(timeout=1.0))
+    assert len([r for r in replies if " ERR RATE " in r]) == 2, replies[-3:]
+    assert len(replies) < 300 and replies[-1].endswith("closing")
+    assert ur5.robot.bus.all_enabled()  # and none of them stopped the robot
+    await c.close()

@@ -342,7 +342,7 @@ def test_blank_lines_are_only_spaces_and_control_bytes_are_not_blank(line, blank
 @pytest.mark.parametrize("line, seq, verb", [
     (b"STOP\n", None, "STOP"), (b"17 stop\r\n", 17, "STOP"), (b"  3   HALT now\n", 3, "HALT"),
     (b"STOPPED\n", None, "STOPPED"), (b"STOP=1\n", None, ""), (b"\xff STOP\n", None, ""),
-    (b"99999999999999999999 STOP\n", None, "STOP"),
+    (b"99999999999999999999 STOP\n", None, ""),  # a seq the parser refuses: no exemption
     (b"0000000000000000000000007 STOP\n", 7, "STOP"),
     (b"", None, ""),
 ])
