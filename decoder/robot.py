@@ -298,12 +298,24 @@ class Robot:
                 self.servo.validate_jog(cmd)
         except JogError as e:
             raise RobotError(ErrorCode.LIMIT, f"JOG: {e}") from None
-        with self._lock:
-            self._require_enabled("JOG")  # again: a STOP may have come in meanwhile
-            from_rest = not self.servo.is_moving()
-            self._halting = False
+        def apply() -> None:
             for cmd in cmds:
                 self.servo.set_jog(cmd)
+
+        self._start_streamed("JOG", apply)
+
+    def _start_streamed(self, verb: str, apply: Callable[[], None]) -> None:
+        """Hand a hold-to-run command (JOG, SERVO) to the servo under the lock, the drives
+        checked again (a STOP may have come in meanwhile), and wake the servo if the robot
+        was at rest. ``apply`` may raise JogError: RobotError STATE, nothing applied."""
+        with self._lock:
+            self._require_enabled(verb)
+            from_rest = not self.servo.is_moving()
+            self._halting = False
+            try:
+                apply()
+            except JogError as e:
+                raise RobotError(ErrorCode.STATE, f"{verb}: {e}") from None
         if from_rest:
             self._wake.set()
 
@@ -365,19 +377,13 @@ class Robot:
                 self.servo.validate_servo(cmd)
         except JogError as e:
             raise RobotError(ErrorCode.LIMIT, f"SERVO: {e}") from None
-        with self._lock:
-            self._require_enabled("SERVO")  # again: a STOP may have come in meanwhile
-            from_rest = not self.servo.is_moving()
-            self._halting = False
-            try:
-                if cmd is not None:  # first: it checks all that set_grip would
-                    self.servo.set_servo(cmd)
-                if fingers is not None:
-                    self.servo.set_grip(arm, fingers, deadline)
-            except JogError as e:
-                raise RobotError(ErrorCode.STATE, f"SERVO: {e}") from None
-        if from_rest:
-            self._wake.set()
+        def apply() -> None:
+            if cmd is not None:  # first: it checks all that set_grip would
+                self.servo.set_servo(cmd)
+            if fingers is not None:
+                self.servo.set_grip(arm, fingers, deadline)
+
+        self._start_streamed("SERVO", apply)
         return clamped
 
     def halt(self) -> None:

@@ -97,6 +97,18 @@ async def decoder():
 
 
 @pytest.fixture
+async def ur5():
+    """A real UR5 decoder: 6 drives, light enough that its servo keeps its slots on a slow
+    host (a woken tick needs a slot to be pulled from; a servo that overruns has none)."""
+    from decoder.daemon import Decoder, DecoderOptions
+
+    d = Decoder(DecoderOptions(robot="ur5", port=0, can_channel=unique_channel()))
+    await d.start()
+    yield d
+    await d.close()
+
+
+@pytest.fixture
 async def client(decoder):
     c = await LineClient.connect(decoder.port)
     yield c

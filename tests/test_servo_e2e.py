@@ -6,19 +6,9 @@ import asyncio
 
 import numpy as np
 import pytest
-from conftest import LineClient, unique_channel
+from conftest import LineClient
 
 from decoder import protocol as p
-
-
-@pytest.fixture
-async def ur5():
-    from decoder.daemon import Decoder, DecoderOptions
-
-    d = Decoder(DecoderOptions(robot="ur5", port=0, can_channel=unique_channel()))
-    await d.start()
-    yield d
-    await d.close()
 
 
 async def owner(decoder) -> LineClient:
@@ -112,22 +102,12 @@ async def test_a_monitor_may_not_servo_and_a_silent_owner_is_halted_by_the_watch
     await mon.close()
 
 
-@pytest.fixture
-async def baxter():
-    from decoder.daemon import Decoder, DecoderOptions
-
-    d = Decoder(DecoderOptions(robot="baxter", port=0, can_channel=unique_channel()))
-    await d.start()
-    yield d
-    await d.close()
-
-
-async def test_a_streamed_grip_opening_is_reached_and_expires(baxter):
+async def test_a_streamed_grip_opening_is_reached_and_expires(decoder):
     from decoder.motion import gripper_positions
 
-    c = await owner(baxter)
+    c = await owner(decoder)
     start = [float(v) for v in (await c.ok("STATE"))["left.grip"].split(",")]
-    expected = gripper_positions(baxter.robot.model, "left", 0.01)
+    expected = gripper_positions(decoder.robot.model, "left", 0.01)
     assert max(abs(a - b) for a, b in zip(start, expected)) > 5e-3  # it has to move
     for _ in range(60):
         await c.ok("SERVO arm=left grip=0.01")

@@ -238,20 +238,6 @@ class Starts:
             self.woken.append(tick.woken)
 
 
-@pytest.fixture
-async def ur5():
-    """A UR5 decoder: 6 drives, light enough that its servo keeps its slots on a slow host
-    (a woken tick needs a slot to be pulled from; a servo that overruns has none)."""
-    from conftest import unique_channel
-
-    from decoder.daemon import Decoder, DecoderOptions
-
-    d = Decoder(DecoderOptions(robot="ur5", port=0, can_channel=unique_channel()))
-    await d.start()
-    yield d
-    await d.close()
-
-
 async def test_a_jog_from_rest_wakes_the_servo_instead_of_waiting_for_its_slot(ur5):
     decoder = ur5
     starts = Starts()
