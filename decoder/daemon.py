@@ -33,7 +33,6 @@ import signal
 import sys
 import uuid
 from collections.abc import Callable, Coroutine
-from dataclasses import dataclass
 
 from decoder.can.bringup import apply_robot_config
 from decoder.can.drive_sim import DriveParams, SimulatedDriveRack
@@ -46,29 +45,12 @@ from decoder.drives import (
     remote_url,
 )
 from decoder.kinematics import RobotModel
+from decoder.options import DRIVES_MODES, DecoderOptions
 from decoder.robot import FEEDBACK_LATE_S, Robot, RobotError
 from decoder.robot_config import load_robot_config
-from decoder.server import DEFAULT_PORT, DecoderServer, ServerLimits
+from decoder.server import DecoderServer, ServerLimits
 
 log = logging.getLogger("gesture_bridge.decoder")
-
-
-@dataclass
-class DecoderOptions:
-    robot: str = "baxter"
-    host: str = "127.0.0.1"
-    port: int = DEFAULT_PORT
-    token: str | None = None
-    can_interface: str = "virtual"
-    can_channel: str | None = None
-    """None: a fresh channel name per process, so two decoders never share a virtual bus."""
-    can_log: str | None = None
-    sim_drives: bool = True
-    """False is ``drives="none"`` (kept for ``--no-sim-drives``)."""
-    drives: str = "inproc"
-    """Where the simulated drives run: ``process``, ``inproc`` or ``none``."""
-    enable: bool = True
-    limits: ServerLimits | None = None
 
 
 SWITCH_INTERVAL = 0.0005
@@ -101,9 +83,6 @@ def drive_params(model: RobotModel) -> list[DriveParams]:
         for node, name, home, vmax in zip(model.node_ids, model.drive_joints, model.home_drive,
                                           model.velocity_limit)
     ]
-
-
-DRIVES_MODES = ("process", "inproc", "none")
 
 
 def drives_transport(interface: str, channel: str | None) -> tuple[str, str]:

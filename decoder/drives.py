@@ -261,7 +261,7 @@ class DriveProcess:
         self._closing = False
         self.ready_line = None
         self._tail.clear()
-        cmd = [sys.executable, "-m", "gesture_bridge.cli", *self.argv[1:], "--exit-with-stdin"]
+        cmd = [sys.executable, "-m", "gesture_bridge_cli", *self.argv[1:], "--exit-with-stdin"]
         proc = subprocess.Popen(
             cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
             text=True, bufsize=1, start_new_session=True,

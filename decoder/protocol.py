@@ -31,6 +31,9 @@ from dataclasses import dataclass, field
 from typing import ClassVar, Union
 
 PROTOCOL_VERSION = 1
+DEFAULT_PORT = 5005
+"""The decoder's TCP port unless told otherwise (both sides of the wire default to it)."""
+
 MAX_LINE = 512
 """Longest accepted line in bytes, terminator included (DESIGN.md §5)."""
 MAX_SEQ = 2**63 - 1

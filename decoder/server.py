@@ -54,7 +54,6 @@ from decoder.session import Ownership, RateLimiter, Session, SessionState
 
 log = logging.getLogger("gesture_bridge.decoder")
 
-DEFAULT_PORT = 5005
 
 SLOW_REQUEST_S = 1.0
 """A request that takes longer than this (s) to execute is logged with the queue behind it."""
@@ -334,7 +333,7 @@ def _send_all(cancelled: list[tuple[Connection, list[p.Err]]]) -> None:
 class DecoderServer:
     """The decoder daemon's network side; :meth:`start` binds, :meth:`close` shuts down."""
 
-    def __init__(self, robot: Robot, *, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
+    def __init__(self, robot: Robot, *, host: str = "127.0.0.1", port: int = p.DEFAULT_PORT,
                  token: str | None = None, limits: ServerLimits | None = None,
                  robot_name: str = "robot", clock: Callable[[], float] = time.monotonic) -> None:
         if token is not None and len(token) < MIN_TOKEN:

@@ -2,4 +2,4 @@
 
 __version__ = "0.1.0"
 
-from gesture_bridge.filters import OneEuroFilter  # noqa: F401
+from gesture_bridge.tracking.filters import OneEuroFilter  # noqa: F401

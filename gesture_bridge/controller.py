@@ -1,6 +1,6 @@
 """``gesture-bridge controller``: frames in, gestures recognized, commands out to the decoder.
 
-The asyncio layer around :class:`~gesture_bridge.control.GestureControl`::
+The asyncio layer around :class:`~gesture_bridge.control.gesture.GestureControl`::
 
     source ─▶ /skeleton, /hands (lossy) ─▶ recognize ─▶ /Body_Gestures, /Hands_Gestures
                                                    └─▶ GestureControl ─▶ DecoderLink ══▶ decoder
@@ -25,16 +25,16 @@ from pathlib import Path
 
 from decoder import protocol as p
 from gesture_bridge import topics
-from gesture_bridge.cell import CellCalibration, CellError
-from gesture_bridge.control import Command, GestureControl
-from gesture_bridge.filters import FrameFilter, FrameFilterConfig
+from gesture_bridge.control.gesture import Command, GestureControl
+from gesture_bridge.control.point_and_go import PointAndGo
+from gesture_bridge.control.program import DASHBOARD_TASKS, PROGRAM_VERBS, Program
 from gesture_bridge.frames import BodyFrame, Frame
 from gesture_bridge.link import DecoderLink, LinkError
-from gesture_bridge.pointing import PointAndGo
-from gesture_bridge.program import DASHBOARD_TASKS, PROGRAM_VERBS, Program
 from gesture_bridge.recognizers.events import GestureEvent
 from gesture_bridge.sources import open_source
 from gesture_bridge.sources.base import Source
+from gesture_bridge.tracking.cell import CellCalibration, CellError
+from gesture_bridge.tracking.filters import FrameFilter, FrameFilterConfig
 from gesture_bridge.vocabulary import Vocabulary, VocabularyError, load_vocabulary, merge
 
 
@@ -42,7 +42,7 @@ from gesture_bridge.vocabulary import Vocabulary, VocabularyError, load_vocabula
 class ControllerOptions:
     vocabularies: Sequence[str]
     source: str
-    decoder: str = "127.0.0.1:5005"
+    decoder: str = f"127.0.0.1:{p.DEFAULT_PORT}"
     token: str | None = None
     arm: str = "left"
     """Value of ``{arm}`` in the bindings: left, right or both."""

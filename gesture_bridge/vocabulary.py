@@ -62,7 +62,7 @@ over ``window``, default 300 ms), and the hold/release timing.
 
 Placeholders of command templates: ``{arm}``, ``{speed}`` (the controller's
 settings) and, for the pointing confirm, ``{target}`` and ``{approach}``, filled by
-:class:`gesture_bridge.pointing.PointAndGo`: ``{target}`` becomes ``X Y Z`` (m, in
+:class:`gesture_bridge.control.point_and_go.PointAndGo`: ``{target}`` becomes ``X Y Z`` (m, in
 the robot's base frame, or ``X Y Z frame=NAME``) and ``{approach}`` the approach
 distance (m) for the pointed surface. ``{target}`` is allowed only in a ``MOVE``
 template, e.g. ``PISTOL: "MOVE arm={arm} {target} approach={approach}"``; it is
@@ -1201,10 +1201,10 @@ def validate_template(template: str) -> str | None:
     values substituted, must parse with the decoder's protocol parser and must
     not carry a sequence number (the link adds one). A template starting with
     ``@`` is a controller directive (``@mode``, ``@task``, ``@save``), checked by
-    :func:`gesture_bridge.control.check_directive`.
+    :func:`gesture_bridge.control.gesture.check_directive`.
     """
     if template.lstrip().startswith("@"):
-        from gesture_bridge.control import check_directive
+        from gesture_bridge.control.gesture import check_directive
 
         return check_directive(template.strip())
     try:

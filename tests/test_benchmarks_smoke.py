@@ -142,7 +142,7 @@ def test_written_stamps_are_the_links_own_send_stamps_of_the_same_verb():
 
 
 def test_performers_do_whole_opposite_pairs_and_the_script_loads():
-    from gesture_bridge.performer import load_script
+    from gesture_bridge.sources.performer import load_script
 
     plans = gm.plan_performers(2, 7, seed=1)
     assert [g for _, g in plans] == [["UP", "DOWN", "LEFT", "RIGHT"]] * 2

@@ -101,7 +101,7 @@ def test_fault_stop_under_flood_is_answered(faults):
 
 @pytest.mark.parametrize("argv", [["--token", "short"], ["--host", "0.0.0.0", "--token", ""]])
 def test_decoder_refuses_a_short_or_empty_token(argv):
-    proc = subprocess.Popen([sys.executable, "-m", "gesture_bridge.cli", "decoder", "--port",
+    proc = subprocess.Popen([sys.executable, "-m", "gesture_bridge_cli", "decoder", "--port",
                              "0", "--robot", "ur5", *argv], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True,
                             cwd=SOURCE, env={**os.environ, "PYTHONUNBUFFERED": "1",

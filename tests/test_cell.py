@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gesture_bridge.cell import (
+from gesture_bridge.tracking.cell import (
     CellCalibration,
     CellError,
     Surface,
@@ -16,7 +16,7 @@ from gesture_bridge.cell import (
     intersect,
     nearest_hit,
 )
-from gesture_bridge.cell import parse_cell as parse
+from gesture_bridge.tracking.cell import parse_cell as parse
 
 REPO = Path(__file__).resolve().parents[1]
 COCOHRIP = REPO / "vocabularies" / "cells" / "cocohrip.yaml"

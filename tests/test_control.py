@@ -1,6 +1,6 @@
 """GestureControl, the controller's decisions, without sockets or clocks."""
 
-from gesture_bridge.control import GestureControl
+from gesture_bridge.control.gesture import GestureControl
 from gesture_bridge.recognizers.events import GestureEvent
 
 BINDINGS = {

@@ -20,7 +20,7 @@ def free_port() -> int:
 async def test_decoder_subprocess_serves_and_shuts_down_cleanly_on_sigterm():
     port = free_port()
     proc = await asyncio.create_subprocess_exec(
-        sys.executable, "-m", "gesture_bridge.cli", "decoder", "--port", str(port),
+        sys.executable, "-m", "gesture_bridge_cli", "decoder", "--port", str(port),
         "--robot", "ur5", stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.STDOUT,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )

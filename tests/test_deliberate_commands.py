@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from conftest import SHARED_DATA
 
-from gesture_bridge.control import GestureControl
+from gesture_bridge.control.gesture import GestureControl
 from gesture_bridge.frames import FINGER_NAMES, Finger, Hand, HandFrame
-from gesture_bridge.performer import Performer, make_script, random_performer_params
 from gesture_bridge.recognizers import ExclusiveGroup, GestureEvent, Timing
 from gesture_bridge.sources import open_source
+from gesture_bridge.sources.performer import Performer, make_script, random_performer_params
 from gesture_bridge.vocabulary import VocabularyError, load_vocabulary, merge, parse_vocabulary
 
 REPO = Path(__file__).resolve().parents[1]

@@ -136,7 +136,7 @@ async def test_decoder_with_drives_in_their_own_process_jogs_stops_survives_a_ki
 async def test_the_drive_process_dies_with_its_decoder_even_on_sigkill():
     port = free_port()
     proc = await asyncio.create_subprocess_exec(
-        sys.executable, "-m", "gesture_bridge.cli", "decoder", "--robot", ROBOT, "--port",
+        sys.executable, "-m", "gesture_bridge_cli", "decoder", "--robot", ROBOT, "--port",
         str(port), "--drives", "process", stdout=asyncio.subprocess.PIPE,
         stderr=asyncio.subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
@@ -199,7 +199,7 @@ def test_drive_options_are_checked_with_the_reason():
 async def test_drives_subcommand_prints_one_ready_line_and_stops_on_sigterm():
     url = f"ws://127.0.0.1:{free_port()}/"
     proc = await asyncio.create_subprocess_exec(
-        sys.executable, "-m", "gesture_bridge.cli", "drives", "--robot", ROBOT,
+        sys.executable, "-m", "gesture_bridge_cli", "drives", "--robot", ROBOT,
         "--can-interface", "remote", "--can-channel", url, stdout=asyncio.subprocess.PIPE,
         stderr=asyncio.subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
@@ -227,7 +227,7 @@ async def test_drives_subcommand_prints_one_ready_line_and_stops_on_sigterm():
 
 async def test_virtual_bus_is_refused_for_a_drive_process():
     proc = await asyncio.create_subprocess_exec(
-        sys.executable, "-m", "gesture_bridge.cli", "drives", "--robot", ROBOT,
+        sys.executable, "-m", "gesture_bridge_cli", "drives", "--robot", ROBOT,
         "--can-interface", "virtual", "--can-channel", "x", stdout=asyncio.subprocess.PIPE,
         stderr=asyncio.subprocess.STDOUT,
     )

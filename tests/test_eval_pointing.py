@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gesture_bridge.cell import CellCalibration
+from gesture_bridge.tracking.cell import CellCalibration
 from gesture_bridge.vocabulary import load_vocabulary
 
 REPO = Path(__file__).resolve().parents[1]

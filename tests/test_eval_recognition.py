@@ -284,7 +284,7 @@ bindings:
 
 
 def _synthetic_hand_frames():
-    from gesture_bridge.performer import Performer, make_script
+    from gesture_bridge.sources.performer import Performer, make_script
 
     p = Performer(make_script([("SWIPE_UP", None)], sensors=["hand"], seed=1))
     return list(p.iter_frames())

@@ -257,7 +257,7 @@ async def test_halt_is_allowed_before_hello_like_stop_and_monitors_read_speed(ur
 
 
 def test_the_token_comes_from_the_flag_a_file_or_the_environment(tmp_path):
-    from gesture_bridge.cli import TOKEN_ENV, build_parser, resolve_token
+    from gesture_bridge_cli import TOKEN_ENV, build_parser, resolve_token
 
     parser = build_parser()
     path = tmp_path / "token"

@@ -11,10 +11,10 @@ import pytest
 from conftest import SHARED_DATA
 from websockets.asyncio.server import serve
 
-from gesture_bridge.filters import FrameFilter
 from gesture_bridge.frames import frame_to_dict
 from gesture_bridge.sources import SourceConnectionError, SourceFormatError, open_source
 from gesture_bridge.sources.leap import LeapStreamDecoder, LeapWebSocketSource, parse_ws_spec
+from gesture_bridge.tracking.filters import FrameFilter
 
 GRAB = SHARED_DATA / "leap_v6" / "grab.json"
 HANDSHAKE = {"serviceVersion": "2.3.1+33747", "version": 6}

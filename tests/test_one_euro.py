@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from gesture_bridge import OneEuroFilter
-from gesture_bridge.calibration import LEAP_TO_G, transform_frame
-from gesture_bridge.filters import (
+from gesture_bridge.frames import COCO18, FINGER_NAMES, BodyFrame, Finger, Hand, HandFrame
+from gesture_bridge.tracking.calibration import LEAP_TO_G, transform_frame
+from gesture_bridge.tracking.filters import (
     PAPER_LEAP_UR10,
     PAPER_LEAP_UR10_MM,
     FilterPreset,
@@ -17,7 +18,6 @@ from gesture_bridge.filters import (
     FrameFilterConfig,
     smoothing_factor,
 )
-from gesture_bridge.frames import COCO18, FINGER_NAMES, BodyFrame, Finger, Hand, HandFrame
 
 # --- reference: Casiez, Roussel, Vogel, CHI 2012, Algorithm 1, transcribed literally ---
 

@@ -16,7 +16,7 @@ from gesture_bridge.frames import (
     HandFrame,
     frame_to_dict,
 )
-from gesture_bridge.performer import (
+from gesture_bridge.sources.performer import (
     BODY_GESTURES,
     HAND_GESTURES,
     POINTING_GESTURES,
@@ -27,7 +27,7 @@ from gesture_bridge.performer import (
     parse_duration,
     random_performer_params,
 )
-from gesture_bridge.performer.hand import aim_orientation, hand_geometry
+from gesture_bridge.sources.performer.hand import aim_orientation, hand_geometry
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "vocabularies" / "scripts"
 SWIPES = [g for g, s in HAND_GESTURES.items() if s.direction is not None]

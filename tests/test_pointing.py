@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from decoder.protocol import Move, parse_request
-from gesture_bridge.cell import CellCalibration, Surface
+from gesture_bridge.control.point_and_go import PointAndGo, hit_drift, hit_spread, pointing_ray
 from gesture_bridge.frames import FINGER_NAMES, Finger, Hand, HandFrame
-from gesture_bridge.performer import Performer, load_script, make_script
-from gesture_bridge.pointing import PointAndGo, hit_drift, hit_spread, pointing_ray
 from gesture_bridge.recognizers import GestureEvent
+from gesture_bridge.sources.performer import Performer, load_script, make_script
+from gesture_bridge.tracking.cell import CellCalibration, Surface
 from gesture_bridge.vocabulary import load_vocabulary, merge
 
 REPO = Path(__file__).resolve().parents[1]

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 from conftest import LineClient, tcp
 
+from gesture_bridge.control.program import Program, run_program
 from gesture_bridge.link import DecoderLink
-from gesture_bridge.program import Program, run_program
 
 
 async def owner(decoder) -> LineClient:
@@ -131,7 +131,7 @@ async def test_a_program_run_twice_from_the_same_start_ends_at_the_same_pose(tmp
     from conftest import unique_channel
 
     from decoder.daemon import Decoder, DecoderOptions
-    from gesture_bridge.program import load_program
+    from gesture_bridge.control.program import load_program
 
     prog = Program(name="dash", robot="baxter")
     for task, op, g in [("Pick up fuse box", "ROTATE dir=right", "RIGHT"),
@@ -164,8 +164,8 @@ async def test_teach_by_gesture_save_and_run_again_reaches_the_same_state(tmp_pa
     from conftest import unique_channel
 
     from decoder.daemon import Decoder, DecoderOptions
+    from gesture_bridge.control.program import load_program
     from gesture_bridge.controller import Controller, ControllerOptions
-    from gesture_bridge.program import load_program
 
     root = Path(__file__).resolve().parents[1] / "vocabularies"
     script = tmp_path / "teach.yaml"

@@ -2,7 +2,7 @@
 
 import pytest
 
-from gesture_bridge.program import Program, ProgramError, load_program, parse_program
+from gesture_bridge.control.program import Program, ProgramError, load_program, parse_program
 
 GOOD = """\
 program: dash

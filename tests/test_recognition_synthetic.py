@@ -18,10 +18,10 @@ import numpy as np
 import pytest
 
 try:
-    from gesture_bridge.performer import Performer, make_script, random_performer_params
+    from gesture_bridge.sources.performer import Performer, make_script, random_performer_params
 except ImportError:  # the performer package without re-exports
-    from gesture_bridge.performer.performer import Performer, random_performer_params
-    from gesture_bridge.performer.script import make_script
+    from gesture_bridge.sources.performer.performer import Performer, random_performer_params
+    from gesture_bridge.sources.performer.script import make_script
 
 from gesture_bridge.vocabulary import Vocabulary, load_vocabulary
 

@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 from conftest import SHARED_DATA
 
-from gesture_bridge.filters import FrameFilter
 from gesture_bridge.frames import (
     COCO18,
     BodyFrame,
@@ -30,6 +29,7 @@ from gesture_bridge.sources import (
     register_source,
     source_schemes,
 )
+from gesture_bridge.tracking.filters import FrameFilter
 
 DATA = SHARED_DATA
 GRAB = DATA / "leap_v6" / "grab.json"
@@ -220,9 +220,9 @@ def test_source_registry_and_spec_errors(tmp_path):
 
 
 def test_synthetic_source_records_and_replays_exactly(tmp_path):
-    performer = pytest.importorskip("gesture_bridge.performer")
+    performer = pytest.importorskip("gesture_bridge.sources.performer")
     if not hasattr(performer, "Performer"):
-        pytest.skip("gesture_bridge.performer has no Performer yet")
+        pytest.skip("gesture_bridge.sources.performer has no Performer yet")
     script = tmp_path / "s.yaml"
     script.write_text("steps:\n  - gesture: UP, for: 1.0s\n  - gesture: SWIPE_RIGHT\n"
                       "  - gesture: idle, for: 0.5s\n")

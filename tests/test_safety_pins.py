@@ -356,8 +356,8 @@ async def test_point_and_go_puts_the_tool_above_the_pointed_spot(decoder, tmp_pa
     MOVE's target is compared with the spot the performer pointed at (G → base through the
     cell file) and the tool the drives report with the MOVE's end pose (approach above
     the target, tool pointing down)."""
-    from gesture_bridge.cell import parse_cell
     from gesture_bridge.controller import Controller, ControllerOptions
+    from gesture_bridge.tracking.cell import parse_cell
 
     root = ROBOTS_DIR.parents[1]
     cell_path = root / "vocabularies" / "cells" / "cocohrip.yaml"

@@ -30,7 +30,7 @@ from decoder.robot_config import (
     load_robot_config,
     parse_robot_config,
 )
-from gesture_bridge.cli import main as cli_main
+from gesture_bridge_cli import main as cli_main
 
 S = Cia402State
 WAIT = 5.0

@@ -8,17 +8,17 @@ import numpy as np
 import pytest
 from conftest import SHARED_DATA
 
-from gesture_bridge.calibration import (
+from gesture_bridge.frames import FINGER_NAMES, KINECT_V2_25, BodyFrame, HandFrame
+from gesture_bridge.sources import SourceFormatError, SourceSpecError, open_source
+from gesture_bridge.sources.kinect import KinectCsvSource, parse_kinect_line
+from gesture_bridge.sources.leap import LeapFileSource, parse_leap_frame
+from gesture_bridge.tracking.calibration import (
     KINECT_TO_G,
     LEAP_TO_G,
     Calibration,
     CalibrationError,
     validate_rigid,
 )
-from gesture_bridge.frames import FINGER_NAMES, KINECT_V2_25, BodyFrame, HandFrame
-from gesture_bridge.sources import SourceFormatError, SourceSpecError, open_source
-from gesture_bridge.sources.kinect import KinectCsvSource, parse_kinect_line
-from gesture_bridge.sources.leap import LeapFileSource, parse_leap_frame
 
 DATA = SHARED_DATA
 LEAP = DATA / "leap_v6"

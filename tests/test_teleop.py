@@ -1,4 +1,4 @@
-"""Teleoperation maths of the Leap/UR10 paper (gesture_bridge.teleop), without a robot."""
+"""Teleoperation maths of the Leap/UR10 paper (gesture_bridge.control.teleop), without a robot."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from gesture_bridge import teleop as t
+from gesture_bridge.control import teleop as t
 
 
 def rot(axis: str, a: float) -> np.ndarray:

@@ -455,7 +455,7 @@ def plan_performers(performers: int, starts: int, seed: int) -> list[tuple[dict,
     Each performer does ``ceil(starts / K)`` gestures rounded up to an even number, taken
     in turn from :data:`GESTURES`: whole opposite pairs, so the tool ends where it began.
     """
-    from gesture_bridge.performer import random_performer_params
+    from gesture_bridge.sources.performer import random_performer_params
 
     if performers < 1 or starts < 1:
         raise ValueError(f"need ≥ 1 performer and ≥ 1 start, got {performers}, {starts}")

@@ -50,7 +50,7 @@ REST_EPS = 2e-6
 
 
 class DecoderProcess:
-    """``gesture-bridge decoder`` as a user starts it (``python -m gesture_bridge.cli
+    """``gesture-bridge decoder`` as a user starts it (``python -m gesture_bridge_cli
     decoder``), its output in ``log_path``; ``port`` 0 takes a free one (read from the
     banner)."""
 
@@ -74,7 +74,7 @@ class DecoderProcess:
         log_path = self.workdir / f"decoder-{self.starts}.out"
         self.log_path = log_path
         out = open(log_path, "wb")  # noqa: SIM115 - the child writes it until it ends
-        cmd = [sys.executable, "-m", "gesture_bridge.cli", "decoder", "--port",
+        cmd = [sys.executable, "-m", "gesture_bridge_cli", "decoder", "--port",
                str(self.port or self.requested_port), "--robot", self.robot, *self.extra]
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}
         if self.source:

@@ -5,12 +5,12 @@ ten times at each of 6 horizontal and 3 vertical markers and confirm with the pi
 reports the mean Euclidean error per marker (Tables 2–3) and the per-axis dispersion
 (Tables 4–5), without (1st variant) and with (2nd variant) visual feedback.
 
-Here the synthetic performer (:mod:`gesture_bridge.performer`) does the same in the cell
+Here the synthetic performer (:mod:`gesture_bridge.sources.performer`) does the same in the cell
 of ``--cell`` (COCOHRIP by default): for every marker, ``--reps`` times: POINT at it
 (``--hold`` s), PISTOL, rest. Its frames go through our pipeline exactly as in the
-controller: optionally the 1€ frame filter (:class:`gesture_bridge.filters.FrameFilter`,
+controller: optionally the 1€ frame filter (:class:`gesture_bridge.tracking.filters.FrameFilter`,
 ``--filter``), the vocabulary's recognizers (``vocabularies/pointing.yaml``: POINT and
-PISTOL) and :class:`gesture_bridge.pointing.PointAndGo`, which intersects the index ray
+PISTOL) and :class:`gesture_bridge.control.point_and_go.PointAndGo`, which intersects the index ray
 with the cell's surfaces and, on the pistol, averages the window before the thumb came
 out. The decoder is simulated by answering each MOVE ``OK`` then ``DONE``.
 
@@ -50,11 +50,11 @@ from pathlib import Path
 
 import numpy as np
 
-from gesture_bridge.cell import CellCalibration
-from gesture_bridge.filters import FrameFilter
+from gesture_bridge.control.point_and_go import PointAndGo, pointing_ray
 from gesture_bridge.frames import HandFrame
-from gesture_bridge.performer import Performer, make_script
-from gesture_bridge.pointing import PointAndGo, pointing_ray
+from gesture_bridge.sources.performer import Performer, make_script
+from gesture_bridge.tracking.cell import CellCalibration
+from gesture_bridge.tracking.filters import FrameFilter
 from gesture_bridge.vocabulary import Vocabulary, load_vocabulary
 
 REPO = Path(__file__).resolve().parents[1]
@@ -386,7 +386,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--models", default="none,leap,human",
                     help=f"noise models: {', '.join(NOISE_MODELS)}")
     ap.add_argument("--filter", default="paper_leap_ur10",
-                    help="1€ preset for the filtered runs (gesture_bridge.filters.PRESETS)")
+                    help="1€ preset for the filtered runs "
+                         "(gesture_bridge.tracking.filters.PRESETS)")
     ap.add_argument("--window", type=float, default=0.3, help="PointAndGo window, s")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--json", action="store_true", help="print one JSON document")

@@ -4,7 +4,7 @@ Runs the vocabularies' recognizers (``Vocabulary.recognizer()``, one fresh insta
 stream) over labelled frame streams and scores every ``start`` event against the labels.
 
 Streams (synthetic, the default): K seeded random performers
-(:func:`gesture_bridge.performer.random_performer_params`: body size, noise, tremor,
+(:func:`gesture_bridge.sources.performer.random_performer_params`: body size, noise, tremor,
 dropouts, facing, handedness), each performing every gesture of the vocabularies that the
 performer knows, N times (a seeded order per round, one idle second after each), and
 after each round a block of ``random`` motion and a block of ``idle`` so that each
@@ -84,10 +84,11 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from gesture_bridge.filters import PRESETS, FrameFilter
 from gesture_bridge.frames import BodyFrame, Frame, GroundTruth, Hand, HandFrame
 from gesture_bridge.frames import mirrored_hand as reflect_hand
-from gesture_bridge.performer import (
+from gesture_bridge.recognizers import GestureEvent, GestureRecognizer
+from gesture_bridge.sources import SourceError, open_source
+from gesture_bridge.sources.performer import (
     BODY_GESTURES,
     HAND_ACTS,
     HAND_GESTURES,
@@ -95,8 +96,7 @@ from gesture_bridge.performer import (
     make_script,
     random_performer_params,
 )
-from gesture_bridge.recognizers import GestureEvent, GestureRecognizer
-from gesture_bridge.sources import SourceError, open_source
+from gesture_bridge.tracking.filters import PRESETS, FrameFilter
 from gesture_bridge.vocabulary import Gesture, Vocabulary, VocabularyError, load_vocabulary, merge
 
 __all__ = [

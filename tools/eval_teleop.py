@@ -2,7 +2,7 @@
 have reported.
 
 A decoder (``--robot ur10``, the paper's robot, by default) runs in its own process; this
-client maps palm positions with :mod:`gesture_bridge.teleop` and streams ``SERVO`` at the
+client maps palm positions with :mod:`gesture_bridge.control.teleop` and streams ``SERVO`` at the
 Leap's ~110 Hz, pull-style (at most one request outstanding), as the teleop mode will:
 
 1. **Static error on the paper's worked example**: palm (29.7574, 175.155, 40.302) mm →
@@ -34,7 +34,7 @@ import time
 import numpy as np
 from campaign import Conn, add_target_arguments, decoder_target, fields, reply_code
 
-from gesture_bridge.teleop import paper_map
+from gesture_bridge.control.teleop import paper_map
 
 PAPER_PALM_MM = (29.7574, 175.155, 40.302)
 PAPER_REAL_M = (0.2498, 0.3629, 0.7573)

@@ -183,7 +183,7 @@ MUTANTS: tuple[Mutant, ...] = (
            "    p1 = target\n",
            "MOVE puts the tool approach m above its target, not on it",
            pins("test_point_and_go_puts_the_tool_above_the_pointed_spot")),
-    Mutant("cell_to_base_sign", "gesture_bridge/cell.py",
+    Mutant("cell_to_base_sign", "gesture_bridge/tracking/cell.py",
            "m[:3, :3].T @ (np.asarray(p_G, dtype=float) - m[:3, 3])",
            "m[:3, :3].T @ (np.asarray(p_G, dtype=float) + m[:3, 3])",
            "the pointed spot reaches the robot in its base frame (cell G -> base)",

@@ -23,7 +23,7 @@ A pointing gesture matches one tracked hand when:
 Debouncing is that of hand poses (:mod:`.debounce`): ``start`` after ``hold``,
 ``hold`` every ``hold_period``, ``end`` after ``release``; one exclusive group
 per hand side. Event confidence is the tracker's hand confidence. The events
-carry no ray: whoever needs the target (:class:`gesture_bridge.pointing.PointAndGo`)
+carry no ray: whoever needs the target (:class:`gesture_bridge.control.point_and_go.PointAndGo`)
 computes it from the frames with the same :func:`finger_ray`.
 """
 

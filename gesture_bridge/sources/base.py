@@ -15,7 +15,7 @@ Every source can be read two ways:
 
 Frames come out in the cell frame G (the source's :class:`Calibration` applied)
 unless the source was opened with ``frame="sensor"``. Sources do not filter:
-put a :class:`gesture_bridge.filters.FrameFilter` behind them.
+put a :class:`gesture_bridge.tracking.filters.FrameFilter` behind them.
 
 All source exceptions are defined here.
 """
@@ -28,8 +28,8 @@ import time
 from collections.abc import AsyncIterator, Awaitable, Callable, Iterator
 from typing import Literal
 
-from gesture_bridge.calibration import Calibration
 from gesture_bridge.frames import Frame, GroundTruth
+from gesture_bridge.tracking.calibration import Calibration
 
 FrameSpace = Literal["G", "sensor"]
 

@@ -22,9 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from gesture_bridge.calibration import Calibration
 from gesture_bridge.frames import KINECT_V2_25, BodyFrame, Frame
 from gesture_bridge.sources.base import FrameSpace, Source, SourceFormatError, SourceSpecError
+from gesture_bridge.tracking.calibration import Calibration
 
 N_JOINTS = len(KINECT_V2_25)
 #: Kinect timestamps are in 100 ns ticks.

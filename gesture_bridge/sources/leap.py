@@ -37,7 +37,6 @@ from urllib.parse import urlsplit
 
 import numpy as np
 
-from gesture_bridge.calibration import Calibration
 from gesture_bridge.frames import FINGER_NAMES, Finger, Frame, Hand, HandFrame
 from gesture_bridge.sources.base import (
     FrameSpace,
@@ -46,6 +45,7 @@ from gesture_bridge.sources.base import (
     SourceFormatError,
     SourceSpecError,
 )
+from gesture_bridge.tracking.calibration import Calibration
 
 #: The protocol version this client speaks (``/v6.json``).
 LEAP_PROTOCOL_VERSION = 6

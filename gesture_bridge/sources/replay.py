@@ -24,7 +24,6 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import IO
 
-from gesture_bridge.calibration import Calibration
 from gesture_bridge.frames import (
     FINGER_NAMES,
     LAYOUTS,
@@ -35,6 +34,7 @@ from gesture_bridge.frames import (
     frame_to_dict,
 )
 from gesture_bridge.sources.base import FrameSpace, Source, SourceFormatError, SourceSpecError
+from gesture_bridge.tracking.calibration import Calibration
 
 FORMAT = "gesture-bridge/frames"
 VERSION = 1

@@ -1,6 +1,6 @@
 """The scripted performer as a source (``synthetic:SCRIPT.yaml``).
 
-A thin wrapper: :mod:`gesture_bridge.performer` makes the frames (in G, with
+A thin wrapper: :mod:`gesture_bridge.sources.performer` makes the frames (in G, with
 noise, tremor, dropouts and ground-truth labels); this module only puts them
 behind the :class:`Source` interface. The performer is imported when a
 synthetic source is opened, not before.
@@ -12,9 +12,9 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from gesture_bridge.calibration import Calibration
 from gesture_bridge.frames import Frame, GroundTruth
 from gesture_bridge.sources.base import FrameSpace, Source
+from gesture_bridge.tracking.calibration import Calibration
 
 
 class SyntheticSource(Source):
@@ -32,7 +32,7 @@ class SyntheticSource(Source):
     def __init__(self, script: str | Path, *, spec: str | None = None, frame: FrameSpace = "G",
                  calibration: Calibration | None = None, seed: int | None = None,
                  layout: str | None = None) -> None:
-        from gesture_bridge.performer import Performer, load_script
+        from gesture_bridge.sources.performer import Performer, load_script
 
         super().__init__(spec or f"synthetic:{script}", frame=frame, calibration=calibration)
         self.script_path = script

@@ -1,7 +1,9 @@
 """The ``gesture-bridge`` console script: one entry point, one subcommand per job.
 
-Each subcommand imports its module only when it runs, so ``gesture-bridge
-controller`` never loads Pinocchio and ``--help`` stays fast.
+The launcher stands outside both sides of the wire (DESIGN.md §1): neither
+``gesture_bridge`` nor ``decoder`` imports it. Each subcommand imports its module only
+when it runs, so ``gesture-bridge controller`` never loads Pinocchio and ``--help`` stays
+fast; the decoder's defaults come from :mod:`decoder.options`, the one place they live.
 """
 
 from __future__ import annotations
@@ -9,6 +11,14 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+
+from decoder.options import DRIVES_MODES, ROBOTS, DecoderOptions
+from decoder.protocol import DEFAULT_PORT
+
+_D = DecoderOptions()
+_ROBOT_HELP = (f"robot config: {_D.robot} (default), "
+               + ", ".join(r for r in ROBOTS if r != _D.robot) + ", or a PATH.yaml")
+_DECODER = f"127.0.0.1:{DEFAULT_PORT}"
 
 TOKEN_ENV = "GESTURE_BRIDGE_TOKEN"
 """Environment variable that carries the token when neither --token nor --token-file does
@@ -45,22 +55,22 @@ def _decoder(args: argparse.Namespace) -> int:
 
 
 def _decoder_arguments(ap: argparse.ArgumentParser) -> None:
-    ap.add_argument("--robot", default="baxter",
-                    help="robot config: baxter (default), ur5, ur10, or a PATH.yaml")
-    ap.add_argument("--host", default="127.0.0.1",
-                    help="address to bind (default 127.0.0.1; any other needs --token)")
-    ap.add_argument("--port", type=int, default=5005, help="TCP port (default 5005)")
+    ap.add_argument("--robot", default=_D.robot, help=_ROBOT_HELP)
+    ap.add_argument("--host", default=_D.host,
+                    help=f"address to bind (default {_D.host}; any other needs --token)")
+    ap.add_argument("--port", type=int, default=_D.port, help=f"TCP port (default {_D.port})")
     _token_arguments(ap, "shared secret that HELLO must carry (token=...), at least 16 "
                          "characters")
-    ap.add_argument("--can-interface", default="virtual",
-                    help="python-can interface (default virtual; e.g. socketcan)")
-    ap.add_argument("--can-channel", default="gb0",
-                    help="python-can channel (default gb0; e.g. can0 for SocketCAN)")
+    ap.add_argument("--can-interface", default=_D.can_interface,
+                    help=f"python-can interface (default {_D.can_interface}; e.g. socketcan)")
+    ap.add_argument("--can-channel", default=_D.can_channel,
+                    help="python-can channel (e.g. can0 for SocketCAN; default: a fresh "
+                         "virtual channel of this process)")
     ap.add_argument("--can-log", metavar="FILE",
                     help="record the bus with python-can's logger (.log, .asc, .blf, .csv)")
     ap.add_argument("--no-sim-drives", dest="sim_drives", action="store_false",
                     help="do not start the simulated drives (real drives are on the bus)")
-    ap.add_argument("--drives", choices=["process", "inproc", "none"],
+    ap.add_argument("--drives", choices=DRIVES_MODES,
                     help="where the simulated drives run: process (a child `gesture-bridge "
                          "drives`; with --can-interface virtual the bus is python-can-remote "
                          "on 127.0.0.1), inproc (default: this interpreter, virtual bus) or "
@@ -80,8 +90,7 @@ def _drives(args: argparse.Namespace) -> int:
 
 
 def _drives_arguments(ap: argparse.ArgumentParser) -> None:
-    ap.add_argument("--robot", default="baxter",
-                    help="robot config: baxter (default), ur5, ur10, or a PATH.yaml")
+    ap.add_argument("--robot", default=_D.robot, help=_ROBOT_HELP)
     ap.add_argument("--can-interface", required=True,
                     help="python-can interface that crosses processes: remote "
                          "(python-can-remote, served here), socketcan, udp_multicast")
@@ -100,7 +109,7 @@ def _controller(args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from gesture_bridge import demo
+    from gesture_bridge_cli import demo
 
     return demo.main(args)
 
@@ -136,9 +145,9 @@ def _record(args: argparse.Namespace) -> int:
 def _program(args: argparse.Namespace) -> int:
     import asyncio
 
+    from gesture_bridge.control.program import ProgramError, load_program, run_program
     from gesture_bridge.controller import parse_endpoint
     from gesture_bridge.link import DecoderLink, LinkError
-    from gesture_bridge.program import ProgramError, load_program, run_program
 
     try:
         program = load_program(args.file)
@@ -201,8 +210,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("controller", help="run the external controller (gestures → decoder)",
                        description="Read tracking frames, recognize the vocabulary's gestures and "
                                    "send their commands to the decoder.")
-    p.add_argument("--decoder", default="127.0.0.1:5005", metavar="HOST:PORT",
-                   help="where the decoder listens (default 127.0.0.1:5005)")
+    p.add_argument("--decoder", default=_DECODER, metavar="HOST:PORT",
+                   help=f"where the decoder listens (default {_DECODER})")
     p.add_argument("--vocabulary", action="append", required=True, metavar="FILE",
                    help="vocabulary YAML; repeat to merge (e.g. body_jog.yaml and hand_jog.yaml)")
     p.add_argument("--source", required=True, metavar="SPEC",
@@ -273,7 +282,8 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Run each operation in order, waiting for its DONE; stop "
                                     "at the first refusal or ABORTED and say where.")
     r.add_argument("file", metavar="FILE")
-    r.add_argument("--decoder", default="127.0.0.1:5005", metavar="HOST:PORT")
+    r.add_argument("--decoder", default=_DECODER, metavar="HOST:PORT",
+                   help=f"where the decoder listens (default {_DECODER})")
     _token_arguments(r, "the decoder's shared token, if it needs one")
     r.add_argument("--enable", action="store_true", help="send ENABLE first")
     r.set_defaults(func=_program)

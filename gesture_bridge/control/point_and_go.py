@@ -5,7 +5,7 @@ paper's visual feedback, §7 variant 2); a *pistol* (thumb out) confirms it and 
 robot's tool is sent there with one ``MOVE`` (../shared/papers/pointing-gestures-linear-hri.md,
 §5, Figures 5, 6, 8). :class:`PointAndGo` is that machine, clock-free and I/O-free:
 frames, gesture events and decoder replies in; :class:`PointingFeedback`,
-:class:`~gesture_bridge.control.Command` values and feedback lines out.
+:class:`~gesture_bridge.control.gesture.Command` values and feedback lines out.
 
 States::
 
@@ -56,12 +56,11 @@ from typing import Literal
 import numpy as np
 
 from decoder.protocol import Err, Event, Ok, ProtocolError, Reply, parse_reply, parse_request
-
-from .cell import CellCalibration, Hit
-from .control import Command
-from .frames import FINGER_NAMES, Hand, HandFrame
-from .recognizers.events import GestureEvent
-from .recognizers.pointing import FINGER_JOINTS, finger_ray
+from gesture_bridge.control.gesture import Command
+from gesture_bridge.frames import FINGER_NAMES, Hand, HandFrame
+from gesture_bridge.recognizers.events import GestureEvent
+from gesture_bridge.recognizers.pointing import FINGER_JOINTS, finger_ray
+from gesture_bridge.tracking.cell import CellCalibration, Hit
 
 __all__ = [
     "DEFAULT_TEMPLATE", "MIN_COVERAGE", "Confirmation", "PointAndGo", "PointingFeedback",
@@ -242,7 +241,7 @@ class PointAndGo:
                         ) -> PointAndGo:
         """A machine using a vocabulary's pointing gesture (finger, joints, hand) and the
         gesture whose binding has ``{target}`` as the confirm, with that template."""
-        from .vocabulary import Vocabulary  # the vocabulary imports the recognizers, not us
+        from gesture_bridge.vocabulary import Vocabulary  # the vocabulary imports the recognizers, not us
 
         if not isinstance(vocabulary, Vocabulary):
             raise TypeError("vocabulary must be a gesture_bridge.vocabulary.Vocabulary")

@@ -373,7 +373,7 @@ class CellCalibration:
         return self.robot_transform(robot)[:3, :3].T @ np.asarray(v_G, dtype=float)
 
     def calibration(self) -> Calibration:
-        """The sensor transforms as a :class:`~gesture_bridge.calibration.Calibration`
+        """The sensor transforms as a :class:`~gesture_bridge.tracking.calibration.Calibration`
         (the defaults of sensors this cell does not list kept), for sources and the filter."""
         merged = {k: v.copy() for k, v in DEFAULT_TRANSFORMS.items()}
         merged.update({k: np.array(v) for k, v in self.sensors.items()})

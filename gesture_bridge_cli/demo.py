@@ -80,7 +80,7 @@ class StateTrack:
 
 async def _start_decoder(port: int) -> asyncio.subprocess.Process:
     proc = await asyncio.create_subprocess_exec(
-        sys.executable, "-m", "gesture_bridge.cli", "decoder", "--port", str(port),
+        sys.executable, "-m", "gesture_bridge_cli", "decoder", "--port", str(port),
         stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.STDOUT,
         env={**os.environ, "PYTHONUNBUFFERED": "1"})
     line = await asyncio.wait_for(proc.stdout.readline(), 60)
@@ -265,7 +265,7 @@ def _poses(state: dict[str, str]) -> str:
 
 async def run_dashboard_demo() -> int:
     """Teach the four tasks of Table 1 by gesture, save the program, replay it on a fresh robot."""
-    from gesture_bridge.program import load_program, run_program
+    from gesture_bridge.control.program import load_program, run_program
 
     out_dir = Path(os.environ.get("GB_DEMO_DIR", ROOT / "out"))
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -321,7 +321,7 @@ async def run_dashboard_demo() -> int:
 async def run_pointing_demo() -> int:
     """Point at the pointing paper's 6 table and 3 board markers, confirm each, print target vs
     reached."""
-    from gesture_bridge.cell import CellCalibration
+    from gesture_bridge.tracking.cell import CellCalibration
 
     cell_path = VOCABULARIES / "cells" / "cocohrip.yaml"
     script = VOCABULARIES / "scripts" / "demo_pointing.yaml"
