@@ -33,11 +33,13 @@ from typing import Any
 import numpy as np
 import yaml
 
+from decoder.errors import DecoderError
+
 __all__ = [
     "RESERVED_FRAMES",
     "ROBOTS_DIR",
     "ArmSpec",
-    "DriveParams",
+    "DrivesConfig",
     "GripPrimitive",
     "GripperSpec",
     "JointSpec",
@@ -67,7 +69,7 @@ _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 _MAX_NODE_ID = 127
 
 
-class RobotConfigError(ValueError):
+class RobotConfigError(DecoderError, ValueError):
     """A robot config is invalid. ``str(err)`` is ``"file:line: message"``."""
 
     def __init__(self, file: str, line: int | None, message: str) -> None:
@@ -193,8 +195,10 @@ class UserFrame:
 
 
 @dataclass(frozen=True)
-class DriveParams:
-    """Parameters of the drives: the simulated ones' dynamics and the master's bring-up.
+class DrivesConfig:
+    """The ``drives:`` section, for every drive of the robot: the simulated ones' dynamics
+    and the master's bring-up. (One simulated drive's own parameters, node id and limits
+    included, are :class:`decoder.can.drive_sim.DriveParams`, built from this.)
 
     - ``following_error_window`` (rad or m): a drive faults (EMCY) when its actual position
       lags its setpoint by more than this.
@@ -297,7 +301,7 @@ class RobotConfig:
     default_speed_override: float
     default_jog_ttl: float
     user_frames: Mapping[str, UserFrame]
-    drives: DriveParams
+    drives: DrivesConfig
     primitives: Primitives
     lines: Mapping[tuple[str | int, ...], int] = field(
         default_factory=dict, repr=False, compare=False
@@ -658,7 +662,7 @@ def _build(top: _Node, source: Path, lines: dict[tuple[str | int, ...], int]) ->
         else 0.1
     )
     frames = _user_frames(f["user_frames"]) if "user_frames" in f else {}
-    drives = _drives(f["drives"], source) if "drives" in f else DriveParams()
+    drives = _drives(f["drives"], source) if "drives" in f else DrivesConfig()
     primitives = _primitives(f["primitives"], frames) if "primitives" in f else Primitives()
 
     return RobotConfig(
@@ -839,8 +843,8 @@ def _user_frames(node: _Node) -> dict[str, UserFrame]:
     return frames
 
 
-def _drives(node: _Node, source: Path) -> DriveParams:
-    d = DriveParams()
+def _drives(node: _Node, source: Path) -> DrivesConfig:
+    d = DrivesConfig()
     df = node.fields(
         set(),
         {"following_error_window", "lag_time_constant", "eds", "heartbeat_ms", "sdo_timeout"},
@@ -864,8 +868,8 @@ def _drives(node: _Node, source: Path) -> DriveParams:
         else d.sdo_timeout
     )
     eds = _eds(df["eds"], source) if "eds" in df else None
-    return DriveParams(following_error_window=window, lag_time_constant=lag, eds=eds,
-                       heartbeat_ms=heartbeat_ms, sdo_timeout=sdo_timeout)
+    return DrivesConfig(following_error_window=window, lag_time_constant=lag, eds=eds,
+                        heartbeat_ms=heartbeat_ms, sdo_timeout=sdo_timeout)
 
 
 def _eds(node: _Node, source: Path) -> Path:

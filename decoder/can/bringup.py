@@ -55,7 +55,7 @@ from decoder.can.drive_od import DEFAULT_EDS, PDO_INVALID, load_eds
 
 if TYPE_CHECKING:  # master imports this module
     from decoder.can.master import DriveBus
-    from decoder.robot_config import DriveParams as DrivesConfig
+    from decoder.robot_config import DrivesConfig
 
 log = logging.getLogger(__name__)
 
