@@ -43,6 +43,7 @@ from typing import TYPE_CHECKING
 from urllib.parse import urlparse
 
 from decoder.can.drive_sim import SimulatedDriveRack
+from decoder.errors import DecoderError
 
 if TYPE_CHECKING:
     from can_remote.server import RemoteServer
@@ -56,7 +57,7 @@ LOOPBACK = frozenset({"127.0.0.1"})
 """The only address the drive bus is served on (never 0.0.0.0: it carries STOP)."""
 
 
-class DrivesError(RuntimeError):
+class DrivesError(DecoderError, RuntimeError):
     """The drive process cannot run as asked, or did not start; the message says why."""
 
 

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from decoder.errors import DecoderError
 from decoder.robot_config import RobotConfig
 
 __all__ = [
@@ -43,7 +44,7 @@ ENV_ROBOT_DATA = "GB_ROBOT_DATA"
 _ERD_SUBDIR = Path("share") / "example-robot-data" / "robots"
 
 
-class UrdfNotFoundError(FileNotFoundError):
+class UrdfNotFoundError(DecoderError, FileNotFoundError):
     """No URDF for a model. ``searched`` lists every file path tried, with where it came from."""
 
     def __init__(self, description: str, urdf: str, searched: Sequence[tuple[Path, str]]) -> None:

@@ -57,6 +57,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from decoder.errors import DecoderError
 from decoder.kinematics import RobotModel
 from decoder.robot_config import LinearPrimitive
 
@@ -122,7 +123,7 @@ _STILL = 1e-9
 """Path lengths (m, rad) below this count as no motion."""
 
 
-class MotionError(Exception):
+class MotionError(DecoderError):
     """A motion the planner refuses. ``code``: ``"LIMIT"`` (unreachable, joint limit or
     singularity on the path), ``"STATE"`` (the robot cannot do it in its current state),
     ``"BAD_ARG"`` (a bad request); ``reason`` says what fails, naming the arm."""

@@ -63,6 +63,7 @@ from decoder import motion
 from decoder import protocol as p
 from decoder.can.cia402 import DISABLED_STATES, Cia402State
 from decoder.can.master import DriveBus, DriveError
+from decoder.errors import DecoderError
 from decoder.kinematics import RobotModel
 from decoder.motion import MotionPlan
 from decoder.protocol import ErrorCode
@@ -146,7 +147,7 @@ class TickRecorder:
         self.count += 1
 
 
-class RobotError(Exception):
+class RobotError(DecoderError):
     """A request the robot refuses; ``code`` is the protocol error code to reply with."""
 
     def __init__(self, code: ErrorCode, message: str) -> None:

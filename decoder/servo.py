@@ -80,6 +80,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from decoder.errors import DecoderError
 from decoder.kinematics import RobotModel
 from decoder.motion import MotionPlan
 from decoder.robot_config import RobotConfig
@@ -150,7 +151,7 @@ _ROOM_CLIP = 1e3
 """Distances to a bound (rad) are clipped to this, so unlimited joints cause no overflow."""
 
 
-class JogError(ValueError):
+class JogError(DecoderError, ValueError):
     """A jog the servo loop cannot execute (unknown arm, bad axis, frame or speed)."""
 
 

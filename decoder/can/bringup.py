@@ -52,6 +52,7 @@ from canopen.sdo import SdoAbortedError, SdoCommunicationError
 from decoder.can import frames
 from decoder.can.cia402 import MODE_CSP
 from decoder.can.drive_od import DEFAULT_EDS, PDO_INVALID, load_eds
+from decoder.errors import DecoderError
 
 if TYPE_CHECKING:  # master imports this module
     from decoder.can.master import DriveBus
@@ -63,7 +64,7 @@ DEFAULT_SDO_TIMEOUT = 0.3
 """Seconds to wait for each SDO response (canopen's default)."""
 
 
-class BringUpError(RuntimeError):
+class BringUpError(DecoderError, RuntimeError):
     """A node could not be brought up; the message names it. (DriveBus re-raises the
     collected messages as one DriveError.)"""
 

@@ -50,6 +50,7 @@ from decoder.can.cia402 import (
     state_from_statusword,
 )
 from decoder.can.frames import DBC_PATH, NmtCommand, NmtState
+from decoder.errors import DecoderError
 
 log = logging.getLogger(__name__)
 
@@ -70,7 +71,7 @@ _I32_MAX_SI = frames.I32_MAX * frames.POSITION_UNIT
 _I32_MIN_SI = frames.I32_MIN * frames.POSITION_UNIT
 
 
-class DriveError(RuntimeError):
+class DriveError(DecoderError, RuntimeError):
     """The drives did not do what was asked; the message names the nodes and states."""
 
 
