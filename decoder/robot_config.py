@@ -28,12 +28,12 @@ import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
-import yaml
 
+import located_yaml
 from decoder.errors import DecoderError
+from located_yaml import Node
 
 __all__ = [
     "RESERVED_FRAMES",
@@ -343,161 +343,6 @@ def quat_xyzw_to_matrix(q: tuple[float, float, float, float] | np.ndarray) -> np
     )
 
 
-# --------------------------------------------------------------------------- YAML walking
-
-
-class _Node:
-    """A composed YAML node with its file, key path and typed accessors that raise located
-    :class:`RobotConfigError`."""
-
-    __slots__ = ("_loader", "file", "lines", "node", "path")
-
-    def __init__(
-        self,
-        node: yaml.Node,
-        file: str,
-        path: tuple[str | int, ...],
-        lines: dict[tuple[str | int, ...], int],
-        loader: yaml.SafeLoader,
-    ) -> None:
-        self.node = node
-        self.file = file
-        self.path = path
-        self.lines = lines
-        self._loader = loader
-        lines.setdefault(path, node.start_mark.line + 1)
-
-    @property
-    def line(self) -> int:
-        return self.node.start_mark.line + 1
-
-    @property
-    def dotted(self) -> str:
-        out = ""
-        for p in self.path:
-            out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
-        return out or "<top level>"
-
-    def error(self, message: str) -> RobotConfigError:
-        return RobotConfigError(self.file, self.line, message)
-
-    def child(self, node: yaml.Node, key: str | int) -> _Node:
-        return _Node(node, self.file, (*self.path, key), self.lines, self._loader)
-
-    # -- containers
-    def mapping(self) -> dict[str, _Node]:
-        if not isinstance(self.node, yaml.MappingNode):
-            raise self.error(f"{self.dotted}: expected a mapping, got {self._kind()}")
-        out: dict[str, _Node] = {}
-        for key_node, value_node in self.node.value:
-            if not isinstance(key_node, yaml.ScalarNode):
-                raise RobotConfigError(
-                    self.file, key_node.start_mark.line + 1, f"{self.dotted}: keys must be strings"
-                )
-            key = str(key_node.value)
-            if key in out:
-                raise RobotConfigError(
-                    self.file, key_node.start_mark.line + 1, f"{self.dotted}: duplicate key {key!r}"
-                )
-            out[key] = self.child(value_node, key)
-        return out
-
-    def fields(self, required: set[str], optional: set[str]) -> dict[str, _Node]:
-        """The mapping, checked to hold every ``required`` key and nothing outside both sets."""
-        items = self.mapping()
-        allowed = required | optional
-        for key, value in items.items():
-            if key not in allowed:
-                key_line = self._key_line(key) or value.line
-                raise RobotConfigError(
-                    self.file,
-                    key_line,
-                    f"{self.dotted}: unknown key {key!r} (allowed: {', '.join(sorted(allowed))})",
-                )
-        missing = sorted(required - items.keys())
-        if missing:
-            raise self.error(f"{self.dotted}: missing key {missing[0]!r}")
-        return items
-
-    def key_error(self, key: str, message: str) -> RobotConfigError:
-        """An error located at the line of ``key`` in this mapping."""
-        return RobotConfigError(self.file, self._key_line(key) or self.line, message)
-
-    def _key_line(self, key: str) -> int | None:
-        for key_node, _ in self.node.value:
-            if isinstance(key_node, yaml.ScalarNode) and key_node.value == key:
-                return key_node.start_mark.line + 1
-        return None
-
-    def sequence(self) -> list[_Node]:
-        if not isinstance(self.node, yaml.SequenceNode):
-            raise self.error(f"{self.dotted}: expected a list, got {self._kind()}")
-        return [self.child(n, i) for i, n in enumerate(self.node.value)]
-
-    def _kind(self) -> str:
-        if isinstance(self.node, yaml.MappingNode):
-            return "a mapping"
-        if isinstance(self.node, yaml.SequenceNode):
-            return "a list"
-        return f"{self.node.value!r}"
-
-    # -- scalars
-    def plain(self) -> Any:
-        """The node as plain Python data (safe YAML types only)."""
-        return self._loader.construct_object(self.node, deep=True)
-
-    def string(self) -> str:
-        value = self.plain() if isinstance(self.node, yaml.ScalarNode) else None
-        if not isinstance(value, str) or not value:
-            raise self.error(f"{self.dotted}: expected a non-empty string, got {self._kind()}")
-        return value
-
-    def name(self, what: str) -> str:
-        value = self.string()
-        if not _NAME_RE.match(value):
-            raise self.error(
-                f"{self.dotted}: {what} {value!r} must start with a letter and hold only "
-                "letters, digits and '_'"
-            )
-        return value
-
-    def number(
-        self,
-        *,
-        low: float | None = None,
-        high: float | None = None,
-        low_open: bool = False,
-        unit: str = "",
-    ) -> float:
-        value = self.plain() if isinstance(self.node, yaml.ScalarNode) else None
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.error(f"{self.dotted}: expected a number, got {self._kind()}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise self.error(f"{self.dotted}: expected a finite number, got {value}")
-        unit_s = f" {unit}" if unit else ""
-        if low is not None and (value <= low if low_open else value < low):
-            op = ">" if low_open else ">="
-            raise self.error(f"{self.dotted}: must be {op} {low:g}{unit_s}, got {value:g}")
-        if high is not None and value > high:
-            raise self.error(f"{self.dotted}: must be <= {high:g}{unit_s}, got {value:g}")
-        return value
-
-    def integer(self, *, low: int, high: int) -> int:
-        value = self.plain() if isinstance(self.node, yaml.ScalarNode) else None
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(f"{self.dotted}: expected an integer, got {self._kind()}")
-        if not low <= value <= high:
-            raise self.error(f"{self.dotted}: must be in {low}..{high}, got {value}")
-        return value
-
-    def vector(self, n: int) -> tuple[float, ...]:
-        items = self.sequence()
-        if len(items) != n:
-            raise self.error(f"{self.dotted}: expected {n} numbers, got {len(items)}")
-        return tuple(item.number() for item in items)
-
-
 # --------------------------------------------------------------------------- loader
 
 
@@ -530,9 +375,11 @@ def load_robot_config(name_or_path: str | Path) -> RobotConfig:
     else:
         path = Path(name_or_path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = located_yaml.read_text(path)
     except OSError as exc:
         raise RobotConfigError(str(path), None, f"cannot read robot config: {exc}") from exc
+    except located_yaml.LocatedError as exc:
+        raise _config_error(exc) from None
     return parse_robot_config(text, path)
 
 
@@ -540,22 +387,21 @@ def parse_robot_config(text: str, source: Path) -> RobotConfig:
     """Validate the YAML ``text`` of a robot config read from ``source`` (used to locate
     errors and to resolve a relative URDF path)."""
     file = str(source)
-    loader = yaml.SafeLoader(text)
     try:
-        root = loader.get_single_node()
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        line = mark.line + 1 if mark is not None else None
-        raise RobotConfigError(file, line, f"invalid YAML: {exc.problem or exc}") from exc
-    except yaml.YAMLError as exc:
-        raise RobotConfigError(file, None, f"invalid YAML: {exc}") from exc
-    finally:
-        loader.dispose()
-    if root is None:
-        raise RobotConfigError(file, None, "empty robot config")
-    lines: dict[tuple[str | int, ...], int] = {}
-    top = _Node(root, file, (), lines, loader)
-    return _build(top, source, lines)
+        doc = located_yaml.parse(text, file, syntax="invalid YAML")
+        if doc.root is None:
+            raise RobotConfigError(file, None, "empty robot config")
+        return doc.run(_build, doc.root, source, doc.lines)
+    except located_yaml.LocatedError as exc:
+        raise _config_error(exc) from None
+
+
+def _config_error(exc: located_yaml.LocatedError) -> RobotConfigError:
+    """The first problem (in line order) as a RobotConfigError; any others follow it, one a
+    line, in its message."""
+    first, *rest = exc.problems
+    return RobotConfigError(first.file, first.line,
+                            "\n".join([first.message, *(str(p) for p in rest)]))
 
 
 _TOP_REQUIRED = {"model", "base_frame", "arms", "home"}
@@ -573,22 +419,22 @@ _TOP_OPTIONAL = {
 }
 
 
-def _build(top: _Node, source: Path, lines: dict[tuple[str | int, ...], int]) -> RobotConfig:
-    f = top.fields(_TOP_REQUIRED, _TOP_OPTIONAL)
-    name = f["name"].name("robot name") if "name" in f else source.stem
+def _build(top: Node, source: Path, lines: dict[tuple[str | int, ...], int]) -> RobotConfig:
+    f = top.fields(required=_TOP_REQUIRED, optional=_TOP_OPTIONAL)
+    name = _name(f["name"], "robot name") if "name" in f else source.stem
     model = _model(f["model"], source)
     base_frame = f["base_frame"].string()
 
-    node_ids: dict[int, _Node] = {}
-    joint_seen: dict[str, _Node] = {}
+    node_ids: dict[int, Node] = {}
+    joint_seen: dict[str, Node] = {}
 
-    def joint_list(node: _Node) -> tuple[JointSpec, ...]:
+    def joint_list(node: Node) -> tuple[JointSpec, ...]:
         items = node.sequence()
         if not items:
             raise node.error(f"{node.dotted}: needs at least one joint")
         out = []
         for item in items:
-            jf = item.fields({"name", "node_id"}, set())
+            jf = item.fields(required=("name", "node_id"))
             jname = jf["name"].string()
             if jname in joint_seen:
                 raise jf["name"].error(
@@ -617,20 +463,20 @@ def _build(top: _Node, source: Path, lines: dict[tuple[str | int, ...], int]) ->
             raise arms_node.key_error(
                 arm_name, f"arms: {arm_name!r} is reserved (JOG arm=both); pick another"
             )
-        af = arm_node.fields({"joints", "tool_frame"}, set())
+        af = arm_node.fields(required=("joints", "tool_frame"))
         arms[arm_name] = ArmSpec(arm_name, joint_list(af["joints"]), af["tool_frame"].string())
 
     grippers: dict[str, GripperSpec] = {}
-    if "grippers" in f and f["grippers"].node.tag != "tag:yaml.org,2002:null":
+    if "grippers" in f and not f["grippers"].is_null:
         for arm_name, g_node in f["grippers"].mapping().items():
             if arm_name not in arms:
                 raise f["grippers"].key_error(
                     arm_name, f"grippers: {arm_name!r} is not an arm (arms: {', '.join(arms)})"
                 )
-            gf = g_node.fields({"joints", "open", "closed"}, set())
+            gf = g_node.fields(required=("joints", "open", "closed"))
             joints = joint_list(gf["joints"])
-            open_ = gf["open"].vector(len(joints))
-            closed = gf["closed"].vector(len(joints))
+            open_ = gf["open"].numbers(len(joints))
+            closed = gf["closed"].numbers(len(joints))
             grippers[arm_name] = GripperSpec(arm_name, joints, open_, closed)
 
     home: dict[str, float] = {}
@@ -685,7 +531,7 @@ def _build(top: _Node, source: Path, lines: dict[tuple[str | int, ...], int]) ->
     )
 
 
-def _check_name(mapping: _Node, key: str, what: str) -> None:
+def _check_name(mapping: Node, key: str, what: str) -> None:
     """``key`` of ``mapping`` must be a name (letter, then letters, digits, '_')."""
     if not _NAME_RE.match(key):
         raise mapping.key_error(
@@ -695,8 +541,19 @@ def _check_name(mapping: _Node, key: str, what: str) -> None:
         )
 
 
-def _model(node: _Node, source: Path) -> ModelSpec:
-    mf = node.fields({"urdf"}, {"description"})
+def _name(node: Node, what: str) -> str:
+    """A non-empty string that is a name (letter, then letters, digits, '_')."""
+    value = node.string()
+    if not _NAME_RE.match(value):
+        raise node.error(
+            f"{node.dotted}: {what} {value!r} must start with a letter and hold only "
+            "letters, digits and '_'"
+        )
+    return value
+
+
+def _model(node: Node, source: Path) -> ModelSpec:
+    mf = node.fields(required=("urdf",), optional=("description",))
     urdf = mf["urdf"].string()
     if "description" in mf:
         description = mf["description"].string()
@@ -718,7 +575,7 @@ def _model(node: _Node, source: Path) -> ModelSpec:
 
 
 def _per_joint(
-    node: _Node, joints: Mapping[str, _Node], read: Callable[[_Node], float]
+    node: Node, joints: Mapping[str, Node], read: Callable[[Node], float]
 ) -> dict[str, float]:
     out: dict[str, float] = {}
     for jname, value in node.mapping().items():
@@ -728,11 +585,10 @@ def _per_joint(
     return out
 
 
-def _limits(node: _Node, joints: Mapping[str, _Node]) -> Limits:
+def _limits(node: Node, joints: Mapping[str, Node]) -> Limits:
     d = Limits()
     lf = node.fields(
-        set(),
-        {
+        optional={
             "joint_position_margin",
             "joint_velocity",
             "joint_acceleration",
@@ -763,7 +619,7 @@ def _limits(node: _Node, joints: Mapping[str, _Node]) -> Limits:
     accel: dict[str, float] = {}
     if "joint_acceleration" in lf:
         a_node = lf["joint_acceleration"]
-        if isinstance(a_node.node, yaml.ScalarNode):
+        if a_node.is_scalar:
             accel_default = a_node.number(low=0.0, low_open=True, unit="rad/s²")
         else:
             items = a_node.mapping()
@@ -798,9 +654,9 @@ def _limits(node: _Node, joints: Mapping[str, _Node]) -> Limits:
     )
 
 
-def _singularity(node: _Node) -> SingularityLimits:
+def _singularity(node: Node) -> SingularityLimits:
     d = SingularityLimits()
-    sf = node.fields(set(), {"decelerate", "halt", "damping", "damping_onset"})
+    sf = node.fields(optional={"decelerate", "halt", "damping", "damping_onset"})
     dec = sf["decelerate"].number(low=1.0, low_open=True) if "decelerate" in sf else d.decelerate
     halt = sf["halt"].number(low=1.0, low_open=True) if "halt" in sf else d.halt
     if halt <= dec:
@@ -815,9 +671,9 @@ def _singularity(node: _Node) -> SingularityLimits:
     return SingularityLimits(decelerate=dec, halt=halt, damping=damping, damping_onset=onset)
 
 
-def _user_frames(node: _Node) -> dict[str, UserFrame]:
+def _user_frames(node: Node) -> dict[str, UserFrame]:
     frames: dict[str, UserFrame] = {}
-    if node.node.tag == "tag:yaml.org,2002:null":
+    if node.is_null:
         return frames
     for fname, f_node in node.mapping().items():
         _check_name(node, fname, "frame name")
@@ -825,11 +681,11 @@ def _user_frames(node: _Node) -> dict[str, UserFrame]:
             raise node.key_error(
                 fname, f"user_frames: {fname!r} is a built-in frame; pick another name"
             )
-        ff = f_node.fields({"xyz"}, {"quat"})
-        xyz = ff["xyz"].vector(3)
+        ff = f_node.fields(required=("xyz",), optional=("quat",))
+        xyz = ff["xyz"].numbers(3)
         quat: tuple[float, ...] = (0.0, 0.0, 0.0, 1.0)
         if "quat" in ff:
-            quat = ff["quat"].vector(4)
+            quat = ff["quat"].numbers(4)
             norm = math.sqrt(sum(c * c for c in quat))
             if abs(norm - 1.0) > 1e-3:
                 raise ff["quat"].error(
@@ -843,11 +699,11 @@ def _user_frames(node: _Node) -> dict[str, UserFrame]:
     return frames
 
 
-def _drives(node: _Node, source: Path) -> DrivesConfig:
+def _drives(node: Node, source: Path) -> DrivesConfig:
     d = DrivesConfig()
     df = node.fields(
-        set(),
-        {"following_error_window", "lag_time_constant", "eds", "heartbeat_ms", "sdo_timeout"},
+        optional={"following_error_window", "lag_time_constant", "eds", "heartbeat_ms",
+                  "sdo_timeout"},
     )
     window = (
         df["following_error_window"].number(low=0.0, low_open=True, unit="rad")
@@ -872,7 +728,7 @@ def _drives(node: _Node, source: Path) -> DrivesConfig:
                         heartbeat_ms=heartbeat_ms, sdo_timeout=sdo_timeout)
 
 
-def _eds(node: _Node, source: Path) -> Path:
+def _eds(node: Node, source: Path) -> Path:
     """drives.eds: an existing EDS file that canopen parses, relative to the YAML file."""
     path = Path(node.string())
     if not path.is_absolute():
@@ -897,13 +753,13 @@ def _eds(node: _Node, source: Path) -> Path:
 _LINEAR_PRIMITIVES = ("approach", "move_away", "insert", "extract")
 
 
-def _primitives(node: _Node, frames: Mapping[str, UserFrame]) -> Primitives:
+def _primitives(node: Node, frames: Mapping[str, UserFrame]) -> Primitives:
     d = Primitives()
-    if node.node.tag == "tag:yaml.org,2002:null":
+    if node.is_null:
         return d
-    pf = node.fields(set(), {*_LINEAR_PRIMITIVES, "rotate", "grip"})
+    pf = node.fields(optional={*_LINEAR_PRIMITIVES, "rotate", "grip"})
 
-    def speed(items: dict[str, _Node], default: float) -> float:
+    def speed(items: dict[str, Node], default: float) -> float:
         if "speed" not in items:
             return default
         return items["speed"].number(low=0.0, low_open=True, high=1.0)
@@ -914,7 +770,7 @@ def _primitives(node: _Node, frames: Mapping[str, UserFrame]) -> Primitives:
         if key not in pf:
             linear[key] = default
             continue
-        lf = pf[key].fields(set(), {"frame", "axis", "distance", "speed"})
+        lf = pf[key].fields(optional={"frame", "axis", "distance", "speed"})
         frame = default.frame
         if "frame" in lf:
             frame = lf["frame"].string()
@@ -926,7 +782,7 @@ def _primitives(node: _Node, frames: Mapping[str, UserFrame]) -> Primitives:
                 )
         axis = default.axis
         if "axis" in lf:
-            raw = lf["axis"].vector(3)
+            raw = lf["axis"].numbers(3)
             norm = math.sqrt(sum(c * c for c in raw))
             if abs(norm - 1.0) > 1e-3:
                 raise lf["axis"].error(
@@ -942,7 +798,7 @@ def _primitives(node: _Node, frames: Mapping[str, UserFrame]) -> Primitives:
 
     rotate = d.rotate
     if "rotate" in pf:
-        rf = pf["rotate"].fields(set(), {"angle", "pivot", "speed"})
+        rf = pf["rotate"].fields(optional={"angle", "pivot", "speed"})
         angle = (
             rf["angle"].number(low=0.0, low_open=True, high=math.pi, unit="rad")
             if "angle" in rf
@@ -959,7 +815,7 @@ def _primitives(node: _Node, frames: Mapping[str, UserFrame]) -> Primitives:
         rotate = RotatePrimitive(angle, pivot, speed(rf, rotate.speed))
     grip = d.grip
     if "grip" in pf:
-        gf = pf["grip"].fields(set(), {"speed"})
+        gf = pf["grip"].fields(optional={"speed"})
         grip = GripPrimitive(speed(gf, grip.speed))
     return Primitives(
         approach=linear["approach"],
