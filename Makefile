@@ -8,7 +8,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench lint clean
+.PHONY: demo test test-fast lint bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -19,8 +19,17 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/gesture-bridge demo
 
-test: $(STAMP)
+# the whole suite (what .ci/run runs), after the linter
+test: lint
 	$(BIN)/python -m pytest -q
+
+# the pure layers only, without the end-to-end and slow tests (under a minute): the
+# developer's loop; `make test` stays the gate
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -q -m "not e2e and not slow"
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
 
 # The four benchmarks, each against the deployed shape (drives in their own process) and,
 # where it has one, the in-process mode; `make bench BENCH_ARGS=--quick` for a smoke run.

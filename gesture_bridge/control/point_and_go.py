@@ -241,7 +241,8 @@ class PointAndGo:
                         ) -> PointAndGo:
         """A machine using a vocabulary's pointing gesture (finger, joints, hand) and the
         gesture whose binding has ``{target}`` as the confirm, with that template."""
-        from gesture_bridge.vocabulary import Vocabulary  # the vocabulary imports the recognizers, not us
+        # imported here: the vocabulary imports the recognizers, not us
+        from gesture_bridge.vocabulary import Vocabulary
 
         if not isinstance(vocabulary, Vocabulary):
             raise TypeError("vocabulary must be a gesture_bridge.vocabulary.Vocabulary")
