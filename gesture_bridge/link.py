@@ -36,11 +36,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from decoder import protocol as p
+from gesture_bridge.errors import GestureBridgeError
 
 log = logging.getLogger("gesture_bridge.link")
 
 
-class LinkError(Exception):
+class LinkError(GestureBridgeError):
     """The decoder could not be reached or answered nonsense."""
 
 

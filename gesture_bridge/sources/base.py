@@ -28,6 +28,7 @@ import time
 from collections.abc import AsyncIterator, Awaitable, Callable, Iterator
 from typing import Literal
 
+from gesture_bridge.errors import GestureBridgeError
 from gesture_bridge.frames import Frame, GroundTruth
 from gesture_bridge.tracking.calibration import Calibration
 
@@ -37,7 +38,7 @@ FrameSpace = Literal["G", "sensor"]
 FAST_YIELD_EVERY = 16
 
 
-class SourceError(Exception):
+class SourceError(GestureBridgeError):
     """Base class of everything a source raises on purpose."""
 
 
