@@ -67,7 +67,9 @@ from types import MappingProxyType
 from typing import Any, Literal
 
 import numpy as np
-import yaml
+
+import located_yaml
+from located_yaml import Node
 
 from .calibration import DEFAULT_TRANSFORMS, Calibration, CalibrationError, validate_rigid
 
@@ -342,7 +344,11 @@ class CellCalibration:
     def from_yaml(cls, path: str | Path) -> CellCalibration:
         """Load a cell file (see the module docstring). Raises CellError (or OSError)."""
         p = Path(path)
-        return parse_cell(p.read_text(encoding="utf-8"), str(p))
+        try:
+            text = located_yaml.read_text(p)
+        except located_yaml.LocatedError as e:
+            raise CellError([str(q) for q in e.problems]) from None
+        return parse_cell(text, str(p))
 
     # -- transforms
 
@@ -405,353 +411,269 @@ _XFORM_KEYS = ("matrix", "rotation", "translation")
 _SURF_KINDS = ("horizontal", "vertical", "point")
 _SURF_KEYS = ("horizontal", "vertical", "point", "normal", "bounds", "standoff", "approach",
               "description")
-
-
-class _Reader:
-    def __init__(self, filename: str) -> None:
-        self.filename = filename
-        self.errors: list[str] = []
-        self._ctor = yaml.constructor.SafeConstructor()
-
-    def error(self, node: yaml.Node, msg: str) -> None:
-        self.errors.append(f"{self.filename}:{node.start_mark.line + 1}: {msg}")
-
-    def scalar(self, node: yaml.Node) -> Any:
-        if not isinstance(node, yaml.ScalarNode):
-            return None
-        return self._ctor.construct_object(node, deep=True)
-
-    def mapping(self, node: yaml.Node, what: str,
-                allowed: Iterable[str] | None = None) -> dict[str, tuple[yaml.Node, yaml.Node]]:
-        if not isinstance(node, yaml.MappingNode):
-            self.error(node, f"{what} must be a mapping")
-            return {}
-        out: dict[str, tuple[yaml.Node, yaml.Node]] = {}
-        for k, v in node.value:
-            key = self.scalar(k)
-            if not isinstance(key, str):
-                self.error(k, f"keys of {what} must be names, got {key!r}")
-                continue
-            if key in out:
-                self.error(k, f"{key!r} given twice in {what} "
-                              f"(first on line {out[key][0].start_mark.line + 1})")
-                continue
-            out[key] = (k, v)
-        if allowed is not None:
-            allowed = tuple(allowed)
-            for key, (k, _) in out.items():
-                if key not in allowed:
-                    self.error(k, f"unknown key {key!r} in {what} (allowed: {', '.join(allowed)})")
-        return out
-
-    def number(self, node: yaml.Node, what: str) -> float | None:
-        v = self.scalar(node)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            got = f", got {v!r}" if isinstance(node, yaml.ScalarNode) else ""
-            self.error(node, f"{what} must be a number{got}")
-            return None
-        return float(v)
-
-    def numbers(self, node: yaml.Node, what: str, n: int) -> list[float] | None:
-        if not isinstance(node, yaml.SequenceNode) or len(node.value) != n:
-            self.error(node, f"{what} must be a list of {n} numbers")
-            return None
-        vals = [self.number(x, what) for x in node.value]
-        return None if any(v is None for v in vals) else vals  # type: ignore[return-value]
-
-    def matrix(self, node: yaml.Node, what: str, n: int) -> np.ndarray | None:
-        if not isinstance(node, yaml.SequenceNode) or len(node.value) != n:
-            self.error(node, f"{what} must be a {n}x{n} matrix (a list of {n} rows)")
-            return None
-        rows = [self.numbers(r, f"{what} row", n) for r in node.value]
-        if any(r is None for r in rows):
-            return None
-        return np.array(rows, dtype=float)
+_TWICE = "{key!r} given twice in {what}"
 
 
 def parse_cell(text: str, filename: str = "<cell>") -> CellCalibration:
     """Parse and validate a cell YAML text; ``filename`` names it in messages."""
-    r = _Reader(filename)
     try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.MarkedYAMLError as e:
-        mark = e.problem_mark or e.context_mark
-        line = mark.line + 1 if mark is not None else 1
-        raise CellError(f"{filename}:{line}: YAML syntax error: {e.problem}") from None
-    if root is None:
-        raise CellError(f"{filename}:1: empty cell file")
-    top = r.mapping(root, "the cell file", _TOP)
-    if r.errors and not top:
-        raise CellError(r.errors)
-    scale = 1.0
-    if "units" in top:
-        knode, vnode = top["units"]
-        u = r.scalar(vnode)
-        if u not in _UNITS:
-            r.error(vnode, f"units must be m or mm, got {u!r}")
-        else:
-            scale = _UNITS[u]
+        doc = located_yaml.parse(text, filename)
+        if doc.root is None:
+            raise CellError(f"{filename}:1: empty cell file")
+        return doc.run(_cell, doc.root, filename)
+    except located_yaml.LocatedError as e:
+        raise CellError([str(p) for p in e.problems]) from None
+
+
+def _cell(root: Node, filename: str) -> CellCalibration:
+    doc = root.doc
+    top = root.fields("the cell file", optional=_TOP)
+    scale = doc.attempt(_units, top["units"]) if "units" in top else None
+    scale = scale if scale is not None else 1.0
     name = "cell"
     if "cell" in top:
-        v = r.scalar(top["cell"][1])
-        if not isinstance(v, str) or not v:
-            r.error(top["cell"][1], "cell must be a name")
-        else:
-            name = v
+        name = doc.attempt(_text, top["cell"], "cell must be a name", empty=False) or name
     description = ""
     if "description" in top:
-        v = r.scalar(top["description"][1])
-        if not isinstance(v, str):
-            r.error(top["description"][1], "description must be text")
-        else:
-            description = v
-    sensors = _transforms(r, top["sensors"][1], "sensors", scale) if "sensors" in top else {}
-    for sname, (knode, _) in list(sensors.items()):
-        if sname == "G":
-            r.error(knode, "'G' is the cell frame itself, not a sensor")
-    robots = _transforms(r, top["robots"][1], "robots", scale) if "robots" in top else {}
+        description = doc.attempt(_text, top["description"], "description must be text") or ""
+    sensors: dict[str, np.ndarray] = {}
+    if "sensors" in top:
+        sensors = doc.attempt(_transforms, top["sensors"], "sensors", scale) or {}
+        if "G" in sensors:
+            top["sensors"].report("'G' is the cell frame itself, not a sensor", key="G")
+    robots: dict[str, np.ndarray] = {}
+    if "robots" in top:
+        robots = doc.attempt(_transforms, top["robots"], "robots", scale) or {}
     default_robot = None
     if "default_robot" in top:
-        vnode = top["default_robot"][1]
-        v = r.scalar(vnode)
-        if v not in robots:
-            r.error(vnode, f"default_robot {v!r} is not one of the robots "
-                           f"({', '.join(robots) or 'none'})")
-        else:
-            default_robot = v
+        default_robot = doc.attempt(_default_robot, top["default_robot"], robots)
     if "surfaces" not in top:
-        r.error(root, "missing key 'surfaces' (the planes a person may point at)")
+        root.report("missing key 'surfaces' (the planes a person may point at)")
         surfaces: dict[str, Surface] = {}
     else:
-        surfaces = _surfaces(r, top["surfaces"][1], scale)
-    markers = _markers(r, top["markers"][1], scale, surfaces) if "markers" in top else {}
-    if r.errors:
-        raise CellError(_by_line(r.errors))
+        surfaces = doc.attempt(_surfaces, top["surfaces"], scale) or {}
+    markers: dict[str, Marker] = {}
+    if "markers" in top:
+        markers = doc.attempt(_markers, top["markers"], scale, surfaces) or {}
+    if doc.problems:
+        raise located_yaml.LocatedError(doc.problems)
     return CellCalibration(
-        name=name, sensors={k: m for k, (_, m) in sensors.items()},
-        robots={k: m for k, (_, m) in robots.items()}, surfaces=surfaces, markers=markers,
+        name=name, sensors=sensors, robots=robots, surfaces=surfaces, markers=markers,
         default_robot=default_robot, source=filename, description=description)
 
 
-def _by_line(errors: list[str]) -> list[str]:
-    def line(e: str) -> int:
-        head = e.split(": ", 1)[0]
-        try:
-            return int(head.rsplit(":", 1)[1])
-        except (IndexError, ValueError):
-            return 0
-    return sorted(errors, key=line)
+def _text(node: Node, message: str, *, empty: bool = True) -> str:
+    v = node.value() if node.is_scalar else None
+    if not isinstance(v, str) or (not empty and not v):
+        raise node.error(message)
+    return v
 
 
-def _transforms(r: _Reader, node: yaml.Node, what: str, scale: float
-                ) -> dict[str, tuple[yaml.Node, np.ndarray]]:
-    out: dict[str, tuple[yaml.Node, np.ndarray]] = {}
-    for name, (knode, vnode) in r.mapping(node, what).items():
-        m = _transform(r, vnode, f"{what}.{name}", scale)
+def _units(node: Node) -> float:
+    u = node.value("units") if node.is_scalar else None
+    if u not in _UNITS:
+        raise node.error(f"units must be m or mm, got {u!r}")
+    return _UNITS[u]
+
+
+def _default_robot(node: Node, robots: Mapping[str, np.ndarray]) -> str:
+    v = node.value("default_robot") if node.is_scalar else None
+    if v not in robots:
+        raise node.error(f"default_robot {v!r} is not one of the robots "
+                         f"({', '.join(robots) or 'none'})")
+    return v
+
+
+def _numbers(node: Node, what: str, n: int) -> list[float]:
+    items = node.sequence(what) if node.is_sequence else []
+    if len(items) != n:
+        raise node.error(f"{what} must be a list of {n} numbers")
+    return [item.number(what) for item in items]
+
+
+def _matrix(node: Node, what: str, n: int) -> np.ndarray:
+    rows = node.sequence(what) if node.is_sequence else []
+    if len(rows) != n:
+        raise node.error(f"{what} must be a {n}x{n} matrix (a list of {n} rows)")
+    return np.array([_numbers(r, f"{what} row", n) for r in rows], dtype=float)
+
+
+def _transforms(node: Node, what: str, scale: float) -> dict[str, np.ndarray]:
+    out: dict[str, np.ndarray] = {}
+    for name, vnode in node.mapping(what, duplicate=_TWICE).items():
+        m = node.doc.attempt(_transform, vnode, f"{what}.{name}", scale)
         if m is not None:
-            out[name] = (knode, m)
+            out[name] = m
     return out
 
 
-def _transform(r: _Reader, node: yaml.Node, what: str, scale: float) -> np.ndarray | None:
-    m = r.mapping(node, what, _XFORM_KEYS)
+def _transform(node: Node, what: str, scale: float) -> np.ndarray | None:
+    doc = node.doc
+    m = node.fields(what, optional=_XFORM_KEYS)
     if not m:
-        if isinstance(node, yaml.MappingNode):
-            r.error(node, f"{what} needs 'matrix' or 'rotation'/'translation'")
-        return None
-    n_err = len(r.errors)
+        raise node.error(f"{what} needs 'matrix' or 'rotation'/'translation'")
     if "matrix" in m:
         if "rotation" in m or "translation" in m:
-            r.error(m["matrix"][0], f"{what}: give either 'matrix' or 'rotation'/'translation'")
-            return None
-        mat = r.matrix(m["matrix"][1], f"{what}.matrix", 4)
-        if mat is None:
-            return None
+            raise node.error(f"{what}: give either 'matrix' or 'rotation'/'translation'",
+                             key="matrix")
+        mat = _matrix(m["matrix"], f"{what}.matrix", 4)
         mat[:3, 3] *= scale
-        where_node = m["matrix"][1]
+        where_node = m["matrix"]
     else:
-        rot = np.eye(3)
-        if "rotation" in m:
-            rot = _rotation(r, m["rotation"][1], f"{what}.rotation")
+        n_err = len(doc.problems)
+        rot = doc.attempt(_rotation, m["rotation"], f"{what}.rotation") if "rotation" in m \
+            else np.eye(3)
         t = np.zeros(3)
         if "translation" in m:
-            tv = r.numbers(m["translation"][1], f"{what}.translation", 3)
+            tv = doc.attempt(_numbers, m["translation"], f"{what}.translation", 3)
             t = np.array(tv) * scale if tv is not None else t
-        if rot is None or len(r.errors) > n_err:
+        if rot is None or len(doc.problems) > n_err:
             return None
         mat = np.eye(4)
         mat[:3, :3], mat[:3, 3] = rot, t
-        where_node = m["rotation"][1] if "rotation" in m else node
+        where_node = m["rotation"] if "rotation" in m else node
     try:
         return validate_rigid(mat, where=what)
     except CalibrationError as e:
-        r.error(where_node, str(e))
-        return None
+        raise where_node.error(str(e)) from None
 
 
-def _rotation(r: _Reader, node: yaml.Node, what: str) -> np.ndarray | None:
-    if isinstance(node, yaml.SequenceNode) and node.value and \
-            isinstance(node.value[0], yaml.SequenceNode):
-        return r.matrix(node, what, 3)
-    if isinstance(node, yaml.SequenceNode):
+def _rotation(node: Node, what: str) -> np.ndarray:
+    if node.is_sequence:
+        items = node.sequence(what)
+        if items and items[0].is_sequence:
+            return _matrix(node, what, 3)
         out = np.eye(3)
-        for item in node.value:
-            step = _rotation(r, item, what)
-            if step is None:
-                return None
-            out = out @ step
+        for item in items:
+            out = out @ _rotation(item, what)
         return out
-    m = r.mapping(node, what, ("axis", "angle", "degrees"))
-    if not m:
-        return None
+    m = node.fields(what, optional=("axis", "angle", "degrees"))
     if "axis" not in m or ("angle" in m) == ("degrees" in m):
-        r.error(node, f"{what} needs 'axis' and one of 'angle' (rad) or 'degrees'")
-        return None
-    anode = m["axis"][1]
+        raise node.error(f"{what} needs 'axis' and one of 'angle' (rad) or 'degrees'")
+    anode = m["axis"]
     axis: Any
-    if isinstance(anode, yaml.SequenceNode):
-        axis = r.numbers(anode, f"{what}.axis", 3)
-        if axis is None:
-            return None
+    if anode.is_sequence:
+        axis = _numbers(anode, f"{what}.axis", 3)
         if math.sqrt(sum(a * a for a in axis)) < 1e-12:
-            r.error(anode, f"{what}.axis is a zero vector")
-            return None
+            raise anode.error(f"{what}.axis is a zero vector")
     else:
-        axis = r.scalar(anode)
+        axis = anode.value(f"{what}.axis") if anode.is_scalar else None
         if axis not in ("x", "y", "z"):
-            r.error(anode, f"{what}.axis must be x, y, z or [ax, ay, az], got {axis!r}")
-            return None
+            raise anode.error(f"{what}.axis must be x, y, z or [ax, ay, az], got {axis!r}")
     key = "angle" if "angle" in m else "degrees"
-    a = r.number(m[key][1], f"{what}.{key}")
-    if a is None:
-        return None
+    a = m[key].number(f"{what}.{key}")
     return axis_rotation(axis, a if key == "angle" else math.radians(a))
 
 
-def _range(r: _Reader, node: yaml.Node, what: str, scale: float) -> Range | None:
-    vals = r.numbers(node, what, 2)
-    if vals is None:
-        return None
+def _range(node: Node, what: str, scale: float) -> Range:
+    vals = _numbers(node, what, 2)
     lo, hi = vals[0] * scale, vals[1] * scale
     if lo > hi:
-        r.error(node, f"{what} [{vals[0]:g}, {vals[1]:g}] is empty (low > high)")
-        return None
+        raise node.error(f"{what} [{vals[0]:g}, {vals[1]:g}] is empty (low > high)")
     return lo, hi
 
 
-def _length(r: _Reader, node: yaml.Node, what: str, scale: float) -> float | None:
-    v = r.number(node, what)
-    if v is None:
-        return None
+def _length(node: Node, what: str, scale: float) -> float:
+    v = node.number(what)
     if v < 0.0:
-        r.error(node, f"{what} must be >= 0, got {v:g}")
-        return None
+        raise node.error(f"{what} must be >= 0, got {v:g}")
     return v * scale
 
 
-def _surfaces(r: _Reader, node: yaml.Node, scale: float) -> dict[str, Surface]:
+def _surfaces(node: Node, scale: float) -> dict[str, Surface]:
     out: dict[str, Surface] = {}
-    items = r.mapping(node, "surfaces")
-    if isinstance(node, yaml.MappingNode) and not items:
-        r.error(node, "no surfaces defined")
-    for name, (knode, vnode) in items.items():
-        s = _surface(r, name, knode, vnode, scale)
+    items = node.mapping("surfaces", duplicate=_TWICE)
+    if not items:
+        node.report("no surfaces defined")
+    for name, vnode in items.items():
+        s = node.doc.attempt(_surface, node, name, vnode, scale)
         if s is not None:
             out[name] = s
     return out
 
 
-def _surface(r: _Reader, name: str, knode: yaml.Node, vnode: yaml.Node,
-             scale: float) -> Surface | None:
+def _surface(parent: Node, name: str, vnode: Node, scale: float) -> Surface | None:
+    doc = parent.doc
     what = f"surface {name!r}"
-    m = r.mapping(vnode, what, _SURF_KEYS)
-    if not m:
-        return None
+    m = vnode.fields(what, optional=_SURF_KEYS)
     kinds = [k for k in _SURF_KINDS if k in m]
     if len(kinds) != 1:
-        r.error(knode, f"{what} needs exactly one of horizontal: h, vertical: d, or "
-                       f"point + normal (got {', '.join(kinds) or 'none'})")
-        return None
+        raise parent.error(f"{what} needs exactly one of horizontal: h, vertical: d, or "
+                           f"point + normal (got {', '.join(kinds) or 'none'})", key=name)
     kind = kinds[0]
-    n_err = len(r.errors)
+    n_err = len(doc.problems)
     allowed_bounds = {"horizontal": ("x", "y"), "vertical": ("x", "z"),
                       "point": ("x", "y", "z", "u", "v")}[kind]
     bounds: dict[str, Range] = {}
     if "bounds" in m:
-        bm = r.mapping(m["bounds"][1], f"{what} bounds", allowed_bounds)
-        for axis, (_, bnode) in bm.items():
-            if axis in allowed_bounds:
-                rng = _range(r, bnode, f"{what} bounds.{axis}", scale)
-                if rng is not None:
-                    bounds[axis] = rng
+        bm = doc.attempt(m["bounds"].fields, f"{what} bounds", optional=allowed_bounds) or {}
+        for axis, bnode in bm.items():
+            rng = doc.attempt(_range, bnode, f"{what} bounds.{axis}", scale)
+            if rng is not None:
+                bounds[axis] = rng
     standoff = 0.0
     if "standoff" in m:
-        standoff = _length(r, m["standoff"][1], f"{what} standoff", scale) or 0.0
+        standoff = doc.attempt(_length, m["standoff"], f"{what} standoff", scale) or 0.0
     approach = None
     if "approach" in m:
-        approach = _length(r, m["approach"][1], f"{what} approach", scale)
+        approach = doc.attempt(_length, m["approach"], f"{what} approach", scale)
     if kind == "point" and "normal" not in m:
-        r.error(knode, f"{what}: a plane by point needs a normal")
-        return None
+        raise parent.error(f"{what}: a plane by point needs a normal", key=name)
     if kind != "point" and "normal" in m:
-        r.error(m["normal"][0], f"{what}: normal is only for a plane given by point")
-        return None
+        raise vnode.error(f"{what}: normal is only for a plane given by point", key="normal")
     try:
         if kind == "horizontal":
-            h = r.number(m["horizontal"][1], f"{what} horizontal (the height h of z = h)")
-            if h is None or len(r.errors) > n_err:
+            h = m["horizontal"].number(f"{what} horizontal (the height h of z = h)")
+            if len(doc.problems) > n_err:
                 return None
             return Surface.horizontal(name, h * scale, standoff=standoff, approach=approach,
                                       **bounds)  # type: ignore[arg-type]
         if kind == "vertical":
-            d = r.number(m["vertical"][1], f"{what} vertical (the distance d of y = d)")
-            if d is None or len(r.errors) > n_err:
+            d = m["vertical"].number(f"{what} vertical (the distance d of y = d)")
+            if len(doc.problems) > n_err:
                 return None
             return Surface.vertical(name, d * scale, standoff=standoff, approach=approach,
                                     **bounds)  # type: ignore[arg-type]
-        p = r.numbers(m["point"][1], f"{what} point", 3)
-        nrm = r.numbers(m["normal"][1], f"{what} normal", 3)
-        if p is None or nrm is None or len(r.errors) > n_err:
+        p = doc.attempt(_numbers, m["point"], f"{what} point", 3)
+        nrm = doc.attempt(_numbers, m["normal"], f"{what} normal", 3)
+        if p is None or nrm is None or len(doc.problems) > n_err:
             return None
         if math.sqrt(sum(c * c for c in nrm)) < 1e-12:
-            r.error(m["normal"][1], f"{what}: normal is a zero vector")
-            return None
+            raise m["normal"].error(f"{what}: normal is a zero vector")
         return Surface.plane(name, [c * scale for c in p], nrm, standoff=standoff,
                              approach=approach, **bounds)  # type: ignore[arg-type]
     except ValueError as e:
-        r.error(knode, str(e))
-        return None
+        if isinstance(e, located_yaml.LocatedError):
+            raise
+        raise parent.error(str(e), key=name) from None
 
 
-def _markers(r: _Reader, node: yaml.Node, scale: float,
-             surfaces: Mapping[str, Surface]) -> dict[str, Marker]:
+def _markers(node: Node, scale: float, surfaces: Mapping[str, Surface]) -> dict[str, Marker]:
     out: dict[str, Marker] = {}
-    for name, (knode, vnode) in r.mapping(node, "markers").items():
-        m = r.mapping(vnode, f"marker {name!r}", ("at", "surface", "description"))
-        if not m:
-            continue
-        if "at" not in m:
-            r.error(knode, f"marker {name!r} needs at: [x, y, z]")
-            continue
-        p = r.numbers(m["at"][1], f"marker {name!r} at", 3)
-        if p is None:
-            continue
-        point = np.array(p) * scale
-        surf = None
-        if "surface" in m:
-            snode = m["surface"][1]
-            surf = r.scalar(snode)
-            if surf not in surfaces:
-                r.error(snode, f"marker {name!r}: unknown surface {surf!r} "
-                               f"(surfaces: {', '.join(surfaces) or 'none'})")
-                continue
-            s = surfaces[surf]
-            off = abs(s.distance_to(point))
-            if off > 1e-6:
-                r.error(m["at"][1], f"marker {name!r} is {off * 1000:.1f} mm off surface {surf!r}")
-                continue
-            if not s.contains(point):
-                r.error(m["at"][1], f"marker {name!r} is outside the bounds of surface {surf!r}")
-                continue
-        out[name] = Marker(name, point, surf)
+    for name, vnode in node.mapping("markers", duplicate=_TWICE).items():
+        marker = node.doc.attempt(_marker, node, name, vnode, scale, surfaces)
+        if marker is not None:
+            out[name] = marker
     return out
+
+
+def _marker(parent: Node, name: str, vnode: Node, scale: float,
+            surfaces: Mapping[str, Surface]) -> Marker:
+    m = vnode.fields(f"marker {name!r}", optional=("at", "surface", "description"))
+    if "at" not in m:
+        raise parent.error(f"marker {name!r} needs at: [x, y, z]", key=name)
+    point = np.array(_numbers(m["at"], f"marker {name!r} at", 3)) * scale
+    surf = None
+    if "surface" in m:
+        snode = m["surface"]
+        surf = snode.value(f"marker {name!r} surface") if snode.is_scalar else None
+        if surf not in surfaces:
+            raise snode.error(f"marker {name!r}: unknown surface {surf!r} "
+                              f"(surfaces: {', '.join(surfaces) or 'none'})")
+        s = surfaces[surf]
+        off = abs(s.distance_to(point))
+        if off > 1e-6:
+            raise m["at"].error(f"marker {name!r} is {off * 1000:.1f} mm off surface {surf!r}")
+        if not s.contains(point):
+            raise m["at"].error(f"marker {name!r} is outside the bounds of surface {surf!r}")
+    return Marker(name, point, surf)
