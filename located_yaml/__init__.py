@@ -285,19 +285,43 @@ class Node:
         try:
             return self.doc._ctor.construct_object(self.node, deep=True)
         except _CONSTRUCT_ERRORS as e:
-            line = self.line
-            mark = getattr(e, "problem_mark", None)
-            if mark is not None:
-                line = mark.line + 1
-            detail = getattr(e, "problem", None) or (
-                str(e) if isinstance(e, ValueError) else f"not a valid {_short_tag(self.node.tag)}")
-            raw = f"{self.node.value!r} " if isinstance(self.node, yaml.ScalarNode) else ""
+            bad, err = self._culprit(self.node, e)
+            mark = getattr(err, "problem_mark", None)
+            line = mark.line + 1 if mark is not None else bad.start_mark.line + 1
+            tag = _short_tag(bad.tag)
+            detail = getattr(err, "problem", None) or (
+                str(err) if isinstance(err, ValueError) else f"not a valid {tag}")
+            raw = f"{bad.value!r} " if isinstance(bad, yaml.ScalarNode) else ""
             raise LocatedError([Problem(
-                self.doc.file, line, f"{what or self.dotted}: bad {_short_tag(self.node.tag)} "
-                                     f"value {raw}({detail})")]) from None
+                self.doc.file, line, f"{what or self.dotted}: bad {tag} value {raw}({detail})"
+            )]) from None
         finally:
-            self.doc._ctor.constructed_objects.clear()
-            self.doc._ctor.recursive_objects.clear()
+            self._reset()
+
+    def _reset(self) -> None:
+        self.doc._ctor.constructed_objects.clear()
+        self.doc._ctor.recursive_objects.clear()
+
+    def _culprit(self, node: yaml.Node, err: Exception) -> tuple[yaml.Node, Exception]:
+        """The first scalar under ``node`` that does not construct (and its error), so that
+        a bad value deep in a list is reported at its own line; else ``node`` itself."""
+        stack, seen = [node], set()
+        while stack:
+            n = stack.pop()
+            if id(n) in seen:
+                continue
+            seen.add(id(n))
+            if isinstance(n, yaml.ScalarNode):
+                self._reset()
+                try:
+                    self.doc._ctor.construct_object(n, deep=True)
+                except _CONSTRUCT_ERRORS as e:
+                    return n, e
+            elif isinstance(n, yaml.SequenceNode):
+                stack.extend(reversed(n.value))
+            elif isinstance(n, yaml.MappingNode):
+                stack.extend(x for pair in reversed(n.value) for x in reversed(pair))
+        return node, err
 
     def _scalar(self, what: str | None) -> Any:
         """The value of a scalar node; None (no error) for a mapping or a list."""

@@ -24,8 +24,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
+import located_yaml
 from gesture_bridge.frames import BodyFrame, Finger, Frame, Hand
 
 #: Leap Motion frame → G: (x, y, z)_leap ↦ (x, −z, y).
@@ -131,23 +131,26 @@ class Calibration:
         Errors say ``file:line: what is wrong``.
         """
         p = Path(path)
-        text = p.read_text(encoding="utf-8")
         try:
-            node = yaml.compose(text, Loader=yaml.SafeLoader)
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            mark = getattr(exc, "problem_mark", None)
-            line = f":{mark.line + 1}" if mark is not None else ""
-            raise CalibrationError(f"{p}{line}: not valid YAML: {exc}") from None
-        if data is None:
-            return cls()
-        if isinstance(data, Mapping) and set(data) == {"calibration"}:
-            data = data["calibration"]
-            node = node.value[0][1]
-        if not isinstance(data, Mapping) or not isinstance(node, yaml.MappingNode):
-            raise CalibrationError(f"{p}:1: expected a mapping sensor -> 4x4 matrix")
-        lines = {k.value: k.start_mark.line + 1 for k, _ in node.value}
-        return cls.from_mapping(data, where=str(p), lines=lines)
+            doc = located_yaml.parse(located_yaml.read_text(p), str(p), syntax="not valid YAML")
+            if doc.root is None:
+                return cls()
+            return doc.run(cls._from_node, doc.root)
+        except located_yaml.LocatedError as exc:
+            raise CalibrationError(str(exc)) from None
+
+    @classmethod
+    def _from_node(cls, node: located_yaml.Node) -> Calibration:
+        if node.is_mapping:
+            top = node.mapping("calibration")
+            if set(top) == {"calibration"}:
+                node = top["calibration"]
+        if not node.is_mapping:
+            raise node.error("expected a mapping sensor -> 4x4 matrix")
+        sensors = node.mapping("calibration")
+        data = {name: value.value(name) for name, value in sensors.items()}
+        lines = {name: node.key_line(name) or value.line for name, value in sensors.items()}
+        return cls.from_mapping(data, where=node.file, lines=lines)
 
     def transform(self, sensor: str) -> np.ndarray:
         """``T_G_sensor`` (4×4), identity for ``"G"``."""
