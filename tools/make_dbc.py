@@ -6,11 +6,13 @@ and exits 1 if the file on disk differs from what this script generates.
 The DBC has one message per frame per node id 1..32 (DBC has no id ranges): TPDO1_n,
 RPDO1_n, EMCY_n, HEARTBEAT_n, SDO_RX_n and SDO_TX_n (the bring-up's requests and the
 drive's responses: command byte, index, sub-index and 4 data bytes, as expedited
-transfers carry them), plus NMT and SYNC, with the layouts and the position
-scaling of :mod:`decoder.can.frames` (1 count = 1e-6 rad, or 1e-6 m for prismatic
-joints). The statusword is split into its CiA 402 bits (so a log shows
-``SW_OperationEnabled``); the controlword, whose values the master always sends whole,
-is one signal with a value table of the commands.
+transfers carry them), plus NMT and SYNC. The PDO signals (start bit, length, sign) come
+from the one PDO layout, :data:`decoder.can.frames.PDO_LAYOUTS`, the position scaling from
+:mod:`decoder.can.frames` (1 count = 1e-6 rad, or 1e-6 m for prismatic joints) and the
+statusword bits and controlword values from :mod:`decoder.can.cia402`. The statusword is
+split into its CiA 402 bits (so a log shows ``SW_OperationEnabled``); the controlword,
+whose values the master always sends whole, is one signal with a value table of the
+commands.
 """
 
 from __future__ import annotations
@@ -20,38 +22,55 @@ import sys
 from collections.abc import Iterable
 from pathlib import Path
 
-from decoder.can import frames
+from decoder.can import cia402, frames
 
 DBC_PATH = frames.DBC_PATH
 NODE_IDS = range(1, 33)
 MASTER = "Master"
 
-#: (bit, signal name, meaning) of the CiA 402 statusword; bits 8, 14, 15 are
-#: manufacturer specific and left out.
-STATUSWORD_BITS = (
-    (0, "SW_ReadyToSwitchOn", "ready to switch on"),
-    (1, "SW_SwitchedOn", "switched on"),
-    (2, "SW_OperationEnabled", "operation enabled"),
-    (3, "SW_Fault", "fault"),
-    (4, "SW_VoltageEnabled", "voltage enabled"),
-    (5, "SW_QuickStop", "quick stop (0 = quick stop active)"),
-    (6, "SW_SwitchOnDisabled", "switch on disabled"),
-    (7, "SW_Warning", "warning"),
-    (9, "SW_Remote", "remote: controlword is processed"),
-    (10, "SW_TargetReached", "target reached"),
-    (11, "SW_InternalLimitActive", "internal limit active"),
-    (12, "SW_FollowsCommand", "CSP: drive follows the command value"),
-    (13, "SW_FollowingError", "CSP: following error"),
+#: (bit, signal name, meaning) of the CiA 402 statusword (the bits of
+#: :mod:`decoder.can.cia402`); bits 8, 14, 15 are manufacturer specific and left out.
+STATUSWORD_BITS = tuple(
+    (mask.bit_length() - 1, name, meaning)
+    for mask, name, meaning in (
+        (cia402.SW_READY_TO_SWITCH_ON, "SW_ReadyToSwitchOn", "ready to switch on"),
+        (cia402.SW_SWITCHED_ON, "SW_SwitchedOn", "switched on"),
+        (cia402.SW_OPERATION_ENABLED, "SW_OperationEnabled", "operation enabled"),
+        (cia402.SW_FAULT, "SW_Fault", "fault"),
+        (cia402.SW_VOLTAGE_ENABLED, "SW_VoltageEnabled", "voltage enabled"),
+        (cia402.SW_QUICK_STOP, "SW_QuickStop", "quick stop (0 = quick stop active)"),
+        (cia402.SW_SWITCH_ON_DISABLED, "SW_SwitchOnDisabled", "switch on disabled"),
+        (cia402.SW_WARNING, "SW_Warning", "warning"),
+        (cia402.SW_REMOTE, "SW_Remote", "remote: controlword is processed"),
+        (cia402.SW_TARGET_REACHED, "SW_TargetReached", "target reached"),
+        (cia402.SW_INTERNAL_LIMIT, "SW_InternalLimitActive", "internal limit active"),
+        (cia402.SW_FOLLOWS_COMMAND, "SW_FollowsCommand", "CSP: drive follows the command value"),
+        (cia402.SW_FOLLOWING_ERROR, "SW_FollowingError", "CSP: following error"),
+    )
 )
 
 CONTROLWORD_VALUES = (
-    (0x00, "DisableVoltage"),
-    (0x02, "QuickStop"),
-    (0x06, "Shutdown"),
-    (0x07, "SwitchOn_DisableOperation"),
-    (0x0F, "EnableOperation"),
-    (0x80, "FaultReset"),
+    (cia402.CW_DISABLE_VOLTAGE, "DisableVoltage"),
+    (cia402.CW_QUICK_STOP, "QuickStop"),
+    (cia402.CW_SHUTDOWN, "Shutdown"),
+    (cia402.CW_SWITCH_ON, "SwitchOn_DisableOperation"),
+    (cia402.CW_ENABLE_OPERATION, "EnableOperation"),
+    (cia402.CW_FAULT_RESET, "FaultReset"),
 )
+
+STATUSWORD = 0x6041
+"""The object whose PDO signal is split into :data:`STATUSWORD_BITS`."""
+CONTROLWORD = 0x6040
+"""The object whose PDO signal gets :data:`CONTROLWORD_VALUES`."""
+#: DBC signal name of each object the PDO layouts map (:data:`decoder.can.frames.PDO_LAYOUTS`;
+#: the statusword's bits are signals of their own) and what the message comment says of it.
+PDO_SIGNALS = {
+    CONTROLWORD: ("Controlword", " (applied on receipt)"),
+    0x607A: ("TargetPosition", " (taken at the next SYNC, cyclic synchronous position)"),
+    0x6064: ("PositionActual", ""),
+}
+POSITION_OBJECTS = frozenset({0x607A, 0x6064})
+"""Objects in counts of :data:`decoder.can.frames.POSITION_UNIT`: scaled to rad or m."""
 NMT_COMMAND_VALUES = tuple((int(c), c.name) for c in frames.NmtCommand)
 NMT_STATE_VALUES = tuple((int(s), s.name) for s in frames.NmtState)
 EMCY_CODE_VALUES = (
@@ -62,9 +81,6 @@ EMCY_CODE_VALUES = (
     (frames.EMCY_FOLLOWING_ERROR, "FollowingError"),
 )
 
-POSITION_RANGE = (
-    f"[{frames.I32_MIN * frames.POSITION_UNIT:.6f}|{frames.I32_MAX * frames.POSITION_UNIT:.6f}]"
-)
 
 
 def _drive(node: int) -> str:
@@ -91,11 +107,51 @@ def _values(cob: int, signal: str, values: Iterable[tuple[int, str]]) -> str:
     return f"VAL_ {cob} {signal} {table} ;"
 
 
+def _pdo_signals(
+    layout: frames.PdoLayout, cob: int, receivers: str, comments: list[str], values: list[str]
+) -> list[str]:
+    """The signals of one PDO, from its layout; their comments and value tables appended."""
+    signals: list[str] = []
+    for obj, start in zip(layout.objects, layout.offsets, strict=True):
+        if obj.index == STATUSWORD:
+            signals += [
+                _signal(name, start + bit, 1, False, "1", "0", "1", "", receivers)
+                for bit, name, _ in STATUSWORD_BITS
+            ]
+            comments += [
+                f'CM_ SG_ {cob} {name} "Statusword bit {bit}: {meaning}.";'
+                for bit, name, meaning in STATUSWORD_BITS
+            ]
+            continue
+        name = PDO_SIGNALS[obj.index][0]
+        lo = -(2 ** (obj.bits - 1)) if obj.signed else 0
+        hi = 2 ** (obj.bits - 1) - 1 if obj.signed else 2**obj.bits - 1
+        if obj.index in POSITION_OBJECTS:
+            unit = frames.POSITION_UNIT
+            signals.append(_signal(name, start, obj.bits, obj.signed, f"{unit:g}",
+                                   f"{lo * unit:.6f}", f"{hi * unit:.6f}", "rad|m", receivers))
+            comments.append(
+                f'CM_ SG_ {cob} {name} "1 count = 1e-6 rad (revolute) or 1e-6 m (prismatic).";'
+            )
+        else:
+            signals.append(_signal(name, start, obj.bits, obj.signed, "1", str(lo), str(hi), "",
+                                   receivers))
+        if obj.index == CONTROLWORD:
+            values.append(_values(cob, name, CONTROLWORD_VALUES))
+    return signals
+
+
+def _pdo_objects(layout: frames.PdoLayout) -> str:
+    """The mapped objects as a message comment names them."""
+    return " and ".join(
+        f"{o.name} 0x{o.index:04X}{PDO_SIGNALS.get(o.index, ('', ''))[1]}" for o in layout.objects
+    )
+
+
 def render_dbc(node_ids: Iterable[int] = NODE_IDS) -> str:
     """The DBC text for these node ids (deterministic, CRLF-free)."""
     nodes = [frames.check_node_id(n, "DBC node id") for n in node_ids]
     drives = ",".join(_drive(n) for n in nodes)
-    lo_pos, hi_pos = POSITION_RANGE[1:-1].split("|")
     messages: list[str] = []
     comments: list[str] = []
     values: list[str] = []
@@ -119,49 +175,26 @@ def render_dbc(node_ids: Iterable[int] = NODE_IDS) -> str:
 
     for n in nodes:
         drive = _drive(n)
-        tpdo, rpdo = frames.COB_TPDO1 + n, frames.COB_RPDO1 + n
+        tpdo_layout, rpdo_layout = frames.TPDO1_LAYOUT, frames.RPDO1_LAYOUT
+        tpdo, rpdo = tpdo_layout.cob_base + n, rpdo_layout.cob_base + n
         emcy, heartbeat = frames.COB_EMCY + n, frames.COB_HEARTBEAT + n
 
-        lines = [f"BO_ {tpdo} TPDO1_{n}: {frames.PDO1_DLC} {drive}"]
-        lines += [
-            _signal(name, bit, 1, False, "1", "0", "1", "", MASTER)
-            for bit, name, _ in STATUSWORD_BITS
-        ]
-        lines.append(
-            _signal("PositionActual", 16, 32, True, "1e-06", lo_pos, hi_pos, "rad|m", MASTER)
-        )
-        messages.append("\n".join(lines))
         comments.append(
-            f'CM_ BO_ {tpdo} "TPDO1 of node {n}: statusword 0x6041 and position actual '
-            'value 0x6064; sent on SYNC and on every statusword change.";'
+            f'CM_ BO_ {tpdo} "{tpdo_layout.name} of node {n}: {_pdo_objects(tpdo_layout)}; '
+            'sent on SYNC and on every statusword change.";'
         )
-        comments += [
-            f'CM_ SG_ {tpdo} {name} "Statusword bit {bit}: {meaning}.";'
-            for bit, name, meaning in STATUSWORD_BITS
-        ]
-        comments.append(
-            f'CM_ SG_ {tpdo} PositionActual "1 count = 1e-6 rad (revolute) or 1e-6 m (prismatic).";'
+        signals = _pdo_signals(tpdo_layout, tpdo, MASTER, comments, values)
+        messages.append(
+            "\n".join([f"BO_ {tpdo} {tpdo_layout.name}_{n}: {frames.PDO1_DLC} {drive}", *signals])
         )
 
+        comments.append(
+            f'CM_ BO_ {rpdo} "{rpdo_layout.name} to node {n}: {_pdo_objects(rpdo_layout)}.";'
+        )
+        signals = _pdo_signals(rpdo_layout, rpdo, drive, comments, values)
         messages.append(
-            "\n".join(
-                [
-                    f"BO_ {rpdo} RPDO1_{n}: {frames.PDO1_DLC} {MASTER}",
-                    _signal("Controlword", 0, 16, False, "1", "0", "65535", "", drive),
-                    _signal(
-                        "TargetPosition", 16, 32, True, "1e-06", lo_pos, hi_pos, "rad|m", drive
-                    ),
-                ]
-            )
+            "\n".join([f"BO_ {rpdo} {rpdo_layout.name}_{n}: {frames.PDO1_DLC} {MASTER}", *signals])
         )
-        comments.append(
-            f'CM_ BO_ {rpdo} "RPDO1 to node {n}: controlword 0x6040 (applied on receipt) and '
-            'target position 0x607A (taken at the next SYNC, cyclic synchronous position).";'
-        )
-        comments.append(
-            f'CM_ SG_ {rpdo} TargetPosition "1 count = 1e-6 rad (revolute) or 1e-6 m (prismatic).";'
-        )
-        values.append(_values(rpdo, "Controlword", CONTROLWORD_VALUES))
 
         messages.append(
             "\n".join(

@@ -14,8 +14,8 @@ this order:
    display 0x6061, which must be 8.
 3. RPDO1 and TPDO1 per the CiA 301 procedure: invalidate the PDO (COB-ID bit 31), write
    the transmission type, set the mapping count (sub 0) to 0, write the entries, set the
-   count, validate the PDO. The layout is :data:`decoder.can.frames.RPDO1_MAPPING` /
-   :data:`~decoder.can.frames.TPDO1_MAPPING`, the COB-IDs those of the predefined
+   count, validate the PDO. The layout is :data:`decoder.can.frames.RPDO1_LAYOUT` /
+   :data:`~decoder.can.frames.TPDO1_LAYOUT`, the COB-IDs those of the predefined
    connection set (0x200 + n, 0x180 + n).
 4. with a ``following_error_window`` setting, write it to 0x6065 (counts of 1e-6 rad or
    m): the drive faults beyond it (EMCY 0x8611), the robot config's
@@ -256,13 +256,10 @@ class BringUp:
                     f"node {node_id}: modes of operation display 0x6061 reads {display} after "
                     f"writing {MODE_CSP} (cyclic synchronous position) to 0x6060"
                 )
-            for name, comm, mapping, base, entries, transmission in (
-                ("RPDO1", 0x1400, 0x1600, frames.COB_RPDO1, frames.RPDO1_MAPPING,
-                 frames.RPDO1_TRANSMISSION_TYPE),
-                ("TPDO1", 0x1800, 0x1A00, frames.COB_TPDO1, frames.TPDO1_MAPPING,
-                 frames.TPDO1_TRANSMISSION_TYPE),
-            ):
-                cob = base + node_id
+            for pdo in frames.PDO_LAYOUTS:
+                name, comm, mapping = pdo.name, pdo.communication, pdo.mapping
+                entries, transmission = pdo.entries, pdo.transmission_type
+                cob = pdo.cob_base + node_id
                 step = f"{name}: invalidate 0x{comm:04X}:1"
                 sdo[comm][1].raw = cob | PDO_INVALID
                 step = f"{name}: transmission type 0x{comm:04X}:2 = {transmission}"

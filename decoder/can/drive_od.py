@@ -104,18 +104,19 @@ def _load_eds(path: str, mtime_ns: int, size: int) -> ObjectDictionary:
 class _Pdo:
     """One PDO's communication and mapping parameters as the drive holds them."""
 
-    __slots__ = ("base", "count", "entries", "supported", "transmission", "transmissions",
-                 "valid")
+    __slots__ = ("base", "count", "entries", "layout", "supported", "transmission",
+                 "transmissions", "valid")
 
-    def __init__(self, base: int, supported: tuple[int, ...], transmission: int,
+    def __init__(self, layout: frames.PdoLayout, node_id: int, transmission: int,
                  transmissions: frozenset[int]) -> None:
-        self.base = base  # the COB-ID (predefined connection set; the only one supported)
-        self.supported = supported
+        self.layout = layout
+        self.base = layout.cob_base + node_id  # predefined connection set: the only COB-ID
+        self.supported = layout.entries
         self.transmissions = transmissions
         self.valid = True
         self.transmission = transmission
-        self.count = len(supported)
-        self.entries = list(supported)
+        self.count = len(self.supported)
+        self.entries = list(self.supported)
 
     def reset(self, transmission: int) -> None:
         self.valid = True
@@ -212,12 +213,13 @@ class DriveNode:
         self._emcy = emcy
         self._pdo_changed = pdo_changed
         self._default_mode = int(od[0x6060].default or MODE_NONE)
-        self._rpdo_transmission = int(od[0x1400][2].default)
-        self._tpdo_transmission = int(od[0x1800][2].default)
-        self.rpdo = _Pdo(frames.COB_RPDO1 + n, frames.RPDO1_MAPPING, self._rpdo_transmission,
-                         frozenset({0xFE, 0xFF}))
-        self.tpdo = _Pdo(frames.COB_TPDO1 + n, frames.TPDO1_MAPPING, self._tpdo_transmission,
-                         frozenset({frames.TPDO1_TRANSMISSION_TYPE}))
+        rpdo, tpdo = frames.RPDO1_LAYOUT, frames.TPDO1_LAYOUT
+        self._rpdo_transmission = int(od[rpdo.communication][2].default)
+        self._tpdo_transmission = int(od[tpdo.communication][2].default)
+        self.rpdo = _Pdo(rpdo, n, self._rpdo_transmission, frozenset({0xFE, 0xFF}))
+        self.tpdo = _Pdo(tpdo, n, self._tpdo_transmission, frozenset({tpdo.transmission_type}))
+        self._pdo_communication = {p.layout.communication: p for p in (self.rpdo, self.tpdo)}
+        self._pdo_mapping = {p.layout.mapping: p for p in (self.rpdo, self.tpdo)}
         drive.mode = self._default_mode
 
     @property
@@ -253,14 +255,10 @@ class DriveNode:
             return round(d.position * frames.COUNTS_PER_UNIT)
         if index in (0x6060, 0x6061):
             return d.mode
-        if index == 0x1800:
-            return self._read_pdo(self.tpdo, subindex)
-        if index == 0x1A00:
-            return self._read_mapping(self.tpdo, subindex)
-        if index == 0x1400:
-            return self._read_pdo(self.rpdo, subindex)
-        if index == 0x1600:
-            return self._read_mapping(self.rpdo, subindex)
+        if index in self._pdo_communication:
+            return self._read_pdo(self._pdo_communication[index], subindex)
+        if index in self._pdo_mapping:
+            return self._read_mapping(self._pdo_mapping[index], subindex)
         if index == 0x6065:
             return round(d.params.following_error_window * frames.COUNTS_PER_UNIT)
         if index == 0x6067:
@@ -305,15 +303,15 @@ class DriveNode:
                 raise SdoAbortedError(ABORT_VALUE_RANGE) from None
             if emcy is not None:
                 self._emcy(emcy)
-        elif index in (0x1400, 0x1800):
-            pdo = self.rpdo if index == 0x1400 else self.tpdo
+        elif index in self._pdo_communication:
+            pdo = self._pdo_communication[index]
             if subindex == 1:
                 pdo.write_cob_id(value)
                 self._pdo_changed(n, self.rpdo.valid, self.tpdo.valid)
             else:
                 pdo.write_transmission(value)
-        elif index in (0x1600, 0x1A00):
-            (self.rpdo if index == 0x1600 else self.tpdo).write_mapping(subindex, value, self.od)
+        elif index in self._pdo_mapping:
+            self._pdo_mapping[index].write_mapping(subindex, value, self.od)
         elif index == 0x1017:
             self.heartbeat_ms = value
         elif index in (0x6065, 0x6067):

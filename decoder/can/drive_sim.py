@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import logging
 import math
-import struct
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -37,11 +36,10 @@ from decoder.can.cia402 import (
     PowerStateMachine,
 )
 from decoder.can.drive_od import DEFAULT_EDS, DriveNode, RackNetwork, load_eds
-from decoder.can.frames import Emcy, NmtCommand, NmtState
+from decoder.can.frames import PDO1_STRUCT, Emcy, NmtCommand, NmtState
 
 log = logging.getLogger(__name__)
 
-_PDO1 = struct.Struct("<Hi")
 _VOLTAGE_OFF = frozenset(
     {Cia402State.NOT_READY_TO_SWITCH_ON, Cia402State.SWITCH_ON_DISABLED, Cia402State.FAULT}
 )
@@ -385,7 +383,9 @@ class SimulatedDriveRack:
             return
         statusword = drive.statusword()
         counts = round(drive.position * frames.COUNTS_PER_UNIT)
-        self._send(frames.message(frames.COB_TPDO1 + drive.node_id, _PDO1.pack(statusword, counts)))
+        self._send(
+            frames.message(frames.COB_TPDO1 + drive.node_id, PDO1_STRUCT.pack(statusword, counts))
+        )
 
     def _send_emcy(self, emcy: Emcy) -> None:
         if self._nmt[emcy.node_id] in (NmtState.OPERATIONAL, NmtState.PRE_OPERATIONAL):
@@ -434,7 +434,7 @@ class SimulatedDriveRack:
         if len(data) != frames.PDO1_DLC:
             log.warning("drive %d: RPDO1 with %d bytes ignored (expected 6)", node, len(data))
             return
-        controlword, counts = _PDO1.unpack(data)
+        controlword, counts = PDO1_STRUCT.unpack(data)
         target = counts * frames.POSITION_UNIT
         drive = self.drives[node]
         before = drive.statusword()

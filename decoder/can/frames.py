@@ -13,9 +13,13 @@ COB-IDs follow the CiA 301 predefined connection set (11-bit identifiers, node i
 
 TPDO1 maps objects 0x6041 (statusword) and 0x6064 (position actual value); RPDO1 maps
 0x6040 (controlword) and 0x607A (target position); the drives run mode 8, cyclic
-synchronous position. Positions travel as signed 32-bit counts of
-:data:`POSITION_UNIT` = 1e-6 rad (revolute joints) or 1e-6 m (prismatic joints), so
-the range is +-2147.48 rad or m; ``counts = round(x / POSITION_UNIT)``.
+synchronous position. :data:`RPDO1_LAYOUT` and :data:`TPDO1_LAYOUT` are the one definition
+of that layout: the payload struct (:data:`PDO1_STRUCT`), the mapping entries the bring-up
+writes and the simulated drive accepts, and the DBC's signals (``tools/make_dbc.py``)
+derive from them; the shipped EDS and DBC are checked against them by the tests.
+Positions travel as signed 32-bit counts of :data:`POSITION_UNIT` = 1e-6 rad (revolute
+joints) or 1e-6 m (prismatic joints), so the range is +-2147.48 rad or m;
+``counts = round(x / POSITION_UNIT)``.
 """
 
 from __future__ import annotations
@@ -58,7 +62,6 @@ COB_SDO_RX = 0x600
 FUNCTION_MASK = 0x780
 NODE_MASK = 0x07F
 
-PDO1_DLC = 6
 EMCY_DLC = 8
 
 EMCY_NO_ERROR = 0x0000
@@ -70,22 +73,101 @@ EMCY_PARAMETER_ERROR = 0x6320
 """EMCY error code "software: parameter error" (CiA 301): the simulated drive was told to
 enable operation (or left mode 8 while enabled) without mode of operation 8."""
 
-RPDO1_MAPPING = (0x60400010, 0x607A0020)
-"""RPDO1 mapping entries (object 0x1600 sub 1, 2; index << 16 | subindex << 8 | bits):
-controlword 0x6040 u16, target position 0x607A i32."""
-TPDO1_MAPPING = (0x60410010, 0x60640020)
-"""TPDO1 mapping entries (object 0x1A00 sub 1, 2): statusword 0x6041 u16, position actual
-value 0x6064 i32."""
-RPDO1_TRANSMISSION_TYPE = 0xFF
-"""RPDO1 is event driven: the controlword acts on receipt (a STOP never waits for a SYNC);
-in cyclic synchronous position the target is taken at the next SYNC anyway."""
-TPDO1_TRANSMISSION_TYPE = 1
-"""TPDO1 is synchronous, sent on every SYNC (and at once on a statusword change)."""
-
 ERROR_REGISTER_GENERIC = 0x01
 ERROR_REGISTER_DEVICE_PROFILE = 0x20
 
-_PDO1 = struct.Struct("<Hi")
+
+@dataclass(frozen=True, slots=True)
+class PdoObject:
+    """One object mapped into a PDO: object ``index`` (sub-index ``subindex``), ``bits``
+    wide, two's complement if ``signed``; ``name`` as CiA 402 calls it."""
+
+    index: int
+    bits: int
+    signed: bool
+    name: str
+    subindex: int = 0
+
+    @property
+    def entry(self) -> int:
+        """The CiA 301 mapping entry: ``index << 16 | subindex << 8 | bits``."""
+        return self.index << 16 | self.subindex << 8 | self.bits
+
+
+_STRUCT_CODES = {(8, False): "B", (8, True): "b", (16, False): "H", (16, True): "h",
+                 (32, False): "I", (32, True): "i"}
+
+
+@dataclass(frozen=True, slots=True)
+class PdoLayout:
+    """One PDO of the bus as CiA 301 configures it, the single definition of its layout.
+
+    ``cob_base`` + node id is its COB-ID (predefined connection set); ``communication``
+    the index of its communication parameter (sub 1 COB-ID, sub 2 ``transmission_type``),
+    ``mapping`` that of its mapping parameter (sub 0 the count, subs 1.. the
+    :attr:`PdoObject.entry` of each of ``objects``, in payload order, little-endian from
+    bit 0). The bring-up writes it, the simulated drive accepts only it, the EDS
+    describes it and ``tools/make_dbc.py`` derives the DBC signals from it.
+    """
+
+    name: str
+    cob_base: int
+    communication: int
+    mapping: int
+    transmission_type: int
+    objects: tuple[PdoObject, ...]
+
+    @property
+    def entries(self) -> tuple[int, ...]:
+        """The mapping entries (object ``mapping``, subs 1..)."""
+        return tuple(o.entry for o in self.objects)
+
+    @property
+    def offsets(self) -> tuple[int, ...]:
+        """The start bit of each object in the payload."""
+        starts, bit = [], 0
+        for o in self.objects:
+            starts.append(bit)
+            bit += o.bits
+        return tuple(starts)
+
+    @property
+    def format(self) -> str:
+        """The :mod:`struct` format of the payload."""
+        return "<" + "".join(_STRUCT_CODES[o.bits, o.signed] for o in self.objects)
+
+
+RPDO1_LAYOUT = PdoLayout(
+    "RPDO1", COB_RPDO1, 0x1400, 0x1600, 0xFF,
+    (PdoObject(0x6040, 16, False, "controlword"), PdoObject(0x607A, 32, True, "target position")),
+)
+"""RPDO1, master to drive: controlword u16, target position i32. Event driven
+(transmission type 0xFF): the controlword acts on receipt (a STOP never waits for a SYNC);
+in cyclic synchronous position the target is taken at the next SYNC anyway."""
+TPDO1_LAYOUT = PdoLayout(
+    "TPDO1", COB_TPDO1, 0x1800, 0x1A00, 1,
+    (PdoObject(0x6041, 16, False, "statusword"),
+     PdoObject(0x6064, 32, True, "position actual value")),
+)
+"""TPDO1, drive to master: statusword u16, position actual value i32. Synchronous
+(transmission type 1), sent on every SYNC (and at once on a statusword change)."""
+PDO_LAYOUTS = (RPDO1_LAYOUT, TPDO1_LAYOUT)
+
+RPDO1_MAPPING = RPDO1_LAYOUT.entries
+"""RPDO1 mapping entries (object 0x1600 sub 1, 2), from :data:`RPDO1_LAYOUT`."""
+TPDO1_MAPPING = TPDO1_LAYOUT.entries
+"""TPDO1 mapping entries (object 0x1A00 sub 1, 2), from :data:`TPDO1_LAYOUT`."""
+RPDO1_TRANSMISSION_TYPE = RPDO1_LAYOUT.transmission_type
+TPDO1_TRANSMISSION_TYPE = TPDO1_LAYOUT.transmission_type
+
+if RPDO1_LAYOUT.format != TPDO1_LAYOUT.format:  # one struct serves both PDO1s
+    raise AssertionError("RPDO1 and TPDO1 must share one payload layout (a word and a position)")
+PDO1_STRUCT = struct.Struct(RPDO1_LAYOUT.format)
+"""The payload of both PDO1s: a u16 control/status word, an i32 position in counts. The
+checked forms are :func:`pack_pdo1` and :func:`decode_pdo1`; the servo tick and the
+simulated drives' SYNC answer pack and unpack with it directly (their values are in range
+by construction)."""
+PDO1_DLC = PDO1_STRUCT.size
 _EMCY = struct.Struct("<HB5s")
 
 
@@ -290,7 +372,7 @@ def pack_pdo1(word: int, position_counts: int) -> bytes:
         raise FrameError(f"PDO word must be in 0..0xFFFF, got {word}")
     if not I32_MIN <= position_counts <= I32_MAX:
         raise FrameError(f"PDO position {position_counts} counts is outside the i32 range")
-    return _PDO1.pack(word, position_counts)
+    return PDO1_STRUCT.pack(word, position_counts)
 
 
 def encode_tpdo1(node_id: int, statusword: int, position_counts: int) -> can.Message:
@@ -315,7 +397,7 @@ def decode_pdo1(data: bytes | bytearray, what: str = "PDO1") -> tuple[int, int]:
     """(word, position counts) of a 6-byte PDO1 payload; FrameError for another length."""
     if len(data) != PDO1_DLC:
         raise FrameError(f"{what}: expected {PDO1_DLC} data bytes, got {len(data)}")
-    word, position = _PDO1.unpack(data)
+    word, position = PDO1_STRUCT.unpack(data)
     return word, position
 
 

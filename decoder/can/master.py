@@ -27,7 +27,6 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
-import struct
 import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -49,7 +48,7 @@ from decoder.can.cia402 import (
     Cia402State,
     state_from_statusword,
 )
-from decoder.can.frames import DBC_PATH, NmtCommand, NmtState
+from decoder.can.frames import DBC_PATH, PDO1_STRUCT, NmtCommand, NmtState
 from decoder.errors import DecoderError
 
 log = logging.getLogger(__name__)
@@ -63,7 +62,6 @@ StateChangeCallback = Callable[[int, Cia402State, Cia402State], None]
 NodeLostCallback = Callable[[int], None]
 """``on_node_lost(node)``: its heartbeat is overdue."""
 
-_PDO1 = struct.Struct("<Hi")
 _SEND_ERRORS = (can.CanError, OSError)
 """What a send can raise: python-can's errors, or a plain OSError from a connection-based
 transport (python-can-remote's websocket to a drive process that died)."""
@@ -426,7 +424,7 @@ class DriveBus:
             for i in range(len(ids)):
                 controlwords[i] = CW_DISABLE_VOLTAGE
                 try:
-                    bus.send(frame(ids[i], _PDO1.pack(CW_DISABLE_VOLTAGE, targets[i])))
+                    bus.send(frame(ids[i], PDO1_STRUCT.pack(CW_DISABLE_VOLTAGE, targets[i])))
                     self._last_rpdo[i] = (CW_DISABLE_VOLTAGE, targets[i])
                     self._rpdo_age[i] = 0
                 except _SEND_ERRORS as exc:
@@ -467,7 +465,7 @@ class DriveBus:
                 f"{float(p[i])!r}; it must be finite and within +-2147.48 rad or m"
             )
         counts = np.rint(p * frames.COUNTS_PER_UNIT).astype(np.int64).tolist()
-        pack = _PDO1.pack
+        pack = PDO1_STRUCT.pack
         frame = frames.message
         with self._tx_lock:
             bus = self._require_started()
@@ -624,7 +622,9 @@ class DriveBus:
             for i in indices:
                 self._controlwords[i] = controlword
                 self._send(
-                    frames.message(self._rpdo_ids[i], _PDO1.pack(controlword, self._targets[i]))
+                    frames.message(
+                        self._rpdo_ids[i], PDO1_STRUCT.pack(controlword, self._targets[i])
+                    )
                 )
                 self._last_rpdo[i] = (controlword, self._targets[i])
                 self._rpdo_age[i] = 0
@@ -774,7 +774,7 @@ class DriveBus:
         if len(data) != frames.PDO1_DLC:
             self._bad(i, f"TPDO1 with {len(data)} bytes, expected 6")
             return
-        statusword, counts = _PDO1.unpack(data)
+        statusword, counts = PDO1_STRUCT.unpack(data)
         state = state_from_statusword(statusword)
         if state is None:
             self._bad(i, f"statusword 0x{statusword:04X} encodes no CiA 402 state")
