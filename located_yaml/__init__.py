@@ -61,7 +61,8 @@ API (stable):
     the mapping is returned. A tag other than the plain mapping's is an error.
   - ``fields(what, required=(), optional=())`` → ``dict[str, Node]``: the mapping, where an
     unknown key is recorded (with a did-you-mean and the allowed keys) and skipped, and
-    missing required keys raise (all of them at once).
+    missing required keys raise (all of them at once); when keys are both missing and
+    unknown, the unknown ones (most likely the missing ones misspelt) raise instead.
   - ``key_line(key)``, ``key_error(key, message)``: locate a message at a key.
   - ``sequence(what)`` → ``list[Node]``.
   - ``string(what)`` (a non-empty str), ``text(what)`` (any scalar as written, non-empty,
@@ -366,23 +367,26 @@ class Node:
 
     def fields(self, what: str | None = None, *, required: Iterable[str] = (),
                optional: Iterable[str] = ()) -> dict[str, Node]:
-        """The mapping holding every ``required`` key; an unknown key is recorded and
-        skipped, missing keys raise."""
+        """The mapping holding every ``required`` key. An unknown key is recorded and
+        skipped; missing keys raise, or, if there are unknown keys too (most likely the
+        missing ones misspelt), the unknown keys raise in their place."""
         what = what or self.dotted
         items = self.mapping(what)
         required = list(required)
         allowed = [*required, *(k for k in optional if k not in required)]
+        unknown: list[Problem] = []
         for key in list(items):
             if key not in allowed:
                 close = difflib.get_close_matches(key, allowed, n=1)
                 hint = f" (did you mean {close[0]!r}?)" if close else ""
-                self.report(f"{what}: unknown key {key!r}{hint} (allowed: "
-                            f"{', '.join(sorted(allowed))})", key=key)
+                unknown += self.error(f"{what}: unknown key {key!r}{hint} (allowed: "
+                                      f"{', '.join(sorted(allowed))})", key=key).problems
                 del items[key]
         missing = [k for k in required if k not in items]
         if missing:
-            raise LocatedError([Problem(self.doc.file, self.line, f"{what}: missing key {k!r}")
-                                for k in missing])
+            raise LocatedError(unknown or [
+                Problem(self.doc.file, self.line, f"{what}: missing key {k!r}") for k in missing])
+        self.doc.problems.extend(unknown)
         return items
 
     def sequence(self, what: str | None = None) -> list[Node]:
