@@ -29,6 +29,7 @@ from pathlib import Path
 
 import yaml
 
+import located_yaml
 from decoder import protocol as p
 
 DASHBOARD_TASKS: tuple[str, ...] = (
@@ -128,75 +129,54 @@ def check_operation(op: str, *, where: str) -> p.Request:
     return req
 
 
-def _where(path: str, node: yaml.Node) -> str:
-    return f"{path}:{node.start_mark.line + 1}"
-
-
-def _mapping(path: str, node: yaml.Node, allowed: set[str], required: set[str],
-             what: str) -> dict[str, yaml.Node]:
-    if not isinstance(node, yaml.MappingNode):
-        raise ProgramError(f"{_where(path, node)}: {what} must be a mapping")
-    out: dict[str, yaml.Node] = {}
-    for k, v in node.value:
-        key = k.value if isinstance(k, yaml.ScalarNode) else None
-        if key not in allowed:
-            raise ProgramError(f"{_where(path, k)}: unknown key {key!r} in {what} (allowed: "
-                               f"{', '.join(sorted(allowed))})")
-        if key in out:
-            raise ProgramError(f"{_where(path, k)}: {key!r} given twice in {what}")
-        out[key] = v
-    for key in sorted(required - set(out)):
-        raise ProgramError(f"{_where(path, node)}: {what} needs {key!r}")
-    return out
-
-
-def _scalar(path: str, node: yaml.Node, what: str) -> str:
-    if not isinstance(node, yaml.ScalarNode) or node.value == "":
-        raise ProgramError(f"{_where(path, node)}: {what} must be a non-empty string")
-    return str(node.value)
-
-
 def parse_program(text: str, path: str = "<string>") -> Program:
+    """Parse and check a program's YAML ``text``; every error, ``file:line: message``."""
     try:
-        root = yaml.compose(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        line = mark.line + 1 if mark is not None else 1
-        raise ProgramError(f"{path}:{line}: not valid YAML ({getattr(e, 'problem', e)})") from None
-    if root is None:
-        raise ProgramError(f"{path}:1: empty program")
-    top = _mapping(path, root, {"program", "robot", "saved", "tasks", "description"},
-                   {"tasks"}, "the program")
-    prog = Program(name=_scalar(path, top["program"], "program") if "program" in top else "program",
-                   robot=_scalar(path, top["robot"], "robot") if "robot" in top else "",
+        doc = located_yaml.parse(text, path, syntax="not valid YAML")
+        if doc.root is None:
+            raise ProgramError(f"{path}:1: empty program")
+        return doc.run(_program, doc.root, path)
+    except located_yaml.LocatedError as e:
+        raise ProgramError(str(e)) from None
+
+
+def _program(root: located_yaml.Node, path: str) -> Program:
+    top = root.fields("the program", required=("tasks",),
+                      optional=("program", "robot", "saved", "description"))
+    prog = Program(name=top["program"].text("program") if "program" in top else "program",
+                   robot=top["robot"].text("robot") if "robot" in top else "",
                    source=path)
-    tasks = top["tasks"]
-    if not isinstance(tasks, yaml.SequenceNode):
-        raise ProgramError(f"{_where(path, tasks)}: tasks must be a list")
-    for tnode in tasks.value:
-        t = _mapping(path, tnode, {"task", "operations"}, {"task", "operations"}, "a task")
-        task = Task(_scalar(path, t["task"], "task"))
-        ops = t["operations"]
-        if not isinstance(ops, yaml.SequenceNode):
-            raise ProgramError(f"{_where(path, ops)}: operations must be a list")
-        for onode in ops.value:
-            if isinstance(onode, yaml.ScalarNode):
-                fields = {"op": onode}
-            else:
-                fields = _mapping(path, onode, {"op", "gesture"}, {"op"}, "an operation")
-            op = _scalar(path, fields["op"], "op")
-            check_operation(op, where=_where(path, fields["op"]))
-            gesture = _scalar(path, fields["gesture"], "gesture") if "gesture" in fields else ""
-            task.operations.append(Operation(op, gesture, fields["op"].start_mark.line + 1))
+    for tnode in top["tasks"].sequence("tasks"):
+        t = tnode.fields("a task", required=("task", "operations"))
+        task = Task(t["task"].text("task"))
+        for onode in t["operations"].sequence("operations"):
+            operation = root.doc.attempt(_operation, onode)
+            if operation is not None:
+                task.operations.append(operation)
         prog.tasks.append(task)
     return prog
 
 
+def _operation(node: located_yaml.Node) -> Operation:
+    fields = {"op": node} if node.is_scalar else node.fields(
+        "an operation", required=("op",), optional=("gesture",))
+    opnode = fields["op"]
+    op = opnode.text("op")
+    try:
+        check_operation(op, where=opnode.where)
+    except ProgramError as e:
+        raise opnode.error(str(e).removeprefix(f"{opnode.where}: ")) from None
+    gesture = fields["gesture"].text("gesture") if "gesture" in fields else ""
+    return Operation(op, gesture, opnode.line)
+
+
 def load_program(path: str | Path) -> Program:
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        text = located_yaml.read_text(path)
     except OSError as e:
         raise ProgramError(f"{path}:1: cannot read: {e.strerror or e}") from None
+    except located_yaml.LocatedError as e:
+        raise ProgramError(str(e)) from None
     return parse_program(text, str(path))
 
 
