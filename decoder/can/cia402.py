@@ -225,23 +225,24 @@ class Statusword:
     following_error: bool = False
 
 
+#: (field of :class:`Statusword`, its statusword bit): the flags beside the state bits.
+STATUSWORD_FLAGS: tuple[tuple[str, int], ...] = (
+    ("voltage_enabled", SW_VOLTAGE_ENABLED),
+    ("warning", SW_WARNING),
+    ("remote", SW_REMOTE),
+    ("target_reached", SW_TARGET_REACHED),
+    ("internal_limit", SW_INTERNAL_LIMIT),
+    ("follows_command", SW_FOLLOWS_COMMAND),
+    ("following_error", SW_FOLLOWING_ERROR),
+)
+
+
 def encode_statusword(status: Statusword) -> int:
     """The 16-bit statusword for a state and its flags (bits 8, 14, 15 are zero)."""
     word = STATE_BITS[status.state]
-    if status.voltage_enabled:
-        word |= SW_VOLTAGE_ENABLED
-    if status.warning:
-        word |= SW_WARNING
-    if status.remote:
-        word |= SW_REMOTE
-    if status.target_reached:
-        word |= SW_TARGET_REACHED
-    if status.internal_limit:
-        word |= SW_INTERNAL_LIMIT
-    if status.follows_command:
-        word |= SW_FOLLOWS_COMMAND
-    if status.following_error:
-        word |= SW_FOLLOWING_ERROR
+    for name, bit in STATUSWORD_FLAGS:
+        if getattr(status, name):
+            word |= bit
     return word
 
 
@@ -252,16 +253,7 @@ def decode_statusword(statusword: int) -> Statusword:
     state = state_from_statusword(statusword)
     if state is None:
         raise ValueError(f"statusword 0x{statusword:04X} encodes no CiA 402 state")
-    return Statusword(
-        state=state,
-        voltage_enabled=bool(statusword & SW_VOLTAGE_ENABLED),
-        warning=bool(statusword & SW_WARNING),
-        remote=bool(statusword & SW_REMOTE),
-        target_reached=bool(statusword & SW_TARGET_REACHED),
-        internal_limit=bool(statusword & SW_INTERNAL_LIMIT),
-        follows_command=bool(statusword & SW_FOLLOWS_COMMAND),
-        following_error=bool(statusword & SW_FOLLOWING_ERROR),
-    )
+    return Statusword(state, **{name: bool(statusword & bit) for name, bit in STATUSWORD_FLAGS})
 
 
 class PowerStateMachine:
