@@ -33,6 +33,7 @@ __all__ = [
     "body_skeleton",
     "hand_path_length",
     "sample_arm_pose",
+    "still_skeleton",
 ]
 
 #: Every point the model computes. The first 18 are the COCO/OpenPose order.
@@ -222,6 +223,32 @@ def hand_path_length(model: BodyModel, q0: np.ndarray, q1: np.ndarray, n: int = 
         wr = _arm_chain(model, side, sh, qa)["hand_tip"]
         best = max(best, float(np.linalg.norm(np.diff(wr, axis=0), axis=1).sum()))
     return best
+
+
+def still_skeleton(model: BodyModel, upper: dict[str, np.ndarray], fore: dict[str, np.ndarray]
+                   ) -> np.ndarray:
+    """All master joints in B, (M, 3) metres: ``model`` standing still, head straight, each
+    arm (``"r"``, ``"l"``) with its upper arm along ``upper[side]`` and its forearm along
+    ``fore[side]`` (unit vectors in B), the hand continuing the forearm.
+
+    For poses given as segment directions rather than angles (the vocabulary linter's
+    grid); shoulders (lifted with the arm's elevation), neck and the hand's points as
+    :func:`body_skeleton` places them.
+    """
+    pts = model.rest.copy()
+    theta = {s: np.array([np.arccos(np.clip(-float(upper[s][2]), -1.0, 1.0))]) for s in "rl"}
+    sr, sl = _shoulders(model, theta["r"], theta["l"])
+    pts[_J["neck"]] = 0.5 * (sr[0] + sl[0])
+    for side, sh in (("r", sr[0]), ("l", sl[0])):
+        u, f = np.asarray(upper[side], float), np.asarray(fore[side], float)
+        elbow = sh + model.upper_arm * u
+        wrist = elbow + model.forearm * f
+        for part, p in (("shoulder", sh), ("elbow", elbow), ("wrist", wrist),
+                        ("hand", wrist + 0.40 * model.hand * f),
+                        ("hand_tip", wrist + 0.95 * model.hand * f),
+                        ("thumb", wrist + 0.45 * model.hand * f)):
+            pts[_J[f"{side}_{part}"]] = p
+    return pts
 
 
 def body_skeleton(model: BodyModel, q: np.ndarray, *, sway: np.ndarray, yaw: np.ndarray,
