@@ -38,7 +38,8 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
+import located_yaml
+from located_yaml import Node
 
 __all__ = [
     "ALL_GESTURES",
@@ -230,7 +231,8 @@ class PerformerSpec:
                            and math.isfinite(c) and abs(c) <= 10.0 for c in self.hand_origin)):
             raise ScriptError(f"{where}: hand_origin must be [x, y, z] in metres (|c| <= 10), "
                               f"got {self.hand_origin!r}")
-        if not self.sensors or any(s not in _SENSORS for s in self.sensors) \
+        if not self.sensors or any(not isinstance(s, str) or s not in _SENSORS
+                                   for s in self.sensors) \
                 or len(set(self.sensors)) != len(self.sensors):
             raise ScriptError(f"{where}: sensors must be a non-empty list of body, hand; "
                               f"got {list(self.sensors)!r}")
@@ -309,7 +311,7 @@ def parse_duration(value: Any) -> float:
     return seconds
 
 
-# --- YAML with line numbers -------------------------------------------------
+# --- the shorthand ------------------------------------------------------------
 
 _SHORTHAND = re.compile(
     r"^(?P<lead>\s*-\s+)"
@@ -330,115 +332,58 @@ def _rewrite_shorthand(text: str) -> str:
     return "\n".join(out) + "\n"
 
 
-@dataclass(slots=True)
-class _Node:
-    value: Any
-    line: int
-    keylines: dict[str, int] = field(default_factory=dict)
-    """For a mapping: the line of each key."""
-
-
-def _to_tree(node: yaml.Node, where: str) -> _Node:
-    """Compose-tree → plain values wrapped with their 1-based line; duplicate keys are errors."""
-    line = node.start_mark.line + 1
-    if isinstance(node, yaml.MappingNode):
-        out: dict[str, _Node] = {}
-        keylines: dict[str, int] = {}
-        for knode, vnode in node.value:
-            key = _to_tree(knode, where)
-            if not isinstance(key.value, str):
-                raise ScriptError(f"{where}:{key.line}: keys must be names, got {key.value!r}")
-            if key.value in out:
-                raise ScriptError(f"{where}:{key.line}: duplicate key {key.value!r} "
-                                  f"(first on line {keylines[key.value]})")
-            keylines[key.value] = key.line
-            out[key.value] = _to_tree(vnode, where)
-        return _Node(out, line, keylines)
-    if isinstance(node, yaml.SequenceNode):
-        return _Node([_to_tree(n, where) for n in node.value], line)
-    value = yaml.SafeLoader.construct_scalar(_SCALAR_LOADER, node)
-    tag = node.tag
-    if tag.endswith(":int"):
-        value = _SCALAR_LOADER.construct_yaml_int(node)
-    elif tag.endswith(":float"):
-        value = _SCALAR_LOADER.construct_yaml_float(node)
-    elif tag.endswith(":bool"):
-        value = _SCALAR_LOADER.construct_yaml_bool(node)
-    elif tag.endswith(":null"):
-        value = None
-    elif not tag.endswith(":str"):
-        raise ScriptError(f"{where}:{line}: unsupported YAML value {value!r} ({tag})")
-    return _Node(value, line)
-
-
-_SCALAR_LOADER = yaml.SafeLoader("")
-
-
 def _unknown(kind: str, name: str, known: tuple[str, ...] | list[str]) -> str:
     close = difflib.get_close_matches(name, list(known), n=1)
     hint = f" (did you mean {close[0]!r}?)" if close else ""
     return f"unknown {kind} {name!r}{hint}; known: {', '.join(known)}"
 
 
-def _performer_from(node: _Node, where: str) -> PerformerSpec:
-    if not isinstance(node.value, dict):
-        raise ScriptError(f"{where}:{node.line}: performer must be a mapping")
+def _performer_from(node: Node) -> PerformerSpec:
+    if not node.is_mapping:
+        raise node.error("performer must be a mapping")
+    items = node.fields("performer", optional=_PERFORMER_KEYS)
     values: dict[str, Any] = {}
-    for key, v in node.value.items():
-        if key not in _PERFORMER_KEYS:
-            raise ScriptError(f"{where}:{node.keylines[key]}: "
-                              f"{_unknown('performer key', key, _PERFORMER_KEYS)}")
-        if key == "sensors":
-            items = v.value if isinstance(v.value, list) else [v]
-            values[key] = tuple(i.value for i in items)
-        elif key == "hand_origin":
-            items = v.value if isinstance(v.value, list) else [v]
-            values[key] = tuple(float(i.value) if isinstance(i.value, int)
-                                and not isinstance(i.value, bool) else i.value for i in items)
+    for key, v in items.items():
+        if key in ("sensors", "hand_origin"):
+            raw = [i.value(f"performer.{key}") for i in v.sequence()] if v.is_sequence \
+                else [v.value(f"performer.{key}")]
+            values[key] = tuple(float(c) if key == "hand_origin" and isinstance(c, int)
+                                and not isinstance(c, bool) else c for c in raw)
         else:
-            val = v.value
+            val = v.value(f"performer.{key}")
             if isinstance(val, int) and not isinstance(val, bool) and key not in ("seed",):
                 val = float(val)
             values[key] = val
     spec = PerformerSpec(**values)
-    bad_line = node.line
     try:
         spec.validate("performer")
     except ScriptError as e:
         # point at the offending key when we can
         msg = str(e)
-        for key in node.value:
-            if msg.startswith(f"performer: {key} "):
-                bad_line = node.keylines[key]
-        raise ScriptError(f"{where}:{bad_line}: {msg}") from None
+        key = next((k for k in items if msg.startswith(f"performer: {k} ")), None)
+        raise node.error(msg, key=key) from None
     return spec
 
 
-def _step_from(node: _Node, where: str, index: int) -> Step:
-    if not isinstance(node.value, dict):
-        raise ScriptError(f"{where}:{node.line}: step {index + 1} must be a mapping like "
-                          f"'- gesture: UP, for: 1s', got {node.value!r}")
-    d = node.value
-    keys = ("gesture", "for", "modality", "at")
-    for key in d:
-        if key not in keys:
-            raise ScriptError(f"{where}:{node.keylines[key]}: "
-                              f"{_unknown('step key', key, keys)}")
+def _step_from(node: Node, index: int) -> Step:
+    if not node.is_mapping:
+        raise node.error(f"step {index + 1} must be a mapping like "
+                         f"'- gesture: UP, for: 1s', got {node.kind}")
+    d = node.fields(f"step {index + 1}", optional=("gesture", "for", "modality", "at"))
     if "gesture" not in d:
-        raise ScriptError(f"{where}:{node.line}: step {index + 1} has no gesture")
+        raise node.error(f"step {index + 1} has no gesture")
     g = d["gesture"]
-    duration = d["for"].value if "for" in d else None
-    modality = d["modality"].value if "modality" in d else None
+    what = f"step {index + 1}"
+    duration = d["for"].value(f"{what} for") if "for" in d else None
+    modality = d["modality"].value(f"{what} modality") if "modality" in d else None
     at = None
     if "at" in d:
-        at = [i.value for i in d["at"].value] if isinstance(d["at"].value, list) \
-            else d["at"].value
+        at = [i.value(f"{what} at") for i in d["at"].sequence()] if d["at"].is_sequence \
+            else d["at"].value(f"{what} at")
     try:
-        return _make_step(g.value, duration, modality, node.line, at)
+        return _make_step(g.value(f"{what} gesture"), duration, modality, node.line, at)
     except _StepError as e:
-        line = {"gesture": g.line, "for": d.get("for", g).line,
-                "modality": d.get("modality", g).line, "at": d.get("at", g).line}[e.key]
-        raise ScriptError(f"{where}:{line}: {e}") from None
+        raise d.get(e.key, g).error(str(e)) from None
 
 
 class _StepError(ValueError):
@@ -502,38 +447,39 @@ def load_script(path_or_text: str | Path) -> Script:
 
 def _parse(text: str, where: str) -> Script:
     try:
-        root = yaml.compose(_rewrite_shorthand(text), Loader=yaml.SafeLoader)
-    except yaml.MarkedYAMLError as e:
-        mark = e.problem_mark or e.context_mark
-        line = mark.line + 1 if mark is not None else 0
-        raise ScriptError(f"{where}:{line}: YAML error: {e.problem or e.context}") from None
-    except yaml.YAMLError as e:
-        raise ScriptError(f"{where}: YAML error: {e}") from None
-    if root is None:
-        raise ScriptError(f"{where}:1: empty script (it needs a 'steps:' list)")
-    tree = _to_tree(root, where)
-    if not isinstance(tree.value, dict):
-        raise ScriptError(f"{where}:{tree.line}: a script is a mapping with 'steps:' "
-                          f"(and optionally 'performer:', 'description:')")
-    top_keys = ("performer", "steps", "description")
-    for key in tree.value:
-        if key not in top_keys:
-            raise ScriptError(f"{where}:{tree.keylines[key]}: "
-                              f"{_unknown('top-level key', key, top_keys)}")
-    performer = (_performer_from(tree.value["performer"], where)
-                 if "performer" in tree.value else PerformerSpec())
-    if "steps" not in tree.value:
-        raise ScriptError(f"{where}:{tree.line}: the script has no 'steps:' list")
-    steps_node = tree.value["steps"]
-    if not isinstance(steps_node.value, list) or not steps_node.value:
-        raise ScriptError(f"{where}:{steps_node.line}: 'steps:' must be a non-empty list")
-    steps = tuple(_step_from(n, where, i) for i, n in enumerate(steps_node.value))
-    _check_pointing(steps, where)
-    desc = tree.value.get("description")
-    if desc is not None and not isinstance(desc.value, str):
-        raise ScriptError(f"{where}:{desc.line}: description must be text")
-    return Script(steps=steps, performer=performer, source=where,
-                  description=desc.value if desc is not None else "")
+        doc = located_yaml.parse(_rewrite_shorthand(text), where, syntax="YAML error")
+        if doc.root is None:
+            raise ScriptError(f"{where}:1: empty script (it needs a 'steps:' list)")
+        return doc.run(_script, doc.root)
+    except located_yaml.LocatedError as e:
+        raise ScriptError(str(e)) from None
+
+
+def _script(tree: Node) -> Script:
+    doc = tree.doc
+    if not tree.is_mapping:
+        raise tree.error("a script is a mapping with 'steps:' (and optionally 'performer:', "
+                         "'description:')")
+    top = tree.fields("the script", optional=("performer", "steps", "description"))
+    performer = PerformerSpec()
+    if "performer" in top:
+        performer = doc.attempt(_performer_from, top["performer"]) or performer
+    if "steps" not in top:
+        raise tree.error("the script has no 'steps:' list")
+    steps_node = top["steps"]
+    if not steps_node.is_sequence or not steps_node.sequence():
+        raise steps_node.error("'steps:' must be a non-empty list")
+    steps = [doc.attempt(_step_from, n, i) for i, n in enumerate(steps_node.sequence())]
+    if doc.problems:
+        raise located_yaml.LocatedError(doc.problems)
+    checked = tuple(st for st in steps if st is not None)
+    _check_pointing(checked, doc.file)
+    desc = top.get("description")
+    description = desc.value() if desc is not None else ""
+    if not isinstance(description, str):
+        raise desc.error("description must be text")
+    return Script(steps=checked, performer=performer, source=doc.file,
+                  description=description)
 
 
 def _check_pointing(steps: tuple[Step, ...], where: str) -> None:
