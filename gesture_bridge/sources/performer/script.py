@@ -437,9 +437,11 @@ def load_script(path_or_text: str | Path) -> Script:
         path = Path(path_or_text)
         where = str(path)
         try:
-            text = path.read_text(encoding="utf-8")
+            text = located_yaml.read_text(path)
         except OSError as e:
             raise ScriptError(f"{where}: cannot read script: {e.strerror or e}") from None
+        except located_yaml.LocatedError as e:
+            raise ScriptError(str(e)) from None
     else:
         text, where = str(path_or_text), "<script>"
     return _parse(text, where)
