@@ -155,6 +155,13 @@ class JogError(DecoderError, ValueError):
     """A jog the servo loop cannot execute (unknown arm, bad axis, frame or speed)."""
 
 
+def _is_rotation(matrix: object) -> bool:
+    """Whether ``matrix`` is a proper 3×3 rotation (orthonormal within 1e-6, det +1)."""
+    rot = np.asarray(matrix, dtype=float)
+    return (rot.shape == (3, 3) and np.allclose(rot.T @ rot, np.eye(3), atol=1e-6)
+            and np.linalg.det(rot) >= 0.0)
+
+
 @dataclass(frozen=True)
 class JogCommand:
     """Hold-to-run Cartesian jog of one arm.
@@ -397,14 +404,23 @@ class ServoLoop:
         for grip in self._grips.values():
             grip.target = None
 
+    def _check_free(self, arm: str, where: str = "") -> None:
+        """JogError if ``arm`` is no arm of this robot (``where`` prefixes that message) or
+        runs a plan."""
+        if arm not in self._arms:
+            raise JogError(f"{where}unknown arm {arm!r} (arms: {', '.join(self._arms)})")
+        self._check_not_running(arm)
+
+    def _check_not_running(self, arm: str) -> None:
+        """JogError if ``arm`` runs a plan, naming the plan and its tag."""
+        run = self._busy.get(arm)
+        if run is not None:
+            raise JogError(f"arm {arm} is running {run.plan.name} ({run.tag})")
+
     def validate_jog(self, cmd: JogCommand) -> None:
         """Raise :class:`JogError` saying what is wrong with ``cmd`` (including an arm that is
         running a plan), else return None."""
-        if cmd.arm not in self._arms:
-            raise JogError(f"unknown arm {cmd.arm!r} (arms: {', '.join(self._arms)})")
-        run = self._busy.get(cmd.arm)
-        if run is not None:
-            raise JogError(f"arm {cmd.arm} is running {run.plan.name} ({run.tag})")
+        self._check_free(cmd.arm)
         axis = np.asarray(cmd.axis, dtype=float)
         if axis.shape != (6,) or np.count_nonzero(axis) != 1 or float(np.abs(axis).max()) != 1.0:
             raise JogError(f"jog axis must be 6 numbers with exactly one ±1, got {cmd.axis!r}")
@@ -414,14 +430,8 @@ class ServoLoop:
                     f"unknown jog frame {cmd.frame!r}: the servo loop takes 'base', 'tool' or "
                     "a 3x3 rotation base_R_frame of a user frame"
                 )
-        else:
-            rot = np.asarray(cmd.frame, dtype=float)
-            if (
-                rot.shape != (3, 3)
-                or not np.allclose(rot.T @ rot, np.eye(3), atol=1e-6)
-                or np.linalg.det(rot) < 0.0
-            ):
-                raise JogError("jog frame rotation must be a proper 3x3 rotation matrix")
+        elif not _is_rotation(cmd.frame):
+            raise JogError("jog frame rotation must be a proper 3x3 rotation matrix")
         if not (math.isfinite(cmd.speed) and 0.0 <= cmd.speed <= 1.0):
             raise JogError(f"jog speed must be in 0..1, got {cmd.speed!r}")
         if not math.isfinite(cmd.deadline):
@@ -448,19 +458,12 @@ class ServoLoop:
     def validate_servo(self, target: ServoTarget) -> None:
         """Raise :class:`JogError` saying what is wrong with ``target`` (an unknown arm, one
         running a plan, a non-finite pose, a rotation that is not one), else None."""
-        if target.arm not in self._arms:
-            raise JogError(f"unknown arm {target.arm!r} (arms: {', '.join(self._arms)})")
-        run = self._busy.get(target.arm)
-        if run is not None:
-            raise JogError(f"arm {target.arm} is running {run.plan.name} ({run.tag})")
+        self._check_free(target.arm)
         p = np.asarray(target.position, dtype=float)
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise JogError(f"servo position must be 3 finite numbers, got {target.position!r}")
-        if target.rotation is not None:
-            rot = np.asarray(target.rotation, dtype=float)
-            if (rot.shape != (3, 3) or not np.allclose(rot.T @ rot, np.eye(3), atol=1e-6)
-                    or np.linalg.det(rot) < 0.0):
-                raise JogError("servo rotation must be a proper 3x3 rotation matrix")
+        if target.rotation is not None and not _is_rotation(target.rotation):
+            raise JogError("servo rotation must be a proper 3x3 rotation matrix")
         if not (math.isfinite(target.speed) and 0.0 < target.speed <= 1.0):
             raise JogError(f"servo speed must be in (0, 1], got {target.speed!r}")
         if not math.isfinite(target.deadline):
@@ -501,9 +504,7 @@ class ServoLoop:
         if grip is None:
             raise JogError(f"arm {arm!r} has no gripper (grippers: "
                            f"{', '.join(self._grips) or 'none'})")
-        run = self._busy.get(arm)
-        if run is not None:
-            raise JogError(f"arm {arm} is running {run.plan.name} ({run.tag})")
+        self._check_not_running(arm)
         q = np.asarray(positions, dtype=float)
         if q.shape != grip.idx.shape or not np.all(np.isfinite(q)):
             raise JogError(f"gripper target must be {len(grip.idx)} finite finger positions")
@@ -580,13 +581,8 @@ class ServoLoop:
             )
         arms = []
         for name in plan.arms:
-            arm = self._arms.get(name)
-            if arm is None:
-                raise JogError(f"plan {plan.name}: unknown arm {name!r} (arms: "
-                               f"{', '.join(self._arms)})")
-            run = self._busy.get(name)
-            if run is not None:
-                raise JogError(f"arm {name} is running {run.plan.name} ({run.tag})")
+            self._check_free(name, f"plan {plan.name}: ")
+            arm = self._arms[name]
             if arm.jog is not None or arm.servo is not None or not arm.at_rest:
                 raise JogError(f"arm {name} is moving (jog or halt); wait until it is still")
             grip = self._grips.get(name)
