@@ -8,7 +8,8 @@
 3. **Gestures**: the synthetic performer does every gesture of the body
    vocabulary, then of the hand vocabulary; the controller recognizes them and
    drives the decoder. Printed: gesture → command → ack (rtt) → tool
-   displacement, then recognition per gesture and latency percentiles.
+   displacement, then recognition per gesture (scored by :mod:`gesture_bridge.evaluation`,
+   as ``tools/eval_recognition.py`` scores) and latency percentiles.
 
 The demo talks to the decoder only over TCP (the controller never imports it).
 """
@@ -21,14 +22,13 @@ import os
 import socket
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from decoder import protocol as p
 from gesture_bridge.controller import Controller, ControllerOptions, ControllerReport
-from gesture_bridge.frames import GroundTruth
+from gesture_bridge.evaluation import Tally, percentiles_text, score_stream
 from gesture_bridge.link import DecoderLink
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -44,14 +44,6 @@ def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-def percentiles(values_ms: list[float]) -> str:
-    if not values_ms:
-        return "n/a"
-    a = np.asarray(values_ms)
-    return (f"p50 {np.percentile(a, 50):.2f}  p99 {np.percentile(a, 99):.2f}  "
-            f"max {a.max():.2f} ms  (n={len(a)})")
 
 
 class StateTrack:
@@ -149,38 +141,15 @@ async def scripted_jogs(port: int) -> None:
         print(f"JOG while stopped → {p.format_reply(refused)}")
         await link.request("ENABLE")
         print(f"ENABLE → drives={(await _state(link))['drives']}")
-        print(f"JOG rtt: {percentiles(rtts)}")
+        print(f"JOG rtt: {percentiles_text(rtts)}")
     finally:
         await link.close()
 
 
-@dataclass
-class GestureScore:
-    performed: int = 0
-    recognized: int = 0
-    latencies: list[float] | None = None
-
-
-def score(labels: list[GroundTruth], report: ControllerReport, slack: float = 0.5) -> dict:
-    """Per gesture: performed, recognized (a start event inside its span), decision latency."""
-    starts: dict[str, list[float]] = {}
-    for ev in report.events:
-        if ev.phase == "start":
-            starts.setdefault(ev.gesture, []).append(ev.t)
-    out: dict[str, GestureScore] = {}
-    for lab in labels:
-        if lab.gesture in ("idle", "random"):
-            continue
-        s = out.setdefault(lab.gesture, GestureScore(latencies=[]))
-        s.performed += 1
-        hits = [t for t in starts.get(lab.gesture, []) if lab.start - slack <= t <= lab.end + slack]
-        if hits:
-            s.recognized += 1
-            s.latencies.append(max(0.0, hits[0] - lab.start) * 1e3)
-    return out
-
-
-async def gesture_phase(port: int, name: str, vocabulary: Path, script: Path) -> tuple:
+async def gesture_phase(port: int, name: str, vocabulary: Path, script: Path,
+                        tally: Tally) -> ControllerReport:
+    """Part 2: the performer's script through the controller; its score is added to
+    ``tally`` (:func:`gesture_bridge.evaluation.score_stream`, the evaluation's scorer)."""
     print(f"\n== 2{'ab'[name == 'hand']}. Gestures ({name}): {script.relative_to(ROOT)} "
           f"with {vocabulary.relative_to(ROOT)} ==")
     track = StateTrack()
@@ -197,6 +166,7 @@ async def gesture_phase(port: int, name: str, vocabulary: Path, script: Path) ->
     report = await ctl.run()
     await asyncio.sleep(0.3)
     await monitor.close()
+    score_stream(tally, ctl.vocabulary, labels, report.events, where=f"demo {name}")
     # gesture → command → ack → displacement
     print(f"{'t s':>7}  {'gesture':12} {'command':34} {'ack':22} {'rtt ms':>7}  "
           f"{'tool mm (dx,dy,dz)':>22}")
@@ -217,7 +187,7 @@ async def gesture_phase(port: int, name: str, vocabulary: Path, script: Path) ->
         rtt = f"{rec.rtt_ns / 1e6:7.2f}" if rec.rtt_ns is not None else "      -"
         ack = rec.reply.split(" ", 1)[1] if " " in rec.reply else rec.reply
         print(f"{cmd.t:7.2f}  {cmd.gesture:12} {cmd.line:34} {ack[:22]:22} {rtt}  {disp:>22}")
-    return labels, report
+    return report
 
 
 async def run_demo() -> int:
@@ -226,22 +196,23 @@ async def run_demo() -> int:
     proc = await _start_decoder(port)
     try:
         await scripted_jogs(port)
-        results = []
-        for name, vocab, script in PHASES:
-            results.append(await gesture_phase(port, name, vocab, script))
+        tally = Tally()
+        reports = [await gesture_phase(port, name, vocab, script, tally)
+                   for name, vocab, script in PHASES]
         print("\n== Summary ==")
         print(f"{'gesture':12} {'performed':>9} {'recognized':>10} {'rate':>6} "
               f"{'decision latency ms (median)':>30}")
         all_ok = True
-        rtts: list[float] = []
-        for labels, report in results:
-            for g, s in score(labels, report).items():
-                rate = s.recognized / s.performed if s.performed else 0.0
-                all_ok &= s.recognized == s.performed
-                lat = f"{np.median(s.latencies):.0f}" if s.latencies else "-"
-                print(f"{g:12} {s.performed:9d} {s.recognized:10d} {rate:6.0%} {lat:>30}")
-            rtts += [r.rtt_ns / 1e6 for r in report.commands if r.rtt_ns is not None]
-        print(f"command rtt (controller link, all commands incl. refreshes): {percentiles(rtts)}")
+        for g, performed in tally.performed.items():
+            correct = tally.correct[g]
+            all_ok &= correct == performed
+            lat = tally.latency.get(g)
+            med = f"{np.median(lat) * 1e3:.0f}" if lat else "-"
+            print(f"{g:12} {performed:9d} {correct:10d} {correct / performed:6.0%} {med:>30}")
+        rtts = [r.rtt_ns / 1e6 for report in reports for r in report.commands
+                if r.rtt_ns is not None]
+        print(f"command rtt (controller link, all commands incl. refreshes): "
+              f"{percentiles_text(rtts)}")
         print(f"demo took {time.monotonic() - started:.0f} s")
         return 0 if all_ok else 1
     finally:

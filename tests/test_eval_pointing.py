@@ -1,28 +1,29 @@
-"""tools/eval_pointing.py on a tiny configuration: the pipeline error on noise-free input, the
-statistics in the paper's shape, and the command line."""
+"""The pointing experiment (gesture_bridge.evaluation.pointing_experiment) on a tiny
+configuration: the pipeline error on noise-free input, the statistics in the paper's shape,
+and tools/eval_pointing.py's command line (a subprocess)."""
 
 from __future__ import annotations
 
-import importlib
-import io
 import json
+import subprocess
 import sys
-from contextlib import redirect_stdout
 from pathlib import Path
 
 import numpy as np
 
+from gesture_bridge.evaluation import pointing_experiment as ev
 from gesture_bridge.tracking.cell import CellCalibration
 from gesture_bridge.vocabulary import load_vocabulary
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tools"))
-ev = importlib.import_module("eval_pointing")
+TOOL = REPO / "tools" / "eval_pointing.py"
+CELL = REPO / "vocabularies" / "cells" / "cocohrip.yaml"
+VOCABULARY = REPO / "vocabularies" / "pointing.yaml"
 
 
 def test_noise_free_pointings_land_within_1_mm_and_every_one_moves():
-    cell = CellCalibration.from_yaml(ev.CELL)
-    vocab = load_vocabulary(ev.VOCABULARY)
+    cell = CellCalibration.from_yaml(CELL)
+    vocab = load_vocabulary(VOCABULARY)
     ps = ev.run_pointings(cell, vocab, "none", markers=["H3", "V1"], reps=2, seed=2)
     assert [(p.marker, p.rep) for p in ps] == [("H3", 0), ("H3", 1), ("V1", 0), ("V1", 1)]
     assert all(p.confirmed for p in ps)
@@ -38,8 +39,8 @@ def test_noise_free_pointings_land_within_1_mm_and_every_one_moves():
 
 
 def test_leap_noise_gives_millimetre_errors_that_the_pipeline_reports():
-    cell = CellCalibration.from_yaml(ev.CELL)
-    vocab = load_vocabulary(ev.VOCABULARY)
+    cell = CellCalibration.from_yaml(CELL)
+    vocab = load_vocabulary(VOCABULARY)
     ps = ev.run_pointings(cell, vocab, "leap", markers=["H2"], reps=3, seed=5,
                           filter_preset="paper_leap_ur10")
     errs = [p.error_mm for p in ps if p.confirmed]
@@ -49,15 +50,17 @@ def test_leap_noise_gives_millimetre_errors_that_the_pipeline_reports():
 
 
 def test_the_command_line_prints_tables_and_json():
-    out = io.StringIO()
-    with redirect_stdout(out):
-        rc = ev.main(["--reps", "1", "--markers", "H1", "--models", "none", "--filter", "none"])
-    text = out.getvalue()
+    rc, text = run_tool("--reps", "1", "--markers", "H1", "--models", "none", "--filter", "none")
     assert rc == 0 and "Tables 2 and 4" in text and "PASS  noise-free pipeline error" in text
-    out = io.StringIO()
-    with redirect_stdout(out):
-        rc = ev.main(["--reps", "1", "--markers", "V2", "--models", "none", "--json"])
-    doc = json.loads(out.getvalue())
+    rc, text = run_tool("--reps", "1", "--markers", "V2", "--models", "none", "--json")
+    doc = json.loads(text)
     assert rc == 0 and [r["filter"] for r in doc["runs"]] == ["none", "paper_leap_ur10"]
     assert doc["runs"][0]["markers"][0]["marker"] == "V2"
     assert all(g["met"] for g in doc["goals"])
+
+
+def run_tool(*args: str) -> tuple[int, str]:
+    """``python tools/eval_pointing.py ARGS``: (exit status, stdout)."""
+    proc = subprocess.run([sys.executable, str(TOOL), *args], cwd=REPO, capture_output=True,
+                          text=True, timeout=300)
+    return proc.returncode, proc.stdout

@@ -1,26 +1,28 @@
-"""tools/eval_recognition.py: the scoring rules on hand-built labels and events, and the tool
-end to end in a tiny --quick run and on a labelled JSONL recording."""
+"""gesture_bridge.evaluation's scoring rules on hand-built labels and events, and
+tools/eval_recognition.py end to end (a subprocess) in a tiny --quick run and on a labelled
+JSONL recording."""
 
 from __future__ import annotations
 
-import importlib
-import io
 import json
 import math
+import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from gesture_bridge.evaluation import recognition, scoring, stats
+from gesture_bridge.evaluation.scoring import UNLABELLED, Tally, latency_bound
+from gesture_bridge.evaluation.windows import gesture_windows
 from gesture_bridge.frames import GroundTruth
 from gesture_bridge.recognizers import GestureEvent
 from gesture_bridge.sources import open_source, record
 from gesture_bridge.vocabulary import load_vocabulary, merge, parse_vocabulary
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tools"))
-ev = importlib.import_module("eval_recognition")
+TOOL = REPO / "tools" / "eval_recognition.py"
 
 GESTURES = ("UP", "LEFT", "STOP", "OPEN_PALM")
 MOVING = ("UP", "LEFT")
@@ -39,7 +41,7 @@ def start(g: str, t: float, modality: str = "body", phase: str = "start") -> Ges
 
 
 def score(labels, events, span=None, **kw):
-    return ev.score_run(labels, events, modality="body", gestures=GESTURES, moving=MOVING,
+    return scoring.score_run(labels, events, modality="body", gestures=GESTURES, moving=MOVING,
                         stops=STOPS, span=span, **kw)
 
 
@@ -98,7 +100,7 @@ def test_a_stop_is_missed_only_when_it_never_starts_in_its_window():
     assert first.recognized == "UP" and first.stop_seen
     assert second.recognized is None and not second.stop_seen
     vocab = parse_vocabulary(_TINY_VOCAB)
-    tally = ev.Tally()
+    tally = Tally()
     tally.add(s, vocab, stops=STOPS, frame_period=1 / 30, where="run 0")
     assert tally.stop_misses == ["STOP (run 0)"]
     assert tally.performed["STOP"] == 2 and tally.correct["STOP"] == 0
@@ -126,14 +128,14 @@ def test_background_time_leaves_out_gesture_windows_and_reports_unlabelled_time(
     s = score(labels, [start("UP", 4.7)], span=(0.0, 10.0))
     # UP's window is [4.0, 5.8]; idle 0-4 and 5.8-8; 8-10 has no label
     assert s.exposure_s["idle"] == pytest.approx(4.0 + 2.2)
-    assert s.exposure_s[ev.UNLABELLED] == pytest.approx(2.0)
+    assert s.exposure_s[UNLABELLED] == pytest.approx(2.0)
     assert s.background_s == pytest.approx(10.0 - 1.8)
     assert s.background[("idle", "none")] == 2
 
 
 def test_windows_do_not_overlap_when_gestures_follow_each_other_closely():
     labels = [label("UP", 1.0, 2.0, transition=0.5), label("LEFT", 2.1, 3.0, transition=2.0)]
-    w1, w2 = ev.gesture_windows(labels, GESTURES, slack=0.3)
+    w1, w2 = gesture_windows(labels, GESTURES, slack=0.3)
     assert (w1.start, w1.end) == pytest.approx((0.5, 2.0))
     assert (w2.start, w2.end) == pytest.approx((2.0, 3.3))
     s = score(labels, [start("UP", 1.1), start("LEFT", 2.05)])
@@ -146,23 +148,23 @@ def test_events_of_the_other_modality_are_not_scored():
 
 
 def test_shipped_bindings_that_move_the_robot(shipped):
-    moving = ev.moving_gestures(shipped)
+    moving = scoring.moving_gestures(shipped)
     assert {"UP", "DOWN", "LEFT", "RIGHT", "FORWARD", "BACKWARD", "SWIPE_UP",
             "SWIPE3_LEFT"} <= moving
     assert not {"STOP", "FIST", "OPEN_PALM"} & moving
 
 
 def test_latency_bound_is_hold_plus_a_frame_and_a_swipe_s_stroke_plus_a_frame(shipped):
-    assert ev.latency_bound(shipped.gestures["UP"], 1 / 30, 1.0) == pytest.approx(0.2 + 1 / 30)
-    assert ev.latency_bound(shipped.gestures["STOP"], 1 / 30, 1.0) == pytest.approx(0.1 + 1 / 30)
-    assert ev.latency_bound(shipped.gestures["SWIPE_UP"], 0.01, 0.35) == pytest.approx(0.36)
+    assert latency_bound(shipped.gestures["UP"], 1 / 30, 1.0) == pytest.approx(0.2 + 1 / 30)
+    assert latency_bound(shipped.gestures["STOP"], 1 / 30, 1.0) == pytest.approx(0.1 + 1 / 30)
+    assert latency_bound(shipped.gestures["SWIPE_UP"], 0.01, 0.35) == pytest.approx(0.36)
 
 
 def test_tally_checks_latency_against_the_bound():
     vocab = parse_vocabulary(_TINY_VOCAB)
     s = score([label("UP", 1.0, 2.0, transition=0.5), label("UP", 3.0, 4.0, transition=2.5)],
               [start("UP", 1.2), start("UP", 3.3)])
-    tally = ev.Tally()
+    tally = Tally()
     tally.add(s, vocab, stops=STOPS, frame_period=1 / 30, where="x")
     assert tally.latency["UP"] == pytest.approx([0.2, 0.3])
     assert tally.within_bound["UP"] == 1  # 0.3 s > hold 0.2 s + 1/30 s
@@ -171,8 +173,8 @@ def test_tally_checks_latency_against_the_bound():
 def test_mirrored_hand_is_the_other_side_reflected_in_x(shipped):
     frames = _synthetic_hand_frames()
     hand = next(f.hands[0] for f in frames if f.hands)
-    m = ev.mirrored_hand(hand)
-    assert m.side != hand.side and m.hand_id == hand.hand_id + ev.MIRROR_ID_OFFSET
+    m = recognition.mirrored_hand(hand)
+    assert m.side != hand.side and m.hand_id == hand.hand_id + recognition.MIRROR_ID_OFFSET
     np.testing.assert_allclose(m.palm_position, hand.palm_position * [-1, 1, 1])
     np.testing.assert_allclose(m.fingers[1].joints, hand.fingers[1].joints * [-1, 1, 1])
     assert [f.extended for f in m.fingers] == [f.extended for f in hand.fingers]
@@ -181,11 +183,9 @@ def test_mirrored_hand_is_the_other_side_reflected_in_x(shipped):
 # --- the tool end to end -------------------------------------------------------
 
 def test_quick_run_prints_every_section_and_writes_the_figures(tmp_path):
-    out = io.StringIO()
     path = tmp_path / "figures.json"
-    code = ev.main(["--quick", "-k", "1", "-n", "1", "--idle-minutes", "0.2", "--seed", "3",
-                    "--json", str(path)], out=out)
-    text = out.getvalue()
+    code, text, _ = run_tool("--quick", "-k", "1", "-n", "1", "--idle-minutes", "0.2",
+                             "--seed", "3", "--json", str(path))
     assert code == 0, text
     for heading in ("body confusion", "hand confusion", "per gesture", "false motion triggers",
                     "STOP misses", "recognition cost", "goals"):
@@ -212,9 +212,9 @@ def test_the_same_seed_gives_the_same_figures(tmp_path):
     figures = []
     for i in range(2):
         path = tmp_path / f"f{i}.json"
-        assert ev.main(["-k", "1", "-n", "1", "--idle-minutes", "0", "--layout", "kinect_v2",
+        assert run_tool("-k", "1", "-n", "1", "--idle-minutes", "0", "--layout", "kinect_v2",
                         "--vocabulary", str(REPO / "vocabularies" / "body_jog.yaml"),
-                        "--json", str(path)], out=io.StringIO()) == 0
+                        "--json", str(path))[0] == 0
         d = json.loads(path.read_text())
         figures.append((d["gestures"], d["confusion"], d["false_triggers"]))
     assert figures[0] == figures[1]
@@ -229,10 +229,9 @@ def test_a_labelled_recording_is_scored_like_the_synthetic_run(tmp_path):
                       "  - gesture: idle, for: 1.0s\n")
     rec = tmp_path / "r.jsonl"
     record(open_source(f"synthetic:{script}"), rec)
-    out = io.StringIO()
     path = tmp_path / "figures.json"
-    code = ev.main(["--jsonl", str(rec), "--json", str(path)], out=out)
-    assert code == 0, out.getvalue()
+    code, text, _ = run_tool("--jsonl", str(rec), "--json", str(path))
+    assert code == 0, text
     data = json.loads(path.read_text())
     assert set(data["gestures"]) == {"SWIPE_UP", "FIST"}
     assert data["gestures"]["SWIPE_UP"]["correct"] == 1
@@ -240,22 +239,29 @@ def test_a_labelled_recording_is_scored_like_the_synthetic_run(tmp_path):
     assert data["background_s"]["hand"]["idle"] > 2.0
 
 
-def test_an_unreadable_recording_or_vocabulary_cannot_be_measured(tmp_path, capsys):
-    assert ev.main(["--jsonl", str(tmp_path / "missing.jsonl")], out=io.StringIO()) == 1
-    assert "missing.jsonl" in capsys.readouterr().err
+def test_an_unreadable_recording_or_vocabulary_cannot_be_measured(tmp_path):
+    code, _, err = run_tool("--jsonl", str(tmp_path / "missing.jsonl"))
+    assert code == 1
+    assert "missing.jsonl" in err
     bad = tmp_path / "bad.yaml"
     bad.write_text("vocabulary: x\nmodality: body\ngestures:\n  UP: {kind: postur}\n")
-    assert ev.main(["--quick", "--vocabulary", str(bad)], out=io.StringIO()) == 1
-    assert "bad.yaml:4" in capsys.readouterr().err
+    code, _, err = run_tool("--quick", "--vocabulary", str(bad))
+    assert code == 1
+    assert "bad.yaml:4" in err
 
 
 def test_bad_arguments_are_usage_errors():
-    with pytest.raises(SystemExit) as e:
-        ev.main(["-k", "0"], out=io.StringIO())
-    assert e.value.code == 2
+    assert run_tool("-k", "0")[0] == 2
 
 
 # --- helpers ----------------------------------------------------------------------
+
+def run_tool(*args: str) -> tuple[int, str, str]:
+    """``python tools/eval_recognition.py ARGS``: (exit status, stdout, stderr)."""
+    proc = subprocess.run([sys.executable, str(TOOL), *args], cwd=REPO, capture_output=True,
+                          text=True, timeout=300)
+    return proc.returncode, proc.stdout, proc.stderr
+
 
 _TINY_VOCAB = """
 vocabulary: tiny
@@ -291,13 +297,13 @@ def _synthetic_hand_frames():
 
 
 def test_nan_figures_are_written_as_null():
-    assert ev._plain({"a": math.nan, "b": [np.float64(1.5), math.inf]}) == {
+    assert stats.json_plain({"a": math.nan, "b": [np.float64(1.5), math.inf]}) == {
         "a": None, "b": [1.5, None]}
 
 
 def test_a_gesture_label_is_scored_in_its_gesture_s_modality_and_the_change_noted(shipped):
     notes: list[str] = []
-    labels = ev._own_modality([label("SWIPE_UP", 1.0, 1.3), label("idle", 2.0, 3.0),
+    labels = scoring.own_modality([label("SWIPE_UP", 1.0, 1.3), label("idle", 2.0, 3.0),
                                label("stretch", 3.0, 4.0), label("wave", 4.0, 5.0)],
                               shipped, "r.jsonl", notes)
     assert [lab.modality for lab in labels] == ["hand", "body", "body", "body"]
@@ -309,17 +315,17 @@ def test_a_gesture_label_is_scored_in_its_gesture_s_modality_and_the_change_note
 def test_starts_that_change_the_controller_s_state_in_background_are_counted_by_kind():
     vocab = merge([load_vocabulary(REPO / "vocabularies" / "hand_jog.yaml"),
                    load_vocabulary(REPO / "vocabularies" / "pointing.yaml")])
-    changes = ev.state_changing_gestures(vocab)
+    changes = scoring.state_changing_gestures(vocab)
     assert changes == {"OPEN_PALM": "arm switch", "PISTOL": "pointing confirm"}
     labels = [GroundTruth("rest", 0.0, 60.0, modality="hand")]
     events = [GestureEvent("OPEN_PALM", "start", 10.0, 0, "hand", side="right"),
               GestureEvent("PISTOL", "start", 20.0, 0, "hand", side="right"),
               GestureEvent("FIST", "start", 30.0, 0, "hand", side="right", is_stop=True)]
-    s = ev.score_run(labels, events, modality="hand", gestures=vocab.gestures,
-                     moving=ev.moving_gestures(vocab), stops={"FIST"}, span=(0.0, 60.0),
+    s = scoring.score_run(labels, events, modality="hand", gestures=vocab.gestures,
+                     moving=scoring.moving_gestures(vocab), stops={"FIST"}, span=(0.0, 60.0),
                      changes=changes)
     assert [(row, kind) for row, kind, _ in s.state_changes] == [
         ("rest", "arm switch"), ("rest", "pointing confirm")]
-    tally = ev.Tally()
+    tally = Tally()
     tally.add(s, vocab, stops={"FIST"}, frame_period=1 / 110, where="x")
     assert tally.changes_by_kind == {"arm switch": 1, "pointing confirm": 1}

@@ -39,9 +39,9 @@ Scoring (per stream and modality; events and labels of the other modality are ap
   its p99 latency is within the bound, i.e. ≥ 99 % of its samples are.
 - *Background time*: the stream's time (first to last frame of the modality) outside every
   gesture window: idle, random motion, moves between them. A ``start`` there of a gesture
-  that moves the robot (bound in some mode to a command whose verb is not one of
-  :data:`NON_MOVING_VERBS`: a JOG, a primitive; not a null binding like OPEN_PALM, not
-  STOP/HALT) is a *false trigger*; the rate is false triggers per background minute.
+  that moves the robot (bound in some mode to a request that moves it,
+  ``decoder.protocol.Request.moves_robot``: a JOG, a primitive; not a null binding like
+  OPEN_PALM, not STOP/HALT) is a *false trigger*; the rate is false triggers per background minute.
   Starts there of the other gestures are *spurious* (listed; a spurious STOP stops the
   robot needlessly, which costs time, not safety).
 - *Unintended state changes*: starts in background time of the gestures that change what
@@ -64,6 +64,9 @@ also fed, mirrored (x → -x in G, the other side, another hand id) as the secon
 of a two-hand frame, to a second recognizer whose events are not scored
 (``hand:2 (mirrored)``). Two-hand frames in recordings are timed as they are.
 
+The windows, the scoring and the runs are :mod:`gesture_bridge.evaluation` (the demo
+scores with the same code); this file is the command line and the report.
+
 Exit status: 0 when it measured (goals not met are reported, not errors), 1 when it
 could not (unreadable vocabulary or recording, no frames), 2 on bad arguments.
 """
@@ -75,58 +78,24 @@ import json
 import math
 import sys
 import time
-from array import array
-from collections import Counter
-from collections.abc import Callable, Collection, Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
-import numpy as np
-
-from gesture_bridge.frames import BodyFrame, Frame, GroundTruth, Hand, HandFrame
-from gesture_bridge.frames import mirrored_hand as reflect_hand
-from gesture_bridge.recognizers import GestureEvent, GestureRecognizer
+from gesture_bridge.evaluation.recognition import LAYOUTS, CostMeter, evaluate, synthetic_runs
+from gesture_bridge.evaluation.scoring import NONE, STATE_KINDS, UNLABELLED, Tally
+from gesture_bridge.evaluation.stats import json_plain, percentile
+from gesture_bridge.evaluation.windows import LEAD_S, SLACK_S
+from gesture_bridge.frames import Frame, GroundTruth
 from gesture_bridge.sources import SourceError, open_source
-from gesture_bridge.sources.performer import (
-    BODY_GESTURES,
-    HAND_ACTS,
-    HAND_GESTURES,
-    Performer,
-    make_script,
-    random_performer_params,
-)
-from gesture_bridge.tracking.filters import PRESETS, FrameFilter
-from gesture_bridge.vocabulary import Gesture, Vocabulary, VocabularyError, load_vocabulary, merge
-
-__all__ = [
-    "NON_MOVING_VERBS", "CostMeter", "Outcome", "Report", "RunScore", "StreamResult",
-    "SyntheticRun", "Tally", "Window", "build_report", "confusion_text", "evaluate",
-    "frame_key", "gesture_windows", "latency_bound", "main", "mirrored_hand",
-    "moving_gestures", "run_stream", "score_run", "state_changing_gestures", "synthetic_runs",
-]
+from gesture_bridge.sources.performer import BODY_GESTURES, HAND_GESTURES
+from gesture_bridge.tracking.filters import PRESETS
+from gesture_bridge.vocabulary import Vocabulary, VocabularyError, load_vocabulary, merge
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_VOCABULARIES = (REPO / "vocabularies" / "body_jog.yaml",
                         REPO / "vocabularies" / "hand_jog.yaml")
-
-SLACK_S = 0.3
-"""Default slack after a gesture label's end within which its start still counts (s)."""
-LEAD_S = 0.5
-"""Default lead before a label's start when it carries no transition start (s)."""
-GAP_IDLE_S = 1.0
-"""Idle after every synthetic gesture (s)."""
-MAX_BLOCK_S = 600.0
-"""Longest single idle/random step of a synthetic script (s); longer blocks are split."""
-LAYOUTS = ("coco18", "kinect_v2")
-FLICKER = (0.02, 0.15)
-"""Range of the performers' extended-flag flicker (``PerformerSpec.flicker``)."""
-NONE = "none"
-UNLABELLED = "unlabelled"
-NON_MOVING_VERBS: frozenset[str] = frozenset(
-    {"STOP", "HALT", "ENABLE", "SPEED", "FRAME", "PING", "STATE", "HELLO", "QUIT", "SUBSCRIBE"})
-"""Verbs that do not move the robot; a gesture bound to any other verb can trigger motion."""
-PLACEHOLDER_SAMPLES = {"arm": "left", "speed": "0.5", "target": "0.5 0 -0.1", "approach": "0.1"}
 
 GOAL_RATE = 0.99
 GOAL_FALSE_PER_MIN = 0.1
@@ -135,429 +104,6 @@ LATENCY_PERCENTILE = 99.0
 
 QUICK = {"performers": 6, "repetitions": 3, "idle_minutes": 6.0}
 FULL = {"performers": 20, "repetitions": 5, "idle_minutes": 30.0}
-
-
-# --- scoring (pure) ----------------------------------------------------------------
-
-@dataclass(frozen=True, slots=True)
-class Window:
-    """Where the start event of one performed gesture label is looked for (sensor s)."""
-
-    label: GroundTruth
-    start: float
-    end: float
-
-
-@dataclass(frozen=True, slots=True)
-class Outcome:
-    """How one performed gesture was recognized."""
-
-    gesture: str
-    modality: str
-    recognized: str | None
-    """Gesture of the first start in the window, None if there was none."""
-    latency: float | None
-    """``event.t - label.start`` (s) of that first start when it is correct, else None."""
-    stroke: float
-    """``label.end - label.start`` (s): the hold or stroke time the performer gave it."""
-    stop_seen: bool
-    """A start of the performed gesture itself fell in the window (anywhere)."""
-    repeats: int
-    """Starts in the window after the first."""
-
-
-@dataclass(slots=True)
-class RunScore:
-    """The score of one stream and modality."""
-
-    modality: str
-    outcomes: list[Outcome] = field(default_factory=list)
-    background: Counter = field(default_factory=Counter)
-    """(background row, recognized gesture or ``none``) → count."""
-    background_spans: Counter = field(default_factory=Counter)
-    """Background row → number of labels (``unlabelled`` not counted)."""
-    exposure_s: dict[str, float] = field(default_factory=dict)
-    """Background row → seconds outside every gesture window."""
-    false_triggers: list[tuple[str, GestureEvent]] = field(default_factory=list)
-    """(background row, event) of every moving gesture's start outside the windows."""
-    spurious: list[tuple[str, GestureEvent]] = field(default_factory=list)
-    """Likewise for gestures that do not move the robot."""
-    state_changes: list[tuple[str, str, GestureEvent]] = field(default_factory=list)
-    """(background row, kind, event) of every state-changing gesture's start there."""
-
-    @property
-    def background_s(self) -> float:
-        return sum(self.exposure_s.values())
-
-
-def _window_start(label: GroundTruth, lead: float) -> float:
-    ts = label.extra.get("transition_start") if label.extra else None
-    if isinstance(ts, (int, float)) and not isinstance(ts, bool) and math.isfinite(ts) \
-            and ts <= label.start:
-        return float(ts)
-    return label.start - lead
-
-
-def gesture_windows(labels: Iterable[GroundTruth], gestures: Collection[str], *,
-                    lead: float = LEAD_S, slack: float = SLACK_S) -> list[Window]:
-    """Windows of the labels whose gesture is in ``gestures``, in time order, disjoint.
-
-    ``w0 = max(transition start or start - lead, end of the previous gesture label)``,
-    ``w1 = min(end + slack, w0 of the next)`` (see the module docstring).
-    """
-    perf = sorted((lab for lab in labels if lab.gesture in gestures), key=lambda g: g.start)
-    starts: list[float] = []
-    prev_end = -math.inf
-    for lab in perf:
-        starts.append(max(_window_start(lab, lead), prev_end))
-        prev_end = max(prev_end, lab.end)
-    out = []
-    for i, lab in enumerate(perf):
-        end = lab.end + slack
-        if i + 1 < len(perf):
-            end = min(end, max(starts[i + 1], lab.end))
-        out.append(Window(lab, starts[i], end))
-    return out
-
-
-def _inside(t: float, windows: Sequence[Window]) -> bool:
-    return any(w.start <= t <= w.end for w in windows)
-
-
-def _outside_length(a: float, b: float, windows: Sequence[Window]) -> float:
-    """Length of [a, b] not covered by the (disjoint) windows."""
-    if b <= a:
-        return 0.0
-    covered = sum(max(0.0, min(b, w.end) - max(a, w.start)) for w in windows)
-    return max(0.0, (b - a) - covered)
-
-
-def score_run(labels: Sequence[GroundTruth], events: Iterable[GestureEvent], *,
-              modality: str, gestures: Collection[str], moving: Collection[str],
-              stops: Collection[str], span: tuple[float, float] | None = None,
-              lead: float = LEAD_S, slack: float = SLACK_S,
-              changes: Mapping[str, str] | None = None) -> RunScore:
-    """Score one stream's ``start`` events of ``modality`` against its labels.
-
-    ``gestures``: the vocabulary's gesture names (labels of others are background);
-    ``moving``: those whose start can move the robot; ``stops``: the stop gestures;
-    ``span``: (first, last) frame time of the modality, seconds (None: the labels' extent);
-    ``changes``: the state-changing gestures and their kind (:func:`state_changing_gestures`).
-    Events of other phases or modalities are ignored. See the module docstring.
-    """
-    mine = [lab for lab in labels if lab.modality == modality]
-    starts = sorted((e for e in events if e.phase == "start" and e.modality == modality),
-                    key=lambda e: e.t)
-    windows = gesture_windows(mine, gestures, lead=lead, slack=slack)
-    score = RunScore(modality=modality)
-    for w in windows:
-        inside = [e for e in starts if w.start <= e.t <= w.end]
-        first = inside[0] if inside else None
-        g = w.label.gesture
-        score.outcomes.append(Outcome(
-            gesture=g, modality=modality, recognized=first.gesture if first else None,
-            latency=first.t - w.label.start if first is not None and first.gesture == g
-            else None,
-            stroke=w.label.end - w.label.start,
-            stop_seen=any(e.gesture == g for e in inside),
-            repeats=max(0, len(inside) - 1)))
-    background = sorted((lab for lab in mine if lab.gesture not in gestures),
-                        key=lambda g: g.start)
-    regions = [(lab.gesture, _window_start(lab, 0.0), lab.end) for lab in background]
-    if span is None:
-        ends = [lab.end for lab in mine] + [e.t for e in starts]
-        begins = [_window_start(lab, 0.0) for lab in mine] + [e.t for e in starts]
-        span = (min(begins), max(ends)) if ends else (0.0, 0.0)
-    total = _outside_length(span[0], span[1], windows)
-    labelled = 0.0
-    for row, a, b in regions:
-        length = _outside_length(max(a, span[0]), min(b, span[1]), windows)
-        score.exposure_s[row] = score.exposure_s.get(row, 0.0) + length
-        score.background_spans[row] += 1
-        labelled += length
-    if total - labelled > 1e-6:
-        score.exposure_s[UNLABELLED] = total - labelled
-    quiet = [True] * len(regions)
-    for e in starts:
-        if _inside(e.t, windows):
-            continue
-        k = next((i for i, (_, a, b) in enumerate(regions) if a <= e.t < b), None)
-        row = regions[k][0] if k is not None else UNLABELLED
-        if k is not None:
-            quiet[k] = False
-        score.background[(row, e.gesture)] += 1
-        (score.false_triggers if e.gesture in moving else score.spurious).append((row, e))
-        if changes and e.gesture in changes:
-            score.state_changes.append((row, changes[e.gesture], e))
-    for (row, _, _), q in zip(regions, quiet, strict=True):
-        if q:
-            score.background[(row, NONE)] += 1
-    return score
-
-
-def moving_gestures(vocab: Vocabulary) -> frozenset[str]:
-    """Gestures bound, in at least one mode, to a command whose verb moves the robot."""
-    out = set()
-    for name in vocab.gestures:
-        for mode in vocab.modes or (None,):
-            cmd = vocab.command_for(name, mode, **PLACEHOLDER_SAMPLES)
-            if cmd is None:
-                continue
-            words = cmd.split()
-            verb = words[1] if words and words[0].isdigit() and len(words) > 1 else words[0]
-            if verb.startswith("@"):  # a controller directive (@arm, @mode, ...): no motion
-                continue
-            if verb.upper() not in NON_MOVING_VERBS:
-                out.add(name)
-    return frozenset(out)
-
-
-STATE_KINDS = ("arm switch", "mode change", "program change", "pointing confirm")
-"""Kinds of unintended state change, in report order."""
-
-
-def state_changing_gestures(vocab: Vocabulary) -> dict[str, str]:
-    """Gesture → kind of state change its start makes in some mode (see the module
-    docstring); gestures that change nothing are left out."""
-    out: dict[str, str] = {}
-    for name, b in vocab.bindings.items():
-        templates = [b.template] if b.per_mode is None else list(b.per_mode.values())
-        for tpl in (t for t in templates if t):
-            word = tpl.split()[0] if tpl.split() else ""
-            kind = {"@arm": "arm switch", "@mode": "mode change", "@task": "program change",
-                    "@save": "program change"}.get(word)
-            if kind is None and "{target}" in tpl:
-                kind = "pointing confirm"
-            if kind is not None:
-                out.setdefault(name, kind)
-    return out
-
-
-def latency_bound(gesture: Gesture, frame_period: float, stroke: float) -> float:
-    """Decision-latency bound (s): hold + one frame period; a swipe's stroke + one frame."""
-    timing = getattr(gesture.spec, "timing", None)
-    if gesture.kind == "swipe" or timing is None:
-        return stroke + frame_period
-    return float(timing.hold) + frame_period
-
-
-def percentile(values: Sequence[float], q: float) -> float:
-    """``numpy.percentile`` (linear interpolation); NaN for no values."""
-    return float(np.percentile(np.asarray(values, dtype=float), q)) if len(values) else math.nan
-
-
-@dataclass(slots=True)
-class Tally:
-    """Everything scored, summed over streams."""
-
-    confusion: dict[str, Counter] = field(default_factory=dict)
-    """Modality → Counter of (row, column)."""
-    performed: Counter = field(default_factory=Counter)
-    correct: Counter = field(default_factory=Counter)
-    latency: dict[str, list[float]] = field(default_factory=dict)
-    within_bound: Counter = field(default_factory=Counter)
-    stop_misses: list[str] = field(default_factory=list)
-    repeats: int = 0
-    exposure_s: dict[str, Counter] = field(default_factory=dict)
-    """Modality → background row → seconds."""
-    false_triggers: list[str] = field(default_factory=list)
-    spurious: list[str] = field(default_factory=list)
-    false_by_row: dict[str, Counter] = field(default_factory=dict)
-    state_changes: list[str] = field(default_factory=list)
-    changes_by_kind: Counter = field(default_factory=Counter)
-    changes_by_row: Counter = field(default_factory=Counter)
-
-    def add(self, score: RunScore, vocab: Vocabulary, *, stops: Collection[str],
-            frame_period: float, where: str) -> None:
-        """Add one stream's score; ``frame_period`` (s) of its modality, ``where`` names it."""
-        m = score.modality
-        conf = self.confusion.setdefault(m, Counter())
-        for o in score.outcomes:
-            conf[(o.gesture, o.recognized or NONE)] += 1
-            self.performed[o.gesture] += 1
-            self.repeats += o.repeats
-            if o.recognized == o.gesture and o.latency is not None:
-                self.correct[o.gesture] += 1
-                self.latency.setdefault(o.gesture, []).append(o.latency)
-                bound = latency_bound(vocab.gestures[o.gesture], frame_period, o.stroke)
-                if o.latency <= bound + 1e-9:
-                    self.within_bound[o.gesture] += 1
-            if o.gesture in stops and not o.stop_seen:
-                self.stop_misses.append(f"{o.gesture} ({where})")
-        conf.update(score.background)
-        exp = self.exposure_s.setdefault(m, Counter())
-        for row, s in score.exposure_s.items():
-            exp[row] += s
-        rows = self.false_by_row.setdefault(m, Counter())
-        for row, e in score.false_triggers:
-            rows[row] += 1
-            self.false_triggers.append(f"{e.gesture}@{e.t:.2f}s in {row} ({where})")
-        for row, e in score.spurious:
-            self.spurious.append(f"{e.gesture}@{e.t:.2f}s in {row} ({where})")
-        for row, kind, e in score.state_changes:
-            self.state_changes.append(f"{kind}: {e.gesture}@{e.t:.2f}s in {row} ({where})")
-            self.changes_by_kind[kind] += 1
-            self.changes_by_row[row] += 1
-
-    def rate(self, gesture: str) -> float:
-        n = self.performed[gesture]
-        return self.correct[gesture] / n if n else math.nan
-
-    @property
-    def background_minutes(self) -> float:
-        return sum(sum(c.values()) for c in self.exposure_s.values()) / 60.0
-
-
-# --- recognition cost ----------------------------------------------------------
-
-class CostMeter:
-    """Nanoseconds per ``feed`` call, by frame category (``body:coco18``, ``hand:1``...)."""
-
-    def __init__(self) -> None:
-        self.samples: dict[str, array] = {}
-
-    def add(self, key: str, ns: int) -> None:
-        a = self.samples.get(key)
-        if a is None:
-            a = self.samples[key] = array("q")
-        a.append(ns)
-
-    def summary(self) -> dict[str, dict[str, float]]:
-        """Key → {frames, mean_us, p50_us, p99_us}."""
-        out = {}
-        for key in sorted(self.samples):
-            x = np.frombuffer(self.samples[key], dtype=np.int64) / 1e3
-            out[key] = {"frames": int(x.size), "mean_us": float(x.mean()),
-                        "p50_us": float(np.percentile(x, 50)),
-                        "p99_us": float(np.percentile(x, 99))}
-        return out
-
-
-def frame_key(frame: Frame) -> str:
-    """Cost category of a frame: ``body:LAYOUT`` or ``hand:N`` (N hands)."""
-    if isinstance(frame, BodyFrame):
-        return f"body:{frame.layout}"
-    return f"hand:{len(frame.hands)}"
-
-
-MIRROR_ID_OFFSET = 1_000_000
-
-
-def mirrored_hand(hand: Hand) -> Hand:
-    """``hand`` reflected in the plane x = 0 of G: the other side, ``hand_id`` + 10⁶."""
-    return reflect_hand(hand, 0.0, MIRROR_ID_OFFSET)
-
-
-@dataclass(slots=True)
-class StreamResult:
-    """What one pass over a stream produced."""
-
-    events: list[GestureEvent]
-    span: dict[str, tuple[float, float]]
-    """Modality → (first, last) frame time, s."""
-    frame_period: dict[str, float]
-    """Modality → median frame interval, s."""
-    frames: int
-
-
-def run_stream(frames: Iterable[Frame], recognizer: GestureRecognizer, cost: CostMeter, *,
-               frame_filter: FrameFilter | None = None,
-               mirror: GestureRecognizer | None = None,
-               clock: Callable[[], int] = time.perf_counter_ns) -> StreamResult:
-    """Feed every frame (through ``frame_filter`` if given) to ``recognizer``, timing each call.
-
-    With ``mirror``, every one-hand frame is also fed to ``mirror`` as a two-hand frame
-    (the hand and :func:`mirrored_hand` of it), timed as ``hand:2 (mirrored)``.
-    """
-    events: list[GestureEvent] = []
-    first: dict[str, float] = {}
-    last: dict[str, float] = {}
-    gaps: dict[str, array] = {"body": array("d"), "hand": array("d")}
-    n = 0
-    for raw in frames:
-        frame = frame_filter.process(raw) if frame_filter is not None else raw
-        if frame is None:
-            continue
-        n += 1
-        m = "body" if isinstance(frame, BodyFrame) else "hand"
-        t = frame.timestamp
-        if m in last:
-            gaps[m].append(t - last[m])
-        else:
-            first[m] = t
-        last[m] = t
-        t0 = clock()
-        out = recognizer.feed(frame)
-        cost.add(frame_key(frame), clock() - t0)
-        events.extend(out)
-        if mirror is not None and isinstance(frame, HandFrame) and len(frame.hands) == 1:
-            two = HandFrame(timestamp=t, hands=(frame.hands[0], mirrored_hand(frame.hands[0])))
-            t0 = clock()
-            mirror.feed(two)
-            cost.add("hand:2 (mirrored)", clock() - t0)
-    periods = {m: float(np.median(np.frombuffer(g, dtype=np.float64)))
-               for m, g in gaps.items() if len(g)}
-    return StreamResult(events, {m: (first[m], last[m]) for m in first}, periods, n)
-
-
-# --- the synthetic plan ----------------------------------------------------------
-
-@dataclass(frozen=True, slots=True)
-class SyntheticRun:
-    """One performer's stream of one modality."""
-
-    performer: int
-    modality: str
-    layout: str | None
-    performer_obj: Performer
-
-    @property
-    def name(self) -> str:
-        lay = f", {self.layout}" if self.layout else ""
-        return f"performer {self.performer} {self.modality}{lay}"
-
-
-def _blocks(gesture: str, seconds: float, modality: str) -> list[tuple[str, float, str]]:
-    if seconds <= 0.0:
-        return []
-    n = math.ceil(seconds / MAX_BLOCK_S - 1e-9)
-    return [(gesture, seconds / n, modality)] * n
-
-
-def synthetic_runs(gestures: Sequence[str], *, seed: int, performers: int, repetitions: int,
-                   idle_minutes: float, layouts: Sequence[str]) -> Iterator[SyntheticRun]:
-    """The performers' streams, lazily: for performer k, one body and one hand stream
-    (each only if the vocabularies have gestures of that modality the performer knows).
-
-    Each stream: ``repetitions`` rounds of the modality's gestures in a seeded order, each
-    followed by :data:`GAP_IDLE_S` of idle; after each round random motion then idle,
-    ``idle_minutes * 60 / (performers * repetitions)`` seconds each. Body performer k
-    uses ``layouts[k % len(layouts)]``.
-    """
-    by_mod = {"body": [g for g in gestures if g in BODY_GESTURES],
-              "hand": [g for g in gestures if g in HAND_GESTURES]}
-    block = idle_minutes * 60.0 / (performers * repetitions)
-    for k, ss in enumerate(np.random.SeedSequence(seed).spawn(performers)):
-        rng = np.random.default_rng(ss)
-        params = random_performer_params(rng)
-        params["flicker"] = float(rng.uniform(*FLICKER))
-        for modality in ("body", "hand"):
-            names = by_mod[modality]
-            if not names:
-                continue
-            steps: list[tuple[str, float | None, str] | tuple[str, float | None]] = []
-            for _ in range(repetitions):
-                for g in rng.permutation(names):
-                    steps += [(str(g), None), ("idle", GAP_IDLE_S, modality)]
-                steps += _blocks("random", block, modality) + _blocks("idle", block, modality)
-                if modality == "hand":
-                    steps += (_blocks("rest", block, modality)
-                              + [s for act in HAND_ACTS if act != "rest"
-                                 for s in _blocks(act, block / 3.0, modality)])
-            layout = layouts[k % len(layouts)] if modality == "body" else None
-            performer = Performer(make_script(steps, **params), sensors=[modality],  # type: ignore[arg-type]
-                                  layout=layout)
-            yield SyntheticRun(k, modality, layout, performer)
 
 
 # --- report ------------------------------------------------------------------------
@@ -826,60 +372,6 @@ def _streams_jsonl(paths: Sequence[str]) -> Iterator[tuple[str, Iterable[Frame],
         yield path, src.iter_frames(), list(src.labels)
 
 
-def _own_modality(labels: Sequence[GroundTruth], vocab: Vocabulary, where: str,
-                  notes: list[str]) -> list[GroundTruth]:
-    """Labels with each vocabulary gesture's label in that gesture's modality (a label
-    written without ``modality`` reads as body); every change is noted, and so are label
-    names other than idle/random and the performer's hand acts that the vocabulary does not
-    define (scored as background)."""
-    out = []
-    foreign = sorted({lab.gesture for lab in labels if lab.gesture not in vocab.gestures}
-                     - {"idle", "random", *HAND_ACTS})
-    if foreign:
-        notes.append(f"{where}: labels {', '.join(foreign)} are no gestures of the vocabulary; "
-                     "scored as background")
-    for lab in labels:
-        g = vocab.gestures.get(lab.gesture)
-        if g is not None and g.modality != lab.modality:
-            notes.append(f"{where}: label {lab.gesture} at {lab.start:.2f} s says modality "
-                         f"{lab.modality}; scored as {g.modality}, the gesture's modality")
-            lab = replace(lab, modality=g.modality)
-        out.append(lab)
-    return out
-
-
-def evaluate(vocab: Vocabulary, streams: Iterable[tuple[str, Iterable[Frame],
-                                                         list[GroundTruth]]], *,
-             filter_preset: str | None, slack: float, lead: float, mirror_hands: bool = True,
-             notes: list[str] | None = None) -> tuple[Tally, CostMeter, dict[str, float], int]:
-    """Run and score every stream ``(name, frames, labels)``; returns the tally, the cost
-    meter, the median frame period per modality over all streams (s) and the number of
-    frames fed. Remarks about the input are appended to ``notes``."""
-    notes = notes if notes is not None else []
-    tally, cost = Tally(), CostMeter()
-    moving = moving_gestures(vocab)
-    changes = state_changing_gestures(vocab)
-    stops = frozenset(vocab.stop_gestures)
-    periods: dict[str, list[float]] = {}
-    frames = 0
-    has_hand = any(g.modality == "hand" for g in vocab.gestures.values())
-    for name, stream, given in streams:
-        labels = _own_modality(given, vocab, name, notes)
-        flt = FrameFilter(filter_preset) if filter_preset is not None else None
-        mirror = vocab.recognizer() if mirror_hands and has_hand else None
-        res = run_stream(stream, vocab.recognizer(), cost, frame_filter=flt, mirror=mirror)
-        frames += res.frames
-        for m in sorted(set(res.span) | {lab.modality for lab in labels}):
-            period = res.frame_period.get(m, math.nan)
-            periods.setdefault(m, []).append(period)
-            score = score_run(labels, res.events, modality=m, gestures=vocab.gestures,
-                              moving=moving, stops=stops, span=res.span.get(m), lead=lead,
-                              slack=slack, changes=changes)
-            tally.add(score, vocab, stops=stops, frame_period=period, where=name)
-    med = {m: float(np.nanmedian(v)) for m, v in periods.items() if not all(map(math.isnan, v))}
-    return tally, cost, med, frames
-
-
 def main(argv: Sequence[str] | None = None, *, out: TextIO | None = None) -> int:
     """Command line entry point; prints the report to ``out`` (stdout). Returns the exit code."""
     out = out if out is not None else sys.stdout
@@ -939,26 +431,13 @@ def main(argv: Sequence[str] | None = None, *, out: TextIO | None = None) -> int
     print(f"({frames} frames in {elapsed:.1f} s wall)", file=out)
     if args.json:
         try:
-            Path(args.json).write_text(json.dumps(_plain(report.data), indent=1,
+            Path(args.json).write_text(json.dumps(json_plain(report.data), indent=1,
                                                   allow_nan=False) + "\n", encoding="utf-8")
         except OSError as e:
             print(f"eval_recognition: cannot write {args.json}: {e.strerror or e}",
                   file=sys.stderr)
             return 1
     return 0
-
-
-def _plain(obj: Any) -> Any:
-    """``obj`` as strict JSON values: NaN and infinities become null, numpy scalars Python."""
-    if isinstance(obj, Mapping):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, (np.floating, np.integer)):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 if __name__ == "__main__":

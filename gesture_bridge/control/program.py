@@ -36,8 +36,9 @@ DASHBOARD_TASKS: tuple[str, ...] = (
     "Pick up traverse", "Place traverse", "Pick up fuse box", "Place fuse box")
 """The four high-level tasks of the paper's dashboard assembly case (Table 1)."""
 
-PROGRAM_VERBS = frozenset({"MOVE", "GRIP", "SPEED"}) | p.PRIMITIVES
-"""What a program may contain: coordinated motions and the speed override (no jogs)."""
+PROGRAM_VERBS = frozenset(v for v, t in p.REQUEST_TYPES.items() if t.programmable)
+"""What a program may contain (:attr:`decoder.protocol.Request.programmable`): coordinated
+motions and the speed override (no jogs); for messages, the requests themselves say it."""
 
 
 class ProgramError(ValueError):
@@ -123,7 +124,7 @@ def check_operation(op: str, *, where: str) -> p.Request:
         raise ProgramError(f"{where}: {e.message}") from None
     if req.seq is not None:
         raise ProgramError(f"{where}: an operation has no sequence number ({op!r})")
-    if req.VERB not in PROGRAM_VERBS:
+    if not req.programmable:
         raise ProgramError(f"{where}: {req.VERB} is not a program operation (allowed: "
                            f"{', '.join(sorted(PROGRAM_VERBS))})")
     return req
