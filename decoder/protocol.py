@@ -28,7 +28,7 @@ import enum
 import math
 import re
 from dataclasses import dataclass, field
-from typing import ClassVar, Union
+from typing import ClassVar, TypeVar, Union
 
 PROTOCOL_VERSION = 1
 DEFAULT_PORT = 5005
@@ -97,21 +97,13 @@ class Request:
     """Base of every request. ``seq`` is echoed in the reply (``None`` → ``-``)."""
 
     VERB: ClassVar[str] = ""
-    moves_robot: ClassVar[bool] = False
-    """It sets the robot moving: a jog, a servo target, a planned motion. HALT and STOP
-    bring it to rest; ENABLE, SPEED and FRAME change how it will move but move nothing."""
-    configures_motion: ClassVar[bool] = False
-    """It changes how the robot will move without moving it (ENABLE, SPEED, FRAME)."""
-    programmable: ClassVar[bool] = False
-    """A taught program may hold it: a planned motion (MOVE, GRIP, a primitive: it runs to
-    its end, ``* DONE seq=N``), or the speed override it runs at."""
     seq: int | None = field(default=None, kw_only=True)
 
     @property
     def needs_control(self) -> bool:
         """Whether only the control owner may send it: it moves the robot or changes how it
         will move (HALT and STOP do not: anyone may stop the robot)."""
-        return self.moves_robot or self.configures_motion
+        return self.VERB in MOTION_VERBS
 
 
 @dataclass(frozen=True, slots=True)
@@ -148,7 +140,6 @@ class Jog(Request):
     """
 
     VERB: ClassVar[str] = "JOG"
-    moves_robot: ClassVar[bool] = True
     arm: str = ""
     axis: str = ""
     frame: str | None = None
@@ -176,7 +167,6 @@ class Enable(Request):
     """Switch the drives on again after a STOP (or a fault)."""
 
     VERB: ClassVar[str] = "ENABLE"
-    configures_motion: ClassVar[bool] = True
 
 
 @dataclass(frozen=True, slots=True)
@@ -184,8 +174,6 @@ class Speed(Request):
     """Set the speed override (0.01..1.0), or query it when ``value`` is None."""
 
     VERB: ClassVar[str] = "SPEED"
-    configures_motion: ClassVar[bool] = True
-    programmable: ClassVar[bool] = True
     value: float | None = None
 
     @property
@@ -201,7 +189,6 @@ class Frame(Request):
     """
 
     VERB: ClassVar[str] = "FRAME"
-    configures_motion: ClassVar[bool] = True
     name: str = ""
     pose: tuple[float, float, float, float, float, float, float] | None = None
 
@@ -232,8 +219,6 @@ class Move(Request):
     """
 
     VERB: ClassVar[str] = "MOVE"
-    moves_robot: ClassVar[bool] = True
-    programmable: ClassVar[bool] = True
     arm: str = ""
     x: float = 0.0
     y: float = 0.0
@@ -257,7 +242,6 @@ class Servo(Request):
     """
 
     VERB: ClassVar[str] = "SERVO"
-    moves_robot: ClassVar[bool] = True
     arm: str = ""
     xyz: tuple[float, float, float] | None = None
     quat: tuple[float, float, float, float] | None = None
@@ -272,8 +256,6 @@ class Grip(Request):
     """Open or close one gripper (``action``), or move it to ``width`` metres."""
 
     VERB: ClassVar[str] = "GRIP"
-    moves_robot: ClassVar[bool] = True
-    programmable: ClassVar[bool] = True
     arm: str = ""
     action: str | None = None
     width: float | None = None
@@ -283,8 +265,6 @@ class Grip(Request):
 class Primitive(Request):
     """A task primitive of the dashboard case study; ``arm`` None is the bimanual form."""
 
-    moves_robot: ClassVar[bool] = True
-    programmable: ClassVar[bool] = True
     arm: str | None = None
 
 
@@ -344,6 +324,10 @@ REQUEST_TYPES: dict[str, type[Request]] = {
 }
 VERBS: frozenset[str] = frozenset(REQUEST_TYPES)
 """Every verb of protocol v1."""
+MOTION_VERBS: frozenset[str] = frozenset({"JOG", "ENABLE", "SPEED", "FRAME", "MOVE", "SERVO",
+                                          "GRIP"}
+                                         | PRIMITIVES)
+"""Verbs that need the control role (HALT and STOP do not: anyone may stop the robot)."""
 
 Token = tuple[str, str | None]  # (key, value) for key=value, (value, None) for positional
 
@@ -437,6 +421,9 @@ def parse_request(data: bytes | str) -> Request:
     return _PARSERS[verb](_Args(verb, tokens, seq))
 
 
+_D = TypeVar("_D", float, None)
+
+
 class _Args:
     """Argument tokens of one request, consumed by the verb's parser."""
 
@@ -498,6 +485,18 @@ class _Args:
             raise self.bad(f"{key}={raw} is out of range {bracket}{lo:g}, {hi:g}]")
         return value
 
+    def option_number(self, key: str, default: _D, lo: float, hi: float, *,
+                      lo_open: bool = False) -> float | _D:
+        """Option ``key=`` as a number in range (see :meth:`number`), ``default`` if absent."""
+        raw = self.pop(key)
+        return default if raw is None else self.number(key, raw, lo, hi, lo_open=lo_open)
+
+    def unit_quaternion(self, q: list[float]) -> None:
+        """BAD_ARG unless ``q`` has norm 1 within 1e-3."""
+        qn = math.sqrt(sum(v * v for v in q))
+        if abs(qn - 1.0) > 1e-3:
+            raise self.bad(f"quaternion norm is {qn:.4f}, expected 1 (within 1e-3)")
+
 
 def _p_simple(kind: type[Request]):
     def parse(a: _Args) -> Request:
@@ -524,18 +523,11 @@ def _p_hello(a: _Args) -> Request:
 
 def _p_jog(a: _Args) -> Request:
     arm = a.name("arm=", a.pop("arm"))
-    axis_raw = a.pop("axis")
-    if axis_raw is None:
-        raise a.bad(f"missing axis= (one of {'|'.join(AXES)})")
-    axis = axis_raw.lower()
-    if axis not in AXES:
-        raise a.bad(f"axis={axis_raw!r} is not one of {'|'.join(AXES)}")
+    axis = a.choice("axis", AXES)
     frame_raw = a.pop("frame")
     frame = None if frame_raw is None else a.name("frame=", frame_raw)
-    speed_raw = a.pop("speed")
-    speed = 1.0 if speed_raw is None else a.number("speed", speed_raw, MIN_SPEED, 1.0)
-    ttl_raw = a.pop("ttl")
-    ttl = None if ttl_raw is None else a.number("ttl", ttl_raw, 0.0, MAX_TTL, lo_open=True)
+    speed = a.option_number("speed", 1.0, MIN_SPEED, 1.0)
+    ttl = a.option_number("ttl", None, 0.0, MAX_TTL, lo_open=True)
     a.done()
     return Jog(seq=a.seq, arm=arm, axis=axis, frame=frame, speed=speed, ttl=ttl)
 
@@ -568,9 +560,7 @@ def _p_frame(a: _Args) -> Request:
             for k, v in zip(("x", "y", "z", "qx", "qy", "qz", "qw"), nums)]
     if len(vals) == 3:
         vals += [0.0, 0.0, 0.0, 1.0]
-    qn = math.sqrt(sum(q * q for q in vals[3:]))
-    if abs(qn - 1.0) > 1e-3:
-        raise a.bad(f"quaternion norm is {qn:.4f}, expected 1 (within 1e-3)")
+    a.unit_quaternion(vals[3:])
     a.positional = []
     a.done()
     return Frame(seq=a.seq, name=name, pose=tuple(vals))  # type: ignore[arg-type]
@@ -585,8 +575,7 @@ def _p_subscribe(a: _Args) -> Request:
     topic = topic_raw.lower()
     if topic not in TOPICS:
         raise a.bad(f"topic {topic_raw!r} is not one of {'|'.join(TOPICS)}")
-    rate_raw = a.pop("rate")
-    rate = 10.0 if rate_raw is None else a.number("rate", rate_raw, 0.0, MAX_SUBSCRIBE_RATE)
+    rate = a.option_number("rate", 10.0, 0.0, MAX_SUBSCRIBE_RATE)
     a.done()
     return Subscribe(seq=a.seq, topic=topic, rate=rate)
 
@@ -598,18 +587,15 @@ def _p_move(a: _Args) -> Request:
     x, y, z = (a.number(k, v, -10.0, 10.0) for k, v in zip("xyz", a.positional[:3]))
     a.positional = a.positional[3:]
     frame = a.name("frame=", a.pop("frame"), default="base")
-    approach_raw = a.pop("approach")
-    approach = 0.0 if approach_raw is None else a.number("approach", approach_raw, 0.0, 1.0)
-    speed_raw = a.pop("speed")
-    speed = 1.0 if speed_raw is None else a.number("speed", speed_raw, MIN_SPEED, 1.0)
+    approach = a.option_number("approach", 0.0, 0.0, 1.0)
+    speed = a.option_number("speed", 1.0, MIN_SPEED, 1.0)
     a.done()
     return Move(seq=a.seq, arm=arm, x=x, y=y, z=z, frame=frame, approach=approach, speed=speed)
 
 
 def _p_servo(a: _Args) -> Request:
     arm = a.name("arm=", a.pop("arm"))
-    grip_raw = a.pop("grip")
-    grip = None if grip_raw is None else a.number("grip", grip_raw, 0.0, 0.5)
+    grip = a.option_number("grip", None, 0.0, 0.5)
     if len(a.positional) not in (3, 7) and not (grip is not None and not a.positional):
         raise a.bad(f"needs x y z [qx qy qz qw] (m) and/or grip=M, got "
                     f"{len(a.positional)} number(s)")
@@ -621,16 +607,12 @@ def _p_servo(a: _Args) -> Request:
     if len(a.positional) == 7:
         q = [a.number(k, v, -1.0 - 1e-3, 1.0 + 1e-3)
              for k, v in zip(("qx", "qy", "qz", "qw"), a.positional[3:])]
-        qn = math.sqrt(sum(v * v for v in q))
-        if abs(qn - 1.0) > 1e-3:
-            raise a.bad(f"quaternion norm is {qn:.4f}, expected 1 (within 1e-3)")
+        a.unit_quaternion(q)
         quat = (q[0], q[1], q[2], q[3])
     a.positional = []
     frame = a.name("frame=", a.pop("frame"), default="base")
-    ttl_raw = a.pop("ttl")
-    ttl = None if ttl_raw is None else a.number("ttl", ttl_raw, 0.0, MAX_TTL, lo_open=True)
-    speed_raw = a.pop("speed")
-    speed = 1.0 if speed_raw is None else a.number("speed", speed_raw, MIN_SPEED, 1.0)
+    ttl = a.option_number("ttl", None, 0.0, MAX_TTL, lo_open=True)
+    speed = a.option_number("speed", 1.0, MIN_SPEED, 1.0)
     a.done()
     return Servo(seq=a.seq, arm=arm, xyz=xyz, quat=quat, grip=grip, frame=frame, ttl=ttl,
                  speed=speed)
