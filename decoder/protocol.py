@@ -97,13 +97,21 @@ class Request:
     """Base of every request. ``seq`` is echoed in the reply (``None`` → ``-``)."""
 
     VERB: ClassVar[str] = ""
+    moves_robot: ClassVar[bool] = False
+    """It sets the robot moving: a jog, a servo target, a planned motion. HALT and STOP
+    bring it to rest; ENABLE, SPEED and FRAME change how it will move but move nothing."""
+    configures_motion: ClassVar[bool] = False
+    """It changes how the robot will move without moving it (ENABLE, SPEED, FRAME)."""
+    programmable: ClassVar[bool] = False
+    """A taught program may hold it: a planned motion (MOVE, GRIP, a primitive: it runs to
+    its end, ``* DONE seq=N``), or the speed override it runs at."""
     seq: int | None = field(default=None, kw_only=True)
 
     @property
     def needs_control(self) -> bool:
         """Whether only the control owner may send it: it moves the robot or changes how it
         will move (HALT and STOP do not: anyone may stop the robot)."""
-        return self.VERB in MOTION_VERBS
+        return self.moves_robot or self.configures_motion
 
 
 @dataclass(frozen=True, slots=True)
@@ -140,6 +148,7 @@ class Jog(Request):
     """
 
     VERB: ClassVar[str] = "JOG"
+    moves_robot: ClassVar[bool] = True
     arm: str = ""
     axis: str = ""
     frame: str | None = None
@@ -167,6 +176,7 @@ class Enable(Request):
     """Switch the drives on again after a STOP (or a fault)."""
 
     VERB: ClassVar[str] = "ENABLE"
+    configures_motion: ClassVar[bool] = True
 
 
 @dataclass(frozen=True, slots=True)
@@ -174,6 +184,8 @@ class Speed(Request):
     """Set the speed override (0.01..1.0), or query it when ``value`` is None."""
 
     VERB: ClassVar[str] = "SPEED"
+    configures_motion: ClassVar[bool] = True
+    programmable: ClassVar[bool] = True
     value: float | None = None
 
     @property
@@ -189,6 +201,7 @@ class Frame(Request):
     """
 
     VERB: ClassVar[str] = "FRAME"
+    configures_motion: ClassVar[bool] = True
     name: str = ""
     pose: tuple[float, float, float, float, float, float, float] | None = None
 
@@ -219,6 +232,8 @@ class Move(Request):
     """
 
     VERB: ClassVar[str] = "MOVE"
+    moves_robot: ClassVar[bool] = True
+    programmable: ClassVar[bool] = True
     arm: str = ""
     x: float = 0.0
     y: float = 0.0
@@ -242,6 +257,7 @@ class Servo(Request):
     """
 
     VERB: ClassVar[str] = "SERVO"
+    moves_robot: ClassVar[bool] = True
     arm: str = ""
     xyz: tuple[float, float, float] | None = None
     quat: tuple[float, float, float, float] | None = None
@@ -256,6 +272,8 @@ class Grip(Request):
     """Open or close one gripper (``action``), or move it to ``width`` metres."""
 
     VERB: ClassVar[str] = "GRIP"
+    moves_robot: ClassVar[bool] = True
+    programmable: ClassVar[bool] = True
     arm: str = ""
     action: str | None = None
     width: float | None = None
@@ -265,6 +283,8 @@ class Grip(Request):
 class Primitive(Request):
     """A task primitive of the dashboard case study; ``arm`` None is the bimanual form."""
 
+    moves_robot: ClassVar[bool] = True
+    programmable: ClassVar[bool] = True
     arm: str | None = None
 
 
@@ -324,10 +344,6 @@ REQUEST_TYPES: dict[str, type[Request]] = {
 }
 VERBS: frozenset[str] = frozenset(REQUEST_TYPES)
 """Every verb of protocol v1."""
-MOTION_VERBS: frozenset[str] = frozenset({"JOG", "ENABLE", "SPEED", "FRAME", "MOVE", "SERVO",
-                                          "GRIP"}
-                                         | PRIMITIVES)
-"""Verbs that need the control role (HALT and STOP do not: anyone may stop the robot)."""
 
 Token = tuple[str, str | None]  # (key, value) for key=value, (value, None) for positional
 
