@@ -85,6 +85,8 @@ from bench_latency import (
     format_table,
 )
 
+from decoder.robot_config import quat_xyzw_to_matrix  # the decoder's, for user frames
+
 GOAL_START_TICKS = 1.0
 GOAL_POSITION_MM = 1.0
 GOAL_ANGLE_DEG = 0.5
@@ -106,16 +108,6 @@ SETTLE_COUNTS = 2
 
 
 # --- pure geometry and analysis -----------------------------------------------------
-
-
-def quat_xyzw_to_matrix(q: Sequence[float]) -> np.ndarray:
-    """Rotation matrix (3, 3) of a unit quaternion (x, y, z, w)."""
-    x, y, z, w = (float(v) for v in q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
 
 
 def relative_pose(p_l: np.ndarray, r_l: np.ndarray, p_r: np.ndarray,
