@@ -1,16 +1,28 @@
 """``gesture-bridge controller``: frames in, gestures recognized, commands out to the decoder.
 
-The asyncio layer around :class:`~gesture_bridge.control.gesture.GestureControl`::
+The asyncio shell around the pure machines of :mod:`gesture_bridge.control`::
 
     source ─▶ /skeleton, /hands (lossy) ─▶ recognize ─▶ /Body_Gestures, /Hands_Gestures
                                                    └─▶ GestureControl ─▶ DecoderLink ══▶ decoder
+                                                       PointAndGo         (replies, events
+                                                       Teaching ─▶ file    back to them)
 
 The recognition task filters each frame (1€, optional), feeds the vocabulary's
-recognizers, publishes the events on the gesture topics (lossless) and lets
-:class:`GestureControl` decide the commands, which the link writes at once: a
-STOP is never behind a queue. A watcher reloads the vocabulary files when they
-change; a broken edit keeps the running vocabulary and says why. Every decision
-is a feedback line on ``out`` (stdout by default).
+recognizers, publishes the events on the gesture topics (lossless) and hands them
+to the machines, which decide everything: :class:`GestureControl` the jogs, STOP,
+modes and arm (``@mode``, ``@arm``), :class:`PointAndGo` the pointed moves,
+:class:`Teaching` the program taught in program mode (``@task``, ``@save``). The
+shell only moves their values: commands to the link, which writes them at once (a
+STOP is never behind a queue); replies and decoder events back; a
+:class:`~gesture_bridge.control.teaching.SaveProgram` request to the file system (it
+writes the program and tells :class:`Teaching` how that went). It decides nothing
+itself, as :mod:`decoder.server` over :mod:`decoder.session`. A watcher reloads the
+vocabulary files when they change; a broken edit keeps the running vocabulary and
+says why. Every decision is a feedback line on ``out`` (stdout by default).
+
+The :class:`ControllerReport` keeps the last :data:`REPORT_KEEP` events and commands
+(``ControllerOptions.report_keep``) and counts all of them, so a controller on a live
+source runs for days in bounded memory.
 """
 
 from __future__ import annotations
@@ -19,15 +31,15 @@ import asyncio
 import contextlib
 import os
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 
 from decoder import protocol as p
 from gesture_bridge import topics
 from gesture_bridge.control.gesture import Command, GestureControl
 from gesture_bridge.control.point_and_go import PointAndGo
-from gesture_bridge.control.program import DASHBOARD_TASKS, PROGRAM_VERBS, Program
+from gesture_bridge.control.teaching import SaveProgram, Teaching
 from gesture_bridge.frames import BodyFrame, Frame
 from gesture_bridge.link import DecoderLink, LinkError
 from gesture_bridge.recognizers.events import GestureEvent
@@ -36,6 +48,15 @@ from gesture_bridge.sources.base import Source
 from gesture_bridge.tracking.cell import CellCalibration, CellError
 from gesture_bridge.tracking.filters import FrameFilter, FrameFilterConfig
 from gesture_bridge.vocabulary import Vocabulary, VocabularyError, load_vocabulary, merge
+
+REPORT_KEEP = 20_000
+"""Events and commands a :class:`ControllerReport` holds by default: the most recent ones.
+
+Eleven minutes of one jog held without a break (30 refreshes a second), sixty times what
+the longest shipped script records (``demo_all``: 332 commands; ``demo_pointing``: 248
+gesture events), so finite runs (demos, tests, benchmarks) see everything; at about
+1 kB a command record and less for an event, at most ~20 MB each on a live source that
+runs for days."""
 
 
 @dataclass
@@ -65,6 +86,8 @@ class ControllerOptions:
     """Task names of the program being taught, in order (default: the dashboard case's)."""
     cell: str | None = None
     """Cell calibration YAML (surfaces, robot placement) for point-and-go vocabularies."""
+    report_keep: int = REPORT_KEEP
+    """How many recent events and commands the report holds (the counts cover all)."""
 
 
 @dataclass
@@ -82,12 +105,46 @@ class CommandRecord:
 
 @dataclass
 class ControllerReport:
-    events: list[GestureEvent] = field(default_factory=list)
-    commands: list[CommandRecord] = field(default_factory=list)
+    """What a run did.
+
+    :attr:`events` and :attr:`commands` hold the most recent ``keep`` entries, oldest
+    first; :attr:`events_seen` and :attr:`commands_seen` count every one, and
+    :attr:`events_dropped` / :attr:`commands_dropped` those no longer held.
+    """
+
+    keep: int = REPORT_KEEP
+    events: deque[GestureEvent] = field(init=False)
+    """Gesture events, as recognized (every phase)."""
+    commands: deque[CommandRecord] = field(init=False)
+    """Commands given to the link (refreshes included), with their fate."""
+    events_seen: int = 0
+    commands_seen: int = 0
     frames: int = 0
     dropped_frames: int = 0
     out_of_order: int = 0
     reloads: int = 0
+
+    def __post_init__(self) -> None:
+        if self.keep < 1:
+            raise ValueError(f"report_keep must be >= 1, got {self.keep}")
+        self.events = deque(maxlen=self.keep)
+        self.commands = deque(maxlen=self.keep)
+
+    def add_event(self, event: GestureEvent) -> None:
+        self.events.append(event)
+        self.events_seen += 1
+
+    def add_command(self, record: CommandRecord) -> None:
+        self.commands.append(record)
+        self.commands_seen += 1
+
+    @property
+    def events_dropped(self) -> int:
+        return self.events_seen - len(self.events)
+
+    @property
+    def commands_dropped(self) -> int:
+        return self.commands_seen - len(self.commands)
 
 
 def parse_endpoint(text: str) -> tuple[str, int]:
@@ -111,8 +168,7 @@ class Controller:
         self.options = options
         self.out = out or (lambda line: print(line, flush=True))
         host, port = parse_endpoint(options.decoder)
-        self.arm = options.arm
-        """The arm ``{arm}`` names now (``--arm``, then ``@arm`` gestures)."""
+        self.report = ControllerReport(keep=options.report_keep)
         self.vocabulary = load_vocabularies(options.vocabularies)
         self.mode = options.mode or self.vocabulary.default_mode or "jog"
         if self.vocabulary.modes and self.mode not in self.vocabulary.modes:
@@ -125,7 +181,8 @@ class Controller:
         self.control = GestureControl(self._binder(self.vocabulary),
                                       self._discrete(self.vocabulary),
                                       mode=self.mode, refresh=options.refresh,
-                                      describe=self._describe)
+                                      modes=self.vocabulary.modes, arm=options.arm)
+        self.teaching = Teaching(options.program, options.tasks)
         self.pointing = self._make_pointing(self.vocabulary)
         self.link = DecoderLink(host, port, token=options.token, on_event=self._decoder_event,
                                 on_status=self._status, on_connect=self._connected,
@@ -136,20 +193,17 @@ class Controller:
         self.body_events = self.bus.topic(topics.BODY_GESTURES)
         self.hand_events = self.bus.topic(topics.HANDS_GESTURES)
         self.pointing_feedback = self.bus.topic(topics.POINTING, lossy=True, maxsize=32)
-        self.report = ControllerReport()
         self._frames_in = 0
         self._mtimes = self._stat()
         self._last_t = 0.0
         self._pending_enable = options.enable
-        self.control.modes = self.vocabulary.modes
-        self.program: Program | None = None
-        self.tasks = tuple(options.tasks) or DASHBOARD_TASKS
-        self.task_index = 0
-        self._teaching: dict[str, tuple[str, str, str]] = {}
-        if options.program:
-            self.program = Program(name=Path(options.program).stem)
         self._wake = asyncio.Event()
         self._done = False
+
+    @property
+    def arm(self) -> str:
+        """The arm ``{arm}`` names now (``--arm``, then ``@arm`` gestures)."""
+        return self.control.arm
 
     # --- bindings --------------------------------------------------------------------
 
@@ -158,8 +212,8 @@ class Controller:
 
         def bind(gesture: str, mode: str) -> str | None:
             try:
-                return vocab.command_for(gesture, mode if vocab.modes else None, arm=self.arm,
-                                         speed=speed)
+                return vocab.command_for(gesture, mode if vocab.modes else None,
+                                         arm=self.control.arm, speed=speed)
             except (KeyError, ValueError):
                 return None
         return bind
@@ -176,7 +230,7 @@ class Controller:
             cell = CellCalibration.from_yaml(self.options.cell)
         except CellError as e:
             raise ValueError("\n".join(e.errors)) from None
-        return PointAndGo.from_vocabulary(cell, vocab, arm=self.options.arm)
+        return PointAndGo.from_vocabulary(cell, vocab, arm=self.control.arm)
 
     @staticmethod
     def _discrete(vocab: Vocabulary) -> frozenset[str]:
@@ -186,7 +240,8 @@ class Controller:
 
     def _flush_feedback(self) -> None:
         for source in (self.control.feedback,
-                       self.pointing.feedback if self.pointing is not None else []):
+                       self.pointing.feedback if self.pointing is not None else [],
+                       self.teaching.feedback):
             for line in source:
                 self.out(line)
             source.clear()
@@ -199,27 +254,19 @@ class Controller:
             return
         if self.pointing is not None:
             self.pointing.on_decoder_event(event)
-            self._flush_feedback()
-        if event.name in ("DONE", "ABORTED") and self.program is not None:
-            taught = self._teaching.pop(event.get("motion", ""), None)
-            if taught is not None:
-                task, line, gesture = taught
-                if event.name == "DONE":
-                    self.program.add(task, line, gesture)
-                    self.out(f"[{self._last_t:9.3f}] taught: {task} / {line} ({gesture}), "
-                             f"{len(self.program.operations)} operation(s) so far")
-                else:
-                    self.out(f"[{self._last_t:9.3f}] not taught: {line} was aborted "
-                             f"({event.get('reason', '?')})")
+        self.teaching.on_decoder_event(event, self._last_t)
+        self._flush_feedback()
         self.out(f"[{self._last_t:9.3f}] decoder: {p.format_reply(event)}")
 
     def _disconnected(self) -> None:
         self.control.on_link_down(self._last_t)
         if self.pointing is not None:
             self.pointing.on_link_down(self._last_t)
+        self.teaching.on_link_down(self._last_t)
         self._flush_feedback()
 
     def _connected(self, generation: int) -> None:
+        self.control.arms = tuple(self.link.session_info.get("arms", "left,right").split(","))
         self._dispatch(self.control.on_link_up(generation, self._last_t))
         if self._pending_enable:
             self._pending_enable = False
@@ -247,9 +294,8 @@ class Controller:
             self._dispatch([Command("HALT", "halt", "-", self._last_t, time.monotonic_ns())])
             await asyncio.sleep(self.options.linger)
         finally:
-            if self.program is not None:
+            if self.teaching.teaching:
                 self.save_program()
-                self._flush_feedback()
             watch.cancel()
             recog.cancel()
             for t in (watch, recog):
@@ -296,9 +342,10 @@ class Controller:
         sent: list[Command] = []
         pointing = self.pointing
         for ev in events:
-            self.report.events.append(ev)
+            self.report.add_event(ev)
             (self.body_events if ev.modality == "body" else self.hand_events).publish(ev)
             if pointing is not None and (ev.is_stop or ev.gesture == pointing.confirm):
+                pointing.arm = self.control.arm  # as the last @arm left it
                 sent += self._dispatch(pointing.on_event(ev), pointing=True)
                 if not ev.is_stop:
                     continue
@@ -311,69 +358,28 @@ class Controller:
         self._flush_feedback()
         return sent
 
-    def _arm_target(self, word: str) -> tuple[str, list[str]]:
-        """The arm ``@arm WORD`` selects now, and the robot's choices."""
-        arms = self.link.session_info.get("arms", "left,right").split(",")
-        choices = [*arms, "both"] if len(arms) > 1 else arms
-        if word == "next":
-            return (choices[(choices.index(self.arm) + 1) % len(choices)]
-                    if self.arm in choices else choices[0]), choices
-        return word, choices
-
-    def _describe(self, line: str) -> str:
-        """What a bound line will do, for progress feedback (``@arm next`` → ``arm=right``)."""
-        words = line.split()
-        if len(words) == 2 and words[0] == "@arm":
-            return f"arm={self._arm_target(words[1])[0]}"
-        return line
-
-    def _directive(self, cmd: Command) -> None:
-        words = cmd.line.split()
-        say = self.control.say
-        if words[0] == "@arm":
-            target, choices = self._arm_target(words[1])
-            if target not in choices:
-                say(cmd.t, f"{cmd.gesture}: this robot has no arm {target!r} "
-                           f"({', '.join(choices)})")
-                return
-            self._dispatch(self.control.set_binder(self._binder(self.vocabulary),
-                                                   self._discrete(self.vocabulary), cmd.t,
-                                                   f"{cmd.gesture}: arm {self.arm} → {target}"))
-            self.arm = target
-            if self.pointing is not None:
-                self.pointing.arm = target
-        elif words[0] == "@save":
-            self.save_program(cmd.t)
-        elif words[0] == "@task":
-            if words[1] == "next":
-                self.task_index += 1
-            elif words[1] in self.tasks:
-                self.task_index = self.tasks.index(words[1])
-            else:
-                say(cmd.t, f"{cmd.gesture}: no task {words[1]!r}")
-                return
-            say(cmd.t, f"{cmd.gesture}: now teaching task {self.current_task!r}")
-
-    @property
-    def current_task(self) -> str:
-        i = self.task_index
-        return self.tasks[i] if i < len(self.tasks) else f"Task {i + 1}"
-
     def save_program(self, t: float | None = None) -> None:
-        if self.program is None or self.options.program is None:
-            self.control.say(t or self._last_t, "@save: not teaching (start with --program FILE)")
-            return
-        self.program.save(self.options.program)
-        self.control.say(t or self._last_t, f"program saved to {self.options.program} "
-                                             f"({len(self.program.operations)} operations)")
+        """Write the program being taught now (or say why not)."""
+        self._save(self.teaching.save(self._last_t if t is None else t))
+
+    def _save(self, request: SaveProgram | None) -> None:
+        """Carry out a :class:`SaveProgram` request: the file system is the shell's."""
+        if request is not None:
+            try:
+                request.program.save(request.path)
+            except OSError as e:
+                self.teaching.saved(request, error=e.strerror or str(e))
+            else:
+                self.teaching.saved(request)
+        self._flush_feedback()
 
     def _dispatch(self, commands: list[Command], *, pointing: bool = False) -> list[Command]:
         for cmd in commands:
             if cmd.kind == "directive":
-                self._directive(cmd)
+                self._save(self.teaching.on_directive(cmd))
                 continue
             record = CommandRecord(cmd, time.monotonic_ns(), pointing=pointing)
-            self.report.commands.append(record)
+            self.report.add_command(record)
             try:
                 fut = self.link.send(cmd.line)
             except p.ProtocolError as e:  # a binding the decoder would refuse
@@ -402,9 +408,7 @@ class Controller:
         if record.pointing and self.pointing is not None:
             self.pointing.on_decoder_reply(reply)
             self._flush_feedback()
-        if (record.ok and self.program is not None and self.control.mode == "program"
-                and cmd.line.split(" ", 1)[0].upper() in PROGRAM_VERBS):
-            self._teaching[reply.get("motion", "")] = (self.current_task, cmd.line, cmd.gesture)
+        self.teaching.on_reply(cmd, reply, self.control.mode)
         if cmd.kind != "refresh" or not record.ok:
             self.out(f"[{cmd.t:9.3f}] {cmd.gesture}: {cmd.line} → {record.reply} "
                      f"({record.rtt_ns / 1e6:.2f} ms)")
@@ -478,9 +482,9 @@ def main(args) -> int:
         return 2
     except KeyboardInterrupt:
         return 130
-    print(f"controller: {report.frames} frames, {len(report.events)} gesture events, "
-          f"{len(report.commands)} commands")
+    print(f"controller: {report.frames} frames, {report.events_seen} gesture events, "
+          f"{report.commands_seen} commands")
     return 0
 
 
-__all__ = ["Controller", "ControllerOptions", "ControllerReport", "run_controller"]
+__all__ = ["REPORT_KEEP", "Controller", "ControllerOptions", "ControllerReport", "run_controller"]

@@ -31,6 +31,14 @@ Rules:
   counts (``progress: true`` in the vocabulary: the open palm that switches the arm) sends
   ``progress`` events while it builds up; each is a feedback line saying what it will do
   (``OPEN_PALM: arming arm=right 40%``), so the person sees it coming and can let go.
+- **Directives** (:data:`DIRECTIVES`: bindings starting with ``@``) are the
+  controller's own acts, never sent to the decoder. ``@mode`` and ``@arm`` are decided
+  here: each ends every active jog with a HALT and says so (``@arm next`` steps through
+  the robot's :attr:`GestureControl.arms`, then ``both``; the binder reads
+  :attr:`GestureControl.arm` to fill ``{arm}``). ``@task`` and ``@save`` come out as
+  ``directive`` commands for :class:`~gesture_bridge.control.teaching.Teaching`. A
+  malformed directive or argument (an unknown mode, an arm the robot lacks) is a
+  feedback line naming the gesture and the directive; nothing is sent.
 """
 
 from __future__ import annotations
@@ -91,7 +99,8 @@ class _ActiveJog:
 
 
 Binder = Callable[[str, str], "str | None"]
-"""``(gesture, mode) -> command line or None``, with placeholders already filled."""
+"""``(gesture, mode) -> command line or None``, with placeholders already filled (the
+controller's binder fills ``{arm}`` with :attr:`GestureControl.arm`)."""
 
 
 @dataclass
@@ -110,11 +119,14 @@ class GestureControl:
     discrete: frozenset[str] = frozenset()
     mode: str = "jog"
     refresh: float = 0.033
+    modes: tuple[str, ...] = ()
+    """The vocabulary's modes, in ``@mode next`` order (empty: any mode name goes)."""
+    arm: str = "left"
+    """The arm ``{arm}`` names now (``--arm``, then ``@arm`` gestures)."""
+    arms: tuple[str, ...] = ("left", "right")
+    """The robot's arms (the decoder's HELLO reply says them; the shell sets them)."""
     armed: bool = True
     feedback: list[str] = field(default_factory=list)
-    describe: Callable[[str], str] = str
-    """What a bound line will do, in the words of a progress line (the controller names the
-    arm ``@arm next`` will select: ``arm=right``); default: the line itself."""
     _active: dict[str, _ActiveJog] = field(default_factory=dict)
 
     def say(self, t: float, text: str) -> None:
@@ -189,11 +201,34 @@ class GestureControl:
         self.bind, self.discrete = bind, discrete
         return out
 
+    @property
+    def arm_choices(self) -> tuple[str, ...]:
+        """What ``@arm`` may select: the robot's arms, and ``both`` if it has several."""
+        return (*self.arms, "both") if len(self.arms) > 1 else self.arms
+
+    def arm_target(self, word: str) -> str:
+        """The arm ``@arm WORD`` selects now (``next``: the one after :attr:`arm`)."""
+        if word != "next":
+            return word
+        choices = self.arm_choices
+        return (choices[(choices.index(self.arm) + 1) % len(choices)]
+                if self.arm in choices else choices[0])
+
+    def describe(self, line: str) -> str:
+        """What a bound line will do, in the words of a progress line (``@arm next`` →
+        ``arm=right``, the arm it will select); any other line is itself."""
+        words = line.split()
+        if len(words) == 2 and words[0] == "@arm":
+            return f"arm={self.arm_target(words[1])}"
+        return line
+
     # --- helpers --------------------------------------------------------------------
 
-    modes: tuple[str, ...] = ()
-
     def _directive(self, line: str, ev: GestureEvent) -> list[Command]:
+        problem = check_directive(line)
+        if problem is not None:
+            self.say(ev.t, f"{ev.gesture}: {line!r} ignored: {problem}")
+            return []
         words = line.split()
         if words[0] == "@mode":
             target = words[1]
@@ -201,10 +236,20 @@ class GestureControl:
                 target = self.modes[(self.modes.index(self.mode) + 1) % len(self.modes)] \
                     if self.mode in self.modes else self.modes[0]
             if self.modes and target not in self.modes:
-                self.say(ev.t, f"{ev.gesture}: no mode {target!r} (modes: {', '.join(self.modes)})")
+                self.say(ev.t, f"{ev.gesture}: @mode {words[1]}: no mode {target!r} "
+                               f"(modes: {', '.join(self.modes)})")
                 return []
             return self.set_mode(target, ev.t)
         self._active.pop(ev.modality, None)
+        if words[0] == "@arm":
+            target = self.arm_target(words[1])
+            if target not in self.arm_choices:
+                self.say(ev.t, f"{ev.gesture}: @arm {words[1]}: this robot has no arm "
+                               f"{target!r} ({', '.join(self.arm_choices)})")
+                return []
+            out = self._halt_all(ev.t, f"{ev.gesture}: arm {self.arm} → {target}")
+            self.arm = target
+            return out
         return [Command(line, "directive", ev.gesture, ev.t, ev.arrival_ns)]
 
     def _halt_all(self, t: float, why: str) -> list[Command]:
