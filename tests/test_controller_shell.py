@@ -1,5 +1,6 @@
-"""The controller's report is bounded: a long run keeps the last ``report_keep`` events and
-commands and counts them all (counts, not timings; no decoder: the link never connects)."""
+"""The controller as a shell, without a decoder (the link never connects): its report is
+bounded (a long run keeps the last ``report_keep`` events and commands and counts them all;
+counts, not timings), and it carries out the teaching machine's save requests."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from gesture_bridge.control.gesture import Command
+from gesture_bridge.control.program import load_program
 from gesture_bridge.controller import (
     REPORT_KEEP,
     CommandRecord,
@@ -19,6 +21,9 @@ from gesture_bridge.controller import (
 
 ROOT = Path(__file__).resolve().parents[1]
 BODY = ROOT / "vocabularies" / "body_jog.yaml"
+DASHBOARD = [str(ROOT / "vocabularies" / v)
+             for v in ("dashboard_assembly.yaml", "dashboard_assembly_hand.yaml")]
+SCRIPT = f"synthetic:{ROOT / 'vocabularies' / 'scripts' / 'teach_dashboard.yaml'}"
 
 
 def test_the_report_keeps_the_last_entries_and_counts_all():
@@ -72,3 +77,29 @@ async def test_a_long_run_stays_bounded_and_counts_everything(tmp_path):
 
     assert ev(small.events) == ev(list(full.events)[-50:])
     assert cmd(small.commands) == cmd(list(full.commands)[-50:])
+
+
+async def test_the_shell_writes_what_teaching_asks_and_reports_a_failed_write(tmp_path):
+    out: list[str] = []
+    path = tmp_path / "taught.yaml"
+    ctl = Controller(ControllerOptions(vocabularies=DASHBOARD, source=SCRIPT,
+                                       mode="program", program=str(path)), out=out.append)
+    ctl.teaching.program.add("Pick up traverse", "BI_APPROACH", "DOWN")
+    ctl.save_program(2.0)
+    assert out[-1] == f"[    2.000] program saved to {path} (1 operations)"
+    assert [(o.op, o.gesture) for _, o in load_program(path).operations] == [
+        ("BI_APPROACH", "DOWN")]
+    bad = tmp_path / "no" / "such" / "dir" / "p.yaml"
+    ctl = Controller(ControllerOptions(vocabularies=DASHBOARD, source=SCRIPT,
+                                       mode="program", program=str(bad)), out=out.append)
+    ctl.save_program(3.0)                                  # no exception: a feedback line
+    assert out[-1].startswith(f"[    3.000] program NOT saved to {bad}: ")
+    assert not bad.exists()
+
+
+async def test_save_without_a_program_file_writes_nothing(tmp_path):
+    out: list[str] = []
+    ctl = Controller(ControllerOptions(vocabularies=DASHBOARD, source=SCRIPT),
+                     out=out.append)
+    ctl.save_program(1.0)
+    assert out == ["[    1.000] @save: not teaching (start with --program FILE)"]
