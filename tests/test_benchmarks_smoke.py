@@ -1,12 +1,14 @@
-"""tools/bench_latency.py, bench_gesture_motion.py, bench_primitives.py and bench_scale.py:
-the analysis on hand-built bus traces, poses and tick windows, and each tool end to end in
-its smallest --quick run (no timing goals asserted: the machine may be loaded)."""
+"""The benchmarks (tools/bench_latency.py, bench_gesture_motion.py, bench_primitives.py and
+bench_scale.py): their analysis (gesture_bridge_cli.bench, gesture_bridge.evaluation.stats)
+on hand-built bus traces, poses and tick windows, and each tool end to end (a subprocess)
+in its smallest --quick run (no timing goals asserted: the machine may be loaded)."""
 
 from __future__ import annotations
 
-import importlib
 import math
+import os
 import re
+import subprocess
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,17 +17,19 @@ import can
 import numpy as np
 import pytest
 
+from decoder.robot_config import quat_xyzw_to_matrix
+from gesture_bridge.evaluation.stats import period_stats
+from gesture_bridge_cli.bench import MeasurementError, rig
+from gesture_bridge_cli.bench import gesture_motion as gm
+from gesture_bridge_cli.bench import primitives as bp
+from gesture_bridge_cli.bench.bus import Capture, ClockMap, SetpointProbe, Transition
+
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tools"))
-bl = importlib.import_module("bench_latency")
-gm = importlib.import_module("bench_gesture_motion")
-bp = importlib.import_module("bench_primitives")
-bs = importlib.import_module("bench_scale")
 
 NODES = (11, 12, 21, 22)
 """Two drives per arm: left = indices 0, 1; right = indices 2, 3."""
 LEFT, RIGHT = frozenset({0, 1}), frozenset({2, 3})
-NO_OFFSET = gm.ClockMap(offset_ns=0, uncertainty_ns=0)
+NO_OFFSET = ClockMap(offset_ns=0, uncertainty_ns=0)
 
 
 def rpdo(node: int, target: int, t: float) -> can.Message:
@@ -61,13 +65,13 @@ def tick(probe, t: float, targets: dict[int, int], actual: int = 0) -> None:
 def test_clock_map_takes_the_tightest_bracket_and_maps_wall_seconds_to_monotonic_ns():
     mono = iter([100, 190, 1000, 1010]).__next__   # spans 90 ns, then 10 ns
     wall = iter([5_000_000_150, 6_000_001_005]).__next__
-    cm = gm.ClockMap.measure(2, wall=wall, mono=mono)
+    cm = ClockMap.measure(2, wall=wall, mono=mono)
     assert cm.offset_ns == 6_000_001_005 - 1005 and cm.uncertainty_ns == 6
     assert cm.to_monotonic_ns(7.0) == 7_000_000_000 - cm.offset_ns
 
 
 def test_probe_records_when_a_drive_leaves_rest_and_when_it_stops_with_its_tick():
-    probe = gm.SetpointProbe(NODES, NO_OFFSET, clock=lambda: 0)
+    probe = SetpointProbe(NODES, NO_OFFSET, clock=lambda: 0)
     tick(probe, 1.000, {})
     tick(probe, 1.002, {})
     tick(probe, 1.004, {1: 5})          # left drive 1 moves in tick 2
@@ -80,7 +84,7 @@ def test_probe_records_when_a_drive_leaves_rest_and_when_it_stops_with_its_tick(
 
 
 def test_probe_capture_holds_changes_and_only_complete_actual_sets():
-    probe = gm.SetpointProbe(NODES, NO_OFFSET)
+    probe = SetpointProbe(NODES, NO_OFFSET)
     tick(probe, 1.0, {})
     probe.begin()
     tick(probe, 1.002, {0: 3, 2: 3}, actual=1)
@@ -90,12 +94,12 @@ def test_probe_capture_holds_changes_and_only_complete_actual_sets():
     assert [(t, i) for t, i, _ in cap.changes] == [(1, 0), (1, 2)]
     assert cap.actuals == [(1, (0, 0, 0, 0)), (2, (1, 1, 1, 1))]
     assert cap.incomplete_sets == 1
-    with pytest.raises(gm.MeasurementError, match="without begin"):
+    with pytest.raises(MeasurementError, match="without begin"):
         probe.end()
 
 
-def tr(t: int, node: int, moving: bool) -> gm.Transition:
-    return gm.Transition(bus_ns=t, seen_ns=t + 7, node_index=node, moving=moving, tick=0)
+def tr(t: int, node: int, moving: bool) -> Transition:
+    return Transition(bus_ns=t, seen_ns=t + 7, node_index=node, moving=moving, tick=0)
 
 
 def test_analyse_pairs_a_command_with_its_arms_first_onset_and_skips_the_rest():
@@ -160,10 +164,10 @@ def test_performers_do_whole_opposite_pairs_and_the_script_loads():
 
 def test_period_stats_give_rate_jitter_and_overruns_of_stamps():
     stamps = np.array([0.0, 0.002, 0.0041, 0.006, 0.0105])   # one period of 4.5 ms
-    rate, j, over = bl.period_stats(stamps, 0.002)
+    rate, j, over = period_stats(stamps, 0.002)
     assert rate == pytest.approx(4 / 0.0105)
     assert j.n == 4 and j.max == pytest.approx(2.5) and over == 1
-    assert bl.period_stats(np.array([1.0]), 0.002)[1].n == 0
+    assert period_stats(np.array([1.0]), 0.002)[1].n == 0
 
 
 def test_tick_slice_reads_a_window_of_the_recorders_ring_clamped_to_what_it_holds():
@@ -172,23 +176,23 @@ def test_tick_slice_reads_a_window_of_the_recorders_ring_clamped_to_what_it_hold
     rec = TickRecorder(capacity=4)
     for k in range(6):
         rec.on_tick(Tick(k, k * 0.002, 1e-4, k == 3, k == 3, int(k * 2e6)))
-    w = bl.tick_slice(rec, 0)
+    w = rig.tick_slice(rec, 0)
     assert (w["count0"], w["count1"]) == (3, 6)          # ticks 0..2 overwritten
     np.testing.assert_allclose(w["starts"], [0.006, 0.008, 0.010])
     assert w["woken"].tolist() == [True, False, False]
     assert gm.moving_ticks_of(w) == [(6_000_000, True)]
-    assert bl.tick_slice(rec, 4, 5)["starts"].tolist() == [0.008]
+    assert rig.tick_slice(rec, 4, 5)["starts"].tolist() == [0.008]
 
 
 def test_servo_rate_copy_changes_only_the_rate(tmp_path):
     from decoder.robot_config import load_robot_config
 
-    path = bl.servo_rate_copy("baxter", 1000.0, str(tmp_path))
+    path = rig.servo_rate_copy("baxter", 1000.0, str(tmp_path))
     fast, base = load_robot_config(path), load_robot_config("baxter")
     assert fast.servo_rate_hz == 1000.0 and base.servo_rate_hz == 500.0
     assert fast.arms.keys() == base.arms.keys()
-    assert bl.drives_modes("both") == ("process", "inproc")
-    assert bl.drives_modes("inproc") == ("inproc",)
+    assert rig.drives_modes("both") == ("process", "inproc")
+    assert rig.drives_modes("inproc") == ("inproc",)
 
 
 # --- primitive analysis -----------------------------------------------------------
@@ -209,7 +213,7 @@ def test_pose_error_is_zero_for_a_common_rigid_motion_and_exact_for_a_squeeze():
     e_p, e_a = bp.pose_error(rel0, squeezed)
     assert e_p == pytest.approx(0.001) and e_a == pytest.approx(0.01)
     q = (math.sin(0.1), 0.0, 0.0, math.cos(0.1))            # 0.2 rad about x
-    np.testing.assert_allclose(bp.quat_xyzw_to_matrix(q)[1:, 1:],
+    np.testing.assert_allclose(quat_xyzw_to_matrix(q)[1:, 1:],
                                [[math.cos(0.2), -math.sin(0.2)], [math.sin(0.2), math.cos(0.2)]])
 
 
@@ -220,19 +224,19 @@ def test_relative_pose_errors_take_the_max_over_the_sets_against_the_first():
     sets = [(0, (0, 0, 1000, 0)), (1, (10, 0, 1010, 0)), (2, (10, 0, 1013, 0))]
     e_p, e_a, n = bp.relative_pose_errors(sets, fk, ("left", "right"), 1e-3)
     assert (e_p, e_a, n) == (pytest.approx(0.003), 0.0, 3)
-    with pytest.raises(gm.MeasurementError, match="no complete TPDO1 set"):
+    with pytest.raises(MeasurementError, match="no complete TPDO1 set"):
         bp.relative_pose_errors([], fk, ("left", "right"), 1e-3)
 
 
 def test_analyse_capture_finds_each_arms_first_and_last_moving_tick():
-    cap = gm.Capture(changes=[(5, 0, 50), (5, 2, 52), (6, 1, 61), (9, 2, 90), (10, 0, 100)])
+    cap = Capture(changes=[(5, 0, 50), (5, 2, 52), (6, 1, 61), (9, 2, 90), (10, 0, 100)])
     nodes = {"left": LEFT, "right": RIGHT}.__getitem__
     m = bp.analyse_capture("BI_APPROACH", "BI_APPROACH", 1.0, 40, 30, 45, cap,
                            ("left", "right"), nodes, None, 1e-6)
     assert m.ticks == {"left": (5, 10), "right": (5, 9)} and m.first_move_ns == 50
     assert (m.start_sync, m.finish_sync) == (0, 1)
-    with pytest.raises(gm.MeasurementError, match="no moving setpoint of arm right"):
-        bp.analyse_capture("X", "X", 1.0, 0, None, None, gm.Capture(changes=[(1, 0, 1)]),
+    with pytest.raises(MeasurementError, match="no moving setpoint of arm right"):
+        bp.analyse_capture("X", "X", 1.0, 0, None, None, Capture(changes=[(1, 0, 1)]),
                            ("left", "right"), nodes, None, 1e-6)
 
 
@@ -245,10 +249,10 @@ def test_move_lines_go_there_and_back():
 # --- the tools end to end ---------------------------------------------------------
 
 
-def test_bench_latency_quick_prints_the_table_and_the_goals_and_exits_0(capsys):
-    rc = bl.main(["--quick", "--drives", "process", "--samples", "100", "--other-samples",
-                  "30", "--stop-samples", "20", "--behind-samples", "3", "--load-seconds", "1"])
-    out = capsys.readouterr().out
+def test_bench_latency_quick_prints_the_table_and_the_goals_and_exits_0():
+    rc, out = run_tool("bench_latency.py", "--quick", "--drives", "process", "--samples", "100",
+                       "--other-samples", "30", "--stop-samples", "20", "--behind-samples", "3",
+                       "--load-seconds", "1")
     assert rc == 0 or "FAILED" in out, out   # a loaded host may time out: it must say so
     assert "--- drives process: drives in their own process" in out
     assert "echo floor (asyncio streams, own process)" in out
@@ -258,9 +262,9 @@ def test_bench_latency_quick_prints_the_table_and_the_goals_and_exits_0(capsys):
     assert "goals (drives process):" in out
 
 
-def test_bench_gesture_motion_quick_prints_the_table_and_exits_0(capsys):
-    rc = gm.main(["--quick", "--starts", "2", "--drives", "process"])
-    out = capsys.readouterr().out
+def test_bench_gesture_motion_quick_prints_the_table_and_exits_0():
+    rc, out = run_tool("bench_gesture_motion.py", "--quick", "--starts", "2", "--drives",
+                       "process")
     assert rc == 0 or "FAILED" in out, out   # a loaded host may time out: it must say so
     assert "--- drives process: drives in their own process" in out
     assert "gesture->motion: frame arrival -> first moving RPDO1" in out
@@ -268,9 +272,9 @@ def test_bench_gesture_motion_quick_prints_the_table_and_exits_0(capsys):
     assert "goal gesture->motion p99 <= 5 ms (drives process):" in out
 
 
-def test_bench_primitives_quick_prints_the_tables_and_exits_0(capsys):
-    rc = bp.main(["--quick", "--repeats", "1", "--speed", "1", "--drives", "inproc"])
-    out = capsys.readouterr().out
+def test_bench_primitives_quick_prints_the_tables_and_exits_0():
+    rc, out = run_tool("bench_primitives.py", "--quick", "--repeats", "1", "--speed", "1",
+                       "--drives", "inproc")
     assert rc == 0 or "FAILED" in out, out   # a loaded host may time out: it must say so
     assert "--- drives inproc: decoder and drives in this process" in out
     assert "start: OK read by the client -> first moving RPDO1" in out
@@ -279,9 +283,9 @@ def test_bench_primitives_quick_prints_the_tables_and_exits_0(capsys):
     assert "goal relative pose error <= 1 mm / 0.5 deg" in out
 
 
-def test_bench_scale_quick_prints_the_tables_and_exits_0(capsys):
-    rc = bs.main(["--quick", "--robots", "ur5", "--side-by-side", "1", "--seconds", "1"])
-    out = capsys.readouterr().out
+def test_bench_scale_quick_prints_the_tables_and_exits_0():
+    rc, out = run_tool("bench_scale.py", "--quick", "--robots", "ur5", "--side-by-side", "1",
+                       "--seconds", "1")
     assert rc in (0, 1), out
     assert "(a) one decoder: servo tick and simulated drives, per joint" in out
     assert re.search(r"^ur5\s+6\s+idle\s", out, re.M) and re.search(r"^ur5\s+6\s+jog\s", out, re.M)
@@ -290,15 +294,15 @@ def test_bench_scale_quick_prints_the_tables_and_exits_0(capsys):
 
 
 def test_bad_arguments_exit_2():
-    with pytest.raises(SystemExit) as e:
-        gm.parse_args(["--hold", "0"])
-    assert e.value.code == 2
-    with pytest.raises(SystemExit) as e:
-        bp.parse_args(["--speed", "3"])
-    assert e.value.code == 2
-    with pytest.raises(SystemExit) as e:
-        bl.parse_args(["--drives", "elsewhere"])
-    assert e.value.code == 2
-    with pytest.raises(SystemExit) as e:
-        bs.parse_args(["--side-by-side", "9"])
-    assert e.value.code == 2
+    assert run_tool("bench_gesture_motion.py", "--hold", "0")[0] == 2
+    assert run_tool("bench_primitives.py", "--speed", "3")[0] == 2
+    assert run_tool("bench_latency.py", "--drives", "elsewhere")[0] == 2
+    assert run_tool("bench_scale.py", "--side-by-side", "9")[0] == 2
+
+
+def run_tool(script: str, *args: str, timeout: float = 600) -> tuple[int, str]:
+    """``python tools/SCRIPT ARGS``: (exit status, stdout)."""
+    proc = subprocess.run([sys.executable, str(REPO / "tools" / script), *args], cwd=REPO,
+                          capture_output=True, text=True, timeout=timeout,
+                          env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    return proc.returncode, proc.stdout

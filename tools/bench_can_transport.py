@@ -84,17 +84,12 @@ import sys
 import threading
 import time
 import uuid
-from pathlib import Path
 
+import can
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-import can  # noqa: E402
-
-from decoder.can.master import DriveBus  # noqa: E402
+from decoder.can.master import DriveBus
+from gesture_bridge_cli.bench.rig import cpu_seconds
 
 TRANSPORTS = ("virtual", "udp_multicast", "remote", "remote-hub")
 PROBE_ID = 0x1FFFF0A0
@@ -103,14 +98,7 @@ ECHO_ID = 0x1FFFF0A1
 MCAST_GROUP = "239.74.163.2"
 _PROBE = struct.Struct("<II")
 _NETNS_ENV = "GB_BENCH_IN_NETNS"
-_CLK_TCK = os.sysconf("SC_CLK_TCK")
 STOP_SAMPLES = 30
-
-
-def cpu_seconds(pid: int) -> float:
-    """User + system CPU time of a process, s (Linux /proc, 1/CLK_TCK resolution)."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / _CLK_TCK
 
 
 def ns32() -> int:

@@ -2,8 +2,8 @@
 
 Measures DESIGN.md §7 ``gesture→motion`` on loopback (goal from issues 3 and 8: p99 ≤ 5
 ms, beyond the hold time), per drives mode (``--drives process|inproc|both``, see
-:class:`bench_latency.DecoderRig`: ``process`` is the deployed shape, the decoder in a
-process of its own and its simulated drives in theirs over python-can-remote):
+:class:`gesture_bridge_cli.bench.rig.DecoderRig`: ``process`` is the deployed shape, the
+decoder in a process of its own and its simulated drives in theirs over python-can-remote):
 
 - the real controller (:class:`gesture_bridge.controller.Controller`) runs in this
   process (``--controller-process``: in one of its own) with
@@ -44,7 +44,8 @@ on its observer hook): written → start of the first tick whose setpoint left r
 on the bus. Goal also judged: OK read → first moving setpoint ≤ 1 servo tick at p99 and
 max.
 
-Statistics: ``numpy.percentile`` (linear interpolation) via :class:`bench_latency.Summary`.
+Statistics: ``numpy.percentile`` (linear interpolation) via
+:class:`gesture_bridge.evaluation.stats.Summary`.
 Exit status: 0 when measured (a missed goal is a "no"), 1 when it could not be
 measured (nothing recognized, no motion seen, decoder did not start), 2 on bad arguments.
 """
@@ -53,450 +54,45 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import bisect
-import math
 import os
 import sys
 import tempfile
-import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from bench_latency import (
+from gesture_bridge.evaluation.stats import Summary
+from gesture_bridge_cli.bench import MeasurementError
+from gesture_bridge_cli.bench.bus import ClockMap, SetpointProbe
+from gesture_bridge_cli.bench.gesture_motion import (
+    GESTURES,
+    Analysis,
+    MotionCommand,
+    analyse,
+    arm_nodes,
+    command_arm,
+    moving_ticks_of,
+    ok_read_stamps,
+    performer_script,
+    plan_performers,
+    servo_lines,
+    written_stamps,
+)
+from gesture_bridge_cli.bench.report import Row, format_table
+from gesture_bridge_cli.bench.rig import (
     DecoderRig,
-    Row,
-    Summary,
     SyncRecorder,
     add_drives_argument,
     drives_modes,
-    format_table,
 )
 
 GOAL_P99_MS = 5.0
 """Issue 3: gesture→motion p99 ≤ 5 ms on loopback, beyond the hold time."""
-GESTURES = ("UP", "DOWN", "LEFT", "RIGHT", "FORWARD", "BACKWARD")
-"""Body-jog postures in opposite pairs (+x −x +y −y +z −z): the tool returns each cycle."""
 VOCABULARY = Path(__file__).resolve().parents[1] / "vocabularies" / "body_jog.yaml"
-MOTION_TIMEOUT_NS = 200_000_000
-"""A motion command whose first moving setpoint is not seen within 200 ms is 'no motion'."""
-
-
-class MeasurementError(RuntimeError):
-    """The benchmark could not take a measurement (and says why)."""
-
-
-# --- clocks -------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class ClockMap:
-    """Maps ``time.time()`` seconds (python-can bus stamps) to ``time.monotonic_ns``.
-
-    ``offset_ns = wall_ns − monotonic_ns`` measured as the tightest of several bracketed
-    readings; ``uncertainty_ns`` is half that bracket. ``monotonic = wall·1e9 − offset``.
-    """
-
-    offset_ns: int
-    uncertainty_ns: int
-
-    @classmethod
-    def measure(cls, samples: int = 200, *, wall: Callable[[], int] = time.time_ns,
-                mono: Callable[[], int] = time.monotonic_ns) -> ClockMap:
-        """The offset from the tightest of ``samples`` readings mono, wall, mono."""
-        if samples < 1:
-            raise ValueError(f"ClockMap.measure: samples must be ≥ 1, got {samples}")
-        best: tuple[int, int] | None = None
-        for _ in range(samples):
-            m0 = mono()
-            w = wall()
-            m1 = mono()
-            span = m1 - m0
-            if best is None or span < best[0]:
-                best = (span, w - (m0 + m1) // 2)
-        assert best is not None
-        return cls(offset_ns=best[1], uncertainty_ns=best[0] // 2 + 1)
-
-    def to_monotonic_ns(self, wall_s: float) -> int:
-        """A ``time.time()`` stamp (s) on the monotonic clock (ns)."""
-        return round(wall_s * 1e9) - self.offset_ns
-
-
-# --- the bus listener ---------------------------------------------------------------
-
-
-@dataclass(frozen=True, slots=True)
-class Transition:
-    """A drive's setpoint started (``moving``) or stopped changing, seen on the bus."""
-
-    bus_ns: int
-    """Bus stamp of the RPDO1 (monotonic ns, via :class:`ClockMap`)."""
-    seen_ns: int
-    """monotonic_ns when the listener callback saw it."""
-    node_index: int
-    """Index into the decoder's ``node_ids`` (= drive-vector index)."""
-    moving: bool
-    """True: this RPDO1's target differs from the previous one of the node (it left rest)."""
-    tick: int
-    """Number of SYNC frames seen before it: the servo tick it belongs to."""
-
-
-@dataclass
-class Capture:
-    """What the bus showed between :meth:`SetpointProbe.begin` and :meth:`~SetpointProbe.end`.
-
-    ``changes``: (tick, node index, bus ns) of every RPDO1 whose target changed;
-    ``actuals``: (tick, positions in counts per node) of every complete TPDO1 set, taken
-    at each SYNC (the drives' answers to the previous SYNC); ``incomplete_sets``: SYNCs
-    at which not every drive had reported since the last set.
-    """
-
-    changes: list[tuple[int, int, int]] = field(default_factory=list)
-    actuals: list[tuple[int, tuple[int, ...]]] = field(default_factory=list)
-    incomplete_sets: int = 0
-
-
-class SetpointProbe:
-    """python-can listener on the decoder's channel: setpoint transitions and tick counts.
-
-    Always records :class:`Transition` values (rest → moving and moving → rest of each
-    node's RPDO1 target); between :meth:`begin` and :meth:`end` also a :class:`Capture`.
-    Called on the notifier thread; the main thread reads the lists (append-only) and
-    swaps captures under a lock. Kept lean: every frame of the bus passes through it.
-    """
-
-    def __init__(self, node_ids: Sequence[int], clock_map: ClockMap, *,
-                 clock: Callable[[], int] = time.monotonic_ns) -> None:
-        from decoder.can import frames
-
-        n = len(node_ids)
-        self._rpdo = {frames.COB_RPDO1 + node: i for i, node in enumerate(node_ids)}
-        self._tpdo = {frames.COB_TPDO1 + node: i for i, node in enumerate(node_ids)}
-        self._sync_id = frames.COB_SYNC
-        self._decode = frames.decode_pdo1
-        self._map = clock_map
-        self._clock = clock
-        self.n = n
-        self.targets: list[int | None] = [None] * n
-        self.moving = [False] * n
-        self.actual: list[int] = [0] * n
-        self._fresh = [False] * n
-        self._fresh_count = 0
-        self.ticks = 0
-        """SYNC frames seen."""
-        self.rpdos = 0
-        self.transitions: list[Transition] = []
-        self.bad_frames = 0
-        self._capture: Capture | None = None
-        self._lock = threading.Lock()
-
-    # main thread -------------------------------------------------------------------
-
-    def begin(self) -> None:
-        """Start a capture (the current one, if any, is dropped)."""
-        with self._lock:
-            self._capture = Capture()
-
-    def end(self) -> Capture:
-        """End the capture and return it; MeasurementError if none was begun."""
-        with self._lock:
-            cap, self._capture = self._capture, None
-        if cap is None:
-            raise MeasurementError("SetpointProbe.end without begin")
-        return cap
-
-    # notifier thread ---------------------------------------------------------------
-
-    def __call__(self, msg: Any) -> None:
-        aid = msg.arbitration_id
-        i = self._rpdo.get(aid)
-        if i is not None:
-            try:
-                _, target = self._decode(msg.data)
-            except ValueError:
-                self.bad_frames += 1
-                return
-            self.rpdos += 1
-            last = self.targets[i]
-            self.targets[i] = target
-            changed = last is not None and target != last
-            cap = self._capture
-            if changed and cap is not None:
-                cap.changes.append((self.ticks, i, self._map.to_monotonic_ns(msg.timestamp)))
-            if changed != self.moving[i]:
-                self.moving[i] = changed
-                self.transitions.append(Transition(self._map.to_monotonic_ns(msg.timestamp),
-                                                   self._clock(), i, changed, self.ticks))
-            return
-        i = self._tpdo.get(aid)
-        if i is not None:
-            try:
-                _, position = self._decode(msg.data)
-            except ValueError:
-                self.bad_frames += 1
-                return
-            self.actual[i] = position
-            if not self._fresh[i]:
-                self._fresh[i] = True
-                self._fresh_count += 1
-            return
-        if aid == self._sync_id:
-            cap = self._capture
-            if cap is not None:
-                if self._fresh_count == self.n:
-                    cap.actuals.append((self.ticks, tuple(self.actual)))
-                else:
-                    cap.incomplete_sets += 1
-            self._fresh = [False] * self.n
-            self._fresh_count = 0
-            self.ticks += 1
-
-
-# --- pure analysis ------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class MotionCommand:
-    """A motion command as the controller sent it, with its timestamps (monotonic ns)."""
-
-    gesture: str
-    arm: str
-    origin_ns: int
-    written_ns: int
-    ok: bool
-    ok_read_ns: int | None = None
-    """DecoderLink read the OK (its send stamp + rtt); None when no reply came."""
-
-
-@dataclass(frozen=True)
-class Sample:
-    """One gesture→motion measurement, monotonic ns."""
-
-    gesture: str
-    arm: str
-    origin_ns: int
-    written_ns: int
-    moved_ns: int
-    """Bus stamp of the first moving RPDO1 of the arm."""
-    moved_seen_ns: int
-    """When the listener saw that RPDO1."""
-    ok_read_ns: int | None = None
-    """The link read the JOG's OK."""
-    tick_ns: int | None = None
-    """Start of the servo tick whose setpoint left rest for it (the decoder's
-    TickRecorder: the first such tick in [written, moved])."""
-    woken: bool | None = None
-    """That tick was pulled forward by the command (a wake), not run at its slot."""
-
-    @property
-    def total_ms(self) -> float:
-        return (self.moved_ns - self.origin_ns) / 1e6
-
-
-@dataclass
-class Analysis:
-    samples: list[Sample] = field(default_factory=list)
-    refused: int = 0
-    """Motion commands answered with an error (or lost): no motion expected."""
-    not_at_rest: int = 0
-    """The arm was still moving when the command was written: not a motion start."""
-    no_motion: int = 0
-    """OK, arm at rest, yet no moving setpoint within MOTION_TIMEOUT_NS."""
-
-
-def command_arm(line: str) -> str:
-    """The ``arm=`` of a JOG line; ValueError naming the line when there is none."""
-    for word in line.split()[1:]:
-        key, sep, value = word.partition("=")
-        if sep and key.lower() == "arm" and value:
-            return value
-    raise ValueError(f"motion command {line!r} has no arm=NAME")
-
-
-def arm_nodes(arm: str, arm_indices: Callable[[str], Sequence[int]],
-              arms: Sequence[str]) -> frozenset[int]:
-    """Drive-vector indices that move for ``arm`` (``both``: every arm's)."""
-    names = arms if arm == "both" else (arm,)
-    return frozenset(int(i) for a in names for i in arm_indices(a))
-
-
-def at_rest(transitions: Sequence[Transition], nodes: frozenset[int], t_ns: int) -> bool:
-    """Whether every node in ``nodes`` had a still setpoint at ``t_ns``: its last
-    transition stamped before ``t_ns`` (if any) is a stop (``moving`` False)."""
-    last: dict[int, bool] = {}
-    for tr in transitions:
-        if tr.bus_ns >= t_ns:
-            break
-        if tr.node_index in nodes:
-            last[tr.node_index] = tr.moving
-    return not any(last.values())
-
-
-def first_onset(transitions: Sequence[Transition], nodes: frozenset[int], t_ns: int,
-                limit_ns: int) -> Transition | None:
-    """The first rest → moving transition of ``nodes`` stamped in ``[t_ns, t_ns + limit_ns)``.
-
-    ``transitions`` must be in bus-stamp order (the listener's order is).
-    """
-    keys = [tr.bus_ns for tr in transitions]
-    for tr in transitions[bisect.bisect_left(keys, t_ns):]:
-        if tr.bus_ns >= t_ns + limit_ns:
-            return None
-        if tr.moving and tr.node_index in nodes:
-            return tr
-    return None
-
-
-def analyse(commands: Sequence[MotionCommand], transitions: Sequence[Transition],
-            nodes_of: Callable[[str], frozenset[int]],
-            moving_ticks: Sequence[tuple[int, bool]] = (),
-            limit_ns: int = MOTION_TIMEOUT_NS) -> Analysis:
-    """Pair each motion command with the first moving setpoint of its arm after it.
-
-    ``moving_ticks``: (start monotonic ns, woken) of every servo tick whose setpoint left
-    rest, in time order (the decoder's TickRecorder); a sample's ``tick_ns`` is the first
-    in ``[written_ns, moved_ns]``.
-    """
-    out = Analysis()
-    ordered = sorted(transitions, key=lambda tr: tr.bus_ns)
-    tick_t = [t for t, _ in moving_ticks]
-    for cmd in commands:
-        if not cmd.ok:
-            out.refused += 1
-            continue
-        nodes = nodes_of(cmd.arm)
-        if not at_rest(ordered, nodes, cmd.written_ns):
-            out.not_at_rest += 1
-            continue
-        onset = first_onset(ordered, nodes, cmd.written_ns, limit_ns)
-        if onset is None:
-            out.no_motion += 1
-            continue
-        tick = woken = None
-        j = bisect.bisect_left(tick_t, cmd.written_ns)
-        if j < len(moving_ticks) and moving_ticks[j][0] <= onset.bus_ns:
-            tick, woken = moving_ticks[j]
-        out.samples.append(Sample(cmd.gesture, cmd.arm, cmd.origin_ns, cmd.written_ns,
-                                  onset.bus_ns, onset.seen_ns, cmd.ok_read_ns, tick, woken))
-    return out
-
-
-def _matched_round_trips(records: Sequence[Any], round_trips: Sequence[Any]) -> list[Any]:
-    """For each CommandRecord, the DecoderLink round trip of its request (None: none).
-
-    The controller stamps ``record.sent_ns`` just before ``link.send``, which stamps
-    again just before the write; the link's round trip of a command is the first unused
-    one of the same verb at or after the record's stamp."""
-    by_verb: dict[str, list[Any]] = {}
-    for rt in round_trips:
-        by_verb.setdefault(rt.verb, []).append(rt)
-    for rts in by_verb.values():
-        rts.sort(key=lambda rt: rt.sent_ns)
-    used: dict[str, int] = {}
-    out = []
-    for rec in records:
-        verb = rec.command.line.split(" ", 1)[0].upper()
-        rts = by_verb.get(verb, [])
-        j = max(bisect.bisect_left([rt.sent_ns for rt in rts], rec.sent_ns), used.get(verb, 0))
-        if j < len(rts):
-            out.append(rts[j])
-            used[verb] = j + 1
-        else:
-            out.append(None)
-    return out
-
-
-def written_stamps(records: Sequence[Any], round_trips: Sequence[Any]) -> list[int]:
-    """For each CommandRecord, the DecoderLink's own send stamp of its request; a command
-    whose reply never came (no round trip) keeps the controller's stamp."""
-    return [rec.sent_ns if rt is None else rt.sent_ns
-            for rec, rt in zip(records, _matched_round_trips(records, round_trips),
-                               strict=True)]
-
-
-def ok_read_stamps(records: Sequence[Any], round_trips: Sequence[Any]) -> list[int | None]:
-    """For each CommandRecord, when the DecoderLink read its reply (None: no reply)."""
-    out: list[int | None] = []
-    for rt in _matched_round_trips(records, round_trips):
-        rtt = getattr(rt, "rtt_ns", None)
-        out.append(None if rt is None or rtt is None else rt.sent_ns + rtt)
-    return out
-
-
-# --- performers ---------------------------------------------------------------------
-
-
-def performer_script(params: dict[str, Any], gestures: Sequence[str], hold: float,
-                     idle: float) -> str:
-    """A performer script (YAML text) doing ``gestures`` in turn, each held ``hold`` s."""
-    import yaml
-
-    if not hold > 0 or not idle > 0:
-        raise ValueError(f"hold and idle must be > 0 s, got {hold}, {idle}")
-    performer = yaml.safe_dump(params, default_flow_style=True, width=10_000).strip()
-    lines = [f"description: gesture-motion benchmark, {len(gestures)} gesture starts",
-             f"performer: {performer}", "steps:", "  - {gesture: idle, for: 1.0s}"]
-    for g in gestures:
-        lines.append(f"  - {{gesture: {g}, for: {hold:g}s}}")
-        lines.append(f"  - {{gesture: idle, for: {idle:g}s}}")
-    return "\n".join(lines) + "\n"
-
-
-def plan_performers(performers: int, starts: int, seed: int) -> list[tuple[dict, list[str]]]:
-    """K random performers and their gesture lists, ``starts`` in all (rounded up).
-
-    Each performer does ``ceil(starts / K)`` gestures rounded up to an even number, taken
-    in turn from :data:`GESTURES`: whole opposite pairs, so the tool ends where it began.
-    """
-    from gesture_bridge.sources.performer import random_performer_params
-
-    if performers < 1 or starts < 1:
-        raise ValueError(f"need ≥ 1 performer and ≥ 1 start, got {performers}, {starts}")
-    per = math.ceil(starts / performers)
-    per += per % 2
-    rng = np.random.default_rng(seed)
-    out = []
-    for _ in range(performers):
-        params = random_performer_params(rng)
-        params["layout"] = "coco18"
-        out.append((params, [GESTURES[i % len(GESTURES)] for i in range(per)]))
-    return out
-
-
-def moving_ticks_of(ticks: dict[str, Any]) -> list[tuple[int, bool]]:
-    """(start monotonic ns, woken) of the ticks whose setpoint left rest, from a
-    :meth:`bench_latency.DecoderRig.ticks` window."""
-    sel = np.flatnonzero(ticks["started_moving"])
-    return [(round(float(ticks["starts"][i]) * 1e9), bool(ticks["woken"][i])) for i in sel]
-
-
-def servo_lines(ticks: dict[str, Any], sync_stamps: Sequence[float], period: float) -> str:
-    """The servo's period jitter (its tick starts, and the SYNC stamps on the bus) and
-    tick cost over a :meth:`bench_latency.DecoderRig.ticks` window."""
-    from bench_latency import period_stats
-
-    starts = ticks["starts"]
-    if len(starts) < 3:
-        return "servo: too few ticks recorded"
-    cost = Summary.of(ticks["costs"] * 1e3)
-    rate, js, over = period_stats(starts, period)
-    srate, ss, sover = period_stats(np.asarray(sync_stamps, dtype=np.float64), period)
-    return (f"servo over {len(starts)} ticks ({len(starts) * period:.0f} s): tick starts "
-            f"(TickRecorder) {rate:.1f} Hz, |period jitter| p50 {js.p50:.3f}  p99 "
-            f"{js.p99:.3f}  max {js.max:.3f} ms, periods > 2T: {over}, woken ticks "
-            f"{int(np.count_nonzero(ticks['woken']))}; SYNC on the bus {srate:.1f} Hz, "
-            f"|period jitter| p50 {ss.p50:.3f}  p99 {ss.p99:.3f}  max {ss.max:.3f} ms, "
-            f"periods > 2T: {sover}; tick cost p50 {cost.p50:.3f}  p99 {cost.p99:.3f}  max "
-            f"{cost.max:.3f} ms")
-
-
 # --- the run ------------------------------------------------------------------------
 
 

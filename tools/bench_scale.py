@@ -6,8 +6,8 @@ joint; four Baxter decoders, each with its simulated drives in their own process
 500 Hz side by side on this 2-core machine (the multi-robot cell runs several per host).
 
 (a) Per robot (Baxter: 18 drives, UR5: 6), one decoder in the deployed shape
-    (:class:`bench_latency.DecoderRig` ``process``: the decoder in a process of its own,
-    its drives in theirs, python-can-remote on 127.0.0.1 between them), two windows:
+    (:class:`gesture_bridge_cli.bench.rig.DecoderRig` ``process``: the decoder in a process
+    of its own, its drives in theirs, python-can-remote on 127.0.0.1 between them), two windows:
     ``idle`` (drives enabled, nothing commanded) and ``jog`` (every arm jogging: one
     control client sends ``JOG arm=both`` (or the one arm) every 50 ms, the sign
     alternating, so the setpoint changes every tick and the arm stays put). Figures:
@@ -51,21 +51,17 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from bench_latency import (
+from gesture_bridge.evaluation.stats import Summary, period_stats
+from gesture_bridge_cli.bench import MeasurementError
+from gesture_bridge_cli.bench.rack_frames import run
+from gesture_bridge_cli.bench.report import format_grid
+from gesture_bridge_cli.bench.rig import (
     DecoderRig,
     LineClient,
-    MeasurementError,
-    Summary,
     SyncRecorder,
-    period_stats,
 )
-from bench_primitives import format_grid
 
 RATE_TOLERANCE = 0.01
 """A decoder holds its rate when its achieved tick rate is within 1 % of the configured."""
@@ -348,9 +344,7 @@ def step_profile(robot: str, steps: int) -> dict[str, float]:
 def rack_profile(drives: int, ticks: int, repeat: int = 3) -> float:
     """µs of CPU per servo tick (``drives`` RPDO1 + SYNC in, ``drives`` TPDO1 out) of the
     simulated drive rack's own hot path, in this process without any transport
-    (:func:`bench_rack_frames.run`: best of ``repeat``)."""
-    from bench_rack_frames import run
-
+    (:func:`gesture_bridge_cli.bench.rack_frames.run`: best of ``repeat``)."""
     best = max(run(drives, ticks)[0] for _ in range(repeat))  # frames per CPU second
     return (drives + 1) / best * 1e6
 

@@ -32,9 +32,15 @@ import sys
 import time
 
 import numpy as np
-from campaign import Conn, add_target_arguments, decoder_target, fields, reply_code
 
 from gesture_bridge.control.teleop import paper_map
+from gesture_bridge_cli.bench.campaign import (
+    Conn,
+    add_target_arguments,
+    decoder_target,
+    fields,
+    reply_code,
+)
 
 PAPER_PALM_MM = (29.7574, 175.155, 40.302)
 PAPER_REAL_M = (0.2498, 0.3629, 0.7573)

@@ -39,12 +39,13 @@ import sys
 import time
 from pathlib import Path
 
-import campaign as cg
 import can
 import numpy as np
 
 from decoder.can import cia402
 from decoder.robot_config import load_robot_config
+from gesture_bridge.evaluation.stats import percentile
+from gesture_bridge_cli.bench import campaign as cg
 
 FAULTS = ("sigkill", "silent-owner", "step-down", "restart", "sigterm", "idle-squat",
           "stop-flood")
@@ -206,14 +207,14 @@ async def f_silent_owner(target: cg.Target, args: argparse.Namespace) -> dict:
         fired = [r["watchdog_s"] for r in runs if r["fired"]]
         case = f"flood {n}"
         line(case, f"WATCHDOG in {len(fired)}/{len(runs)} runs, after the last line "
-             f"p50 {cg.ms(cg.pct(fired, 50))} max {cg.ms(max(fired, default=float('nan')))}"
+             f"p50 {cg.ms(percentile(fired, 50))} max {cg.ms(max(fired, default=float('nan')))}"
              f" (goal <= 550 ms); distance after it max "
              f"{max(r['distance_m'] for r in runs) * 1e3:.1f} mm")
         out["cases"][case] = {"runs": runs, "fired": len(fired), "of": len(runs)}
         out["ok"] = out["ok"] and len(fired) == len(runs)
     out["figure"] = "; ".join(
         f"{c}: WATCHDOG {v['fired']}/{v['of']}, p50 "
-        f"{cg.ms(cg.pct([r['watchdog_s'] for r in v['runs'] if r['fired']], 50))}"
+        f"{cg.ms(percentile([r['watchdog_s'] for r in v['runs'] if r['fired']], 50))}"
         for c, v in out["cases"].items())
     return out
 
@@ -434,14 +435,14 @@ async def f_stop_flood(target: cg.Target, args: argparse.Namespace) -> dict:
                 else:
                     bad.append(reply)
             case = f"{n} flooders {hello}"
-            line(case, f"STOP -> OK drives=disabled p50 {cg.ms(cg.pct(times, 50))} "
-                 f"p99 {cg.ms(cg.pct(times, 99))} max "
+            line(case, f"STOP -> OK drives=disabled p50 {cg.ms(percentile(times, 50))} "
+                 f"p99 {cg.ms(percentile(times, 99))} max "
                  f"{cg.ms(max(times, default=float('nan')))} over {len(times)}"
                  + (f"; {len(bad)} not OK, e.g. {bad[0]!r}" if bad else "")
                  + " (goal p99 <= 5 ms)")
             out["cases"][case] = {"times_s": times, "not_ok": bad}
             out["ok"] = out["ok"] and not bad
-    out["figure"] = "; ".join(f"{c}: p99 {cg.ms(cg.pct(v['times_s'], 99))}"
+    out["figure"] = "; ".join(f"{c}: p99 {cg.ms(percentile(v['times_s'], 99))}"
                               for c, v in out["cases"].items())
     return out
 
@@ -453,7 +454,7 @@ RUNNERS = {"sigkill": f_sigkill, "silent-owner": f_silent_owner, "step-down": f_
 
 def _figure(runs: list[dict], key: str, what: str) -> str:
     vals = [r[key] for r in runs]
-    return f"{what} p50 {cg.ms(cg.pct(vals, 50))} max {cg.ms(max(vals))}"
+    return f"{what} p50 {cg.ms(percentile(vals, 50))} max {cg.ms(max(vals))}"
 
 
 async def run_all(names: list[str], args: argparse.Namespace, target: cg.Target) -> dict:

@@ -48,9 +48,8 @@ import time
 from collections import Counter
 from dataclasses import dataclass, field
 
-import campaign as cg
-
 from decoder import protocol as p
+from gesture_bridge_cli.bench import campaign as cg
 
 EXTREMES = ("nan", "NaN", "inf", "-inf", "Infinity", "1e308", "-1e308", "1e309", "5e-324",
             "-5e-324", "1e-310", "1e-7", "-0", "-0.0", "0", "+0", "1e-400",

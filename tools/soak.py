@@ -29,9 +29,9 @@ import time
 from collections import Counter
 from dataclasses import dataclass, field
 
-import campaign as cg
-
 from decoder import protocol as p
+from gesture_bridge.evaluation.stats import percentile
+from gesture_bridge_cli.bench import campaign as cg
 
 BEHIND_S = 0.05
 """A client this far behind its schedule resumes from now (no catch-up burst)."""
@@ -165,7 +165,7 @@ def report(results: list[ClientResult], rss: list[tuple[float, int]], elapsed: f
     rate_errs = codes.get("RATE", 0)
     print(f"  lost {lost}   duplicated {dup}   reordered {reord}   unexpected {unexpected}   "
           f"ERR RATE {rate_errs}   other ERR {sum(errs.values()) - rate_errs}")
-    p50, p99 = cg.pct(rtts, 50) * 1e3, cg.pct(rtts, 99) * 1e3
+    p50, p99 = percentile(rtts, 50) * 1e3, percentile(rtts, 99) * 1e3
     mx = max(rtts) * 1e3 if rtts else float("nan")
     print(f"  rtt p50 {p50:.2f} ms   p99 {p99:.2f} ms   max {mx:.2f} ms   (goal p99 <= 5 ms)")
     if rss:
