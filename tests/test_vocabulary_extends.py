@@ -66,3 +66,88 @@ def test_modality_must_match_the_base(tmp_path):
     with pytest.raises(VocabularyError) as e:
         load_vocabulary(path)
     assert any(f"{path}:3: modality hand differs" in err for err in e.value.errors)
+
+
+# --- a base given beside its extension, and true duplicates -------------------------------
+
+HAND_A = """\
+vocabulary: a
+modality: hand
+gestures:
+  FIST:
+    kind: hand_pose
+    stop: true
+    grab: [0.8, 1]
+bindings:
+  FIST: STOP
+"""
+HAND_B = """\
+vocabulary: b
+modality: hand
+
+gestures:
+  PALM:
+    kind: hand_pose
+    count: 5
+  FIST:
+    kind: hand_pose
+    curled: [thumb, index, middle, ring, pinky]
+bindings:
+  PALM: null
+  FIST: HALT
+"""
+
+
+def test_every_shipped_vocabulary_checks_together_with_its_bases(capsys):
+    from gesture_bridge.vocabulary import run_check
+
+    paths = sorted(VOCAB.glob("*.yaml"))
+    assert VOCAB / "body_jog.yaml" in paths and VOCAB / "dashboard_assembly.yaml" in paths
+    errors, warnings = check_vocabularies(paths)
+    assert errors == [] and warnings == []
+    assert run_check(paths, __import__("io").StringIO()) == 0
+
+
+def test_a_base_given_beside_its_extension_is_loaded_once():
+    from gesture_bridge.vocabulary import merge
+
+    base = load_vocabulary(VOCAB / "body_jog.yaml")
+    ext = load_vocabulary(VOCAB / "dashboard_assembly.yaml")
+    assert ext.extends == (str(VOCAB / "body_jog.yaml"),)
+    for order in ([base, ext], [ext, base]):
+        v = merge(order)
+        assert list(v.gestures) == list(ext.gestures) and v.sources == ext.sources
+        # the extension's bindings replace the base's, as when it is loaded alone
+        assert v.command_for("UP", "program", arm="left") == "BI_MOVE_AWAY"
+    errors, warnings = check_vocabularies([VOCAB / "body_jog.yaml",
+                                           VOCAB / "dashboard_assembly.yaml"])
+    assert errors == [] and warnings == []
+
+
+def test_a_file_given_twice_is_loaded_once(tmp_path):
+    a = tmp_path / "a.yaml"
+    a.write_text(HAND_A)
+    errors, warnings = check_vocabularies([a, a])
+    assert errors == [] and warnings == []
+
+
+def test_a_true_duplicate_names_both_files_and_lines(tmp_path):
+    a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    a.write_text(HAND_A)
+    b.write_text(HAND_B)
+    errors, _ = check_vocabularies([a, b])
+    assert errors == [f"{b}:8: gesture 'FIST' is defined twice: here and at {a}:4"]
+
+
+def test_a_gesture_reached_through_two_extensions_names_both(tmp_path):
+    (tmp_path / "base.yaml").write_text(HAND_A)
+    one, two = tmp_path / "one.yaml", tmp_path / "two.yaml"
+    one.write_text("vocabulary: one\nextends: base.yaml\nbindings:\n  FIST: STOP\n")
+    two.write_text("vocabulary: two\nextends: base.yaml\nbindings:\n  FIST: STOP\n")
+    errors, _ = check_vocabularies([one, two])
+    assert len(errors) == 1
+    assert errors[0].startswith(f"{tmp_path / 'base.yaml'}:4: gesture 'FIST' comes twice")
+    assert str(one) in errors[0] and str(two) in errors[0]
+    # with the base given too, it is still the two extensions that clash, once
+    errors, _ = check_vocabularies([tmp_path / "base.yaml", one, two])
+    assert len(errors) == 1 and str(one) in errors[0] and str(two) in errors[0]

@@ -8,6 +8,7 @@ in the registry :data:`.kinds.KINDS` by its ``kind:``.
 
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 from types import MappingProxyType
@@ -17,7 +18,7 @@ from ..frames import CANONICAL_JOINTS, LAYOUTS
 from .kinds import KINDS, TIMING_KEYS, Definition, GestureKind, ParseContext
 from .kinds.base import hint_for, parse_timing
 from .model import Binding, Gesture, Vocabulary, VocabularyError
-from .reader import Keys, Node, Reader, by_line, compose
+from .reader import Keys, LocatedError, Node, Reader, parse, read_text
 from .templates import validate_template
 from .units import did_you_mean
 
@@ -30,28 +31,41 @@ _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 
 def load_vocabulary(path: str | Path) -> Vocabulary:
     """Load and validate one vocabulary file. Raises VocabularyError (or OSError), never half."""
-    p = Path(path)
-    text = p.read_text(encoding="utf-8")
-    return parse_vocabulary(text, str(path))
+    return _load(path, ())
 
 
 def parse_vocabulary(text: str, filename: str = "<string>") -> Vocabulary:
     """Parse and validate vocabulary YAML ``text``; ``filename`` names it in messages."""
-    root, errors = compose(text, filename)
-    if errors:
-        raise VocabularyError(errors)
-    if root is None:
+    return _parse(text, filename, ())
+
+
+def _load(path: str | Path, chain: tuple[str, ...]) -> Vocabulary:
+    try:
+        text = read_text(path)
+    except LocatedError as e:
+        raise VocabularyError([str(p) for p in e.problems]) from None
+    return _parse(text, str(path), chain)
+
+
+def _parse(text: str, filename: str, chain: tuple[str, ...]) -> Vocabulary:
+    """``chain``: the files that extend this one, outermost first (``extends:`` cycles)."""
+    try:
+        doc = parse(text, filename)
+    except LocatedError as e:
+        raise VocabularyError([str(p) for p in e.problems]) from None
+    if doc.root is None:
         raise VocabularyError([f"{filename}:1: empty vocabulary"])
-    r = Reader(filename)
-    vocab = _Loader(r).load(root)
-    if r.errors or vocab is None:
-        raise VocabularyError(by_line(r.errors) or [f"{filename}:1: invalid vocabulary"])
+    r = Reader(doc)
+    vocab = _Loader(r, chain).load(doc.root)
+    if doc.problems or vocab is None:
+        raise VocabularyError(r.sorted_errors() or [f"{filename}:1: invalid vocabulary"])
     return vocab
 
 
 class _Loader:
-    def __init__(self, r: Reader) -> None:
+    def __init__(self, r: Reader, chain: tuple[str, ...] = ()) -> None:
         self.r = r
+        self.chain = (*chain, os.path.abspath(r.filename))
         self.ctx = ParseContext(reader=r)
         self.definitions: dict[str, Definition] = {}
         """This file's gestures as their kinds' parsers received them."""
@@ -136,11 +150,15 @@ class _Loader:
             return None
         path = Path(r.filename).parent / name
         try:
-            return load_vocabulary(path)
+            if os.path.abspath(path) in self.chain:
+                r.error(node, f"extends {name}: {path} extends this file (a cycle)")
+                return None
+            return _load(path, self.chain)
         except VocabularyError as e:
             r.error(node, f"extends {name}: it has {len(e.errors)} error(s), first: {e.errors[0]}")
-        except OSError as e:
-            r.error(node, f"extends {name}: cannot read {path} ({e.strerror or e})")
+        except (OSError, ValueError) as e:  # ValueError: a NUL byte in the name
+            why = getattr(e, "strerror", None) or e
+            r.error(node, f"extends {name}: cannot read {path} ({why})")
         return None
 
     def _modes(self, node: Node) -> tuple[str, ...]:
@@ -222,7 +240,11 @@ class _Loader:
                        timing=parse_timing(r, m, ctx.timing) if kind.timed else None,
                        defaults=ctx.defaults.get(kind.name))
         self.definitions[name] = d
-        spec = kind.parse(ctx, d)
+        try:
+            spec = kind.parse(ctx, d)
+        except ValueError as e:  # a spec's own check the parser did not anticipate
+            r.error(knode, f"{what}: {e}")
+            return None
         if spec is None:
             return None
         return Gesture(name=name, kind=kind.name, modality=kind.modality, spec=spec,

@@ -1,91 +1,107 @@
-"""The vocabulary's YAML reader: a composed node tree walked with ``file:line`` errors.
+"""The vocabulary's wording over :mod:`located_yaml`: accessors that collect, not raise.
 
-:class:`Reader` turns nodes into values and collects every problem as
-``file:line: message`` instead of stopping at the first; the loader raises them
-together as one :class:`~gesture_bridge.vocabulary.model.VocabularyError`.
+:mod:`located_yaml` parses the text once and gives every node its file and line;
+:class:`Reader` walks those nodes for the loader and the kinds' parsers, turning each
+problem into a ``file:line: message`` recorded in the document (a bad YAML value such
+as ``!!int abc`` too) and going on, so that one load reports every problem; the loader
+raises them together, in line order, as one
+:class:`~gesture_bridge.vocabulary.model.VocabularyError`.
 """
 
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Iterable
 from typing import Any
 
-import yaml
+import located_yaml
+from located_yaml import Document, LocatedError, Node
 
 from .units import QuantityError, did_you_mean, fmt, parse_quantity
 
-__all__ = ["MISSING", "Node", "Reader", "by_line", "compose"]
+__all__ = ["MISSING", "Keys", "LocatedError", "Node", "Reader", "parse", "read_text"]
 
-MISSING: Any = object()
+read_text = located_yaml.read_text
+"""The file as UTF-8 text (a byte that is not UTF-8: LocatedError at its line)."""
+parse = located_yaml.parse
+"""The :class:`located_yaml.Document` of a text (a syntax error: LocatedError)."""
+
+
+class _Missing:
+    def __repr__(self) -> str:
+        return "<no value>"
+
+
+MISSING: Any = _Missing()
 """What :meth:`Reader.scalar` returns for a node that is no scalar or does not construct."""
-Node = yaml.Node
 Keys = dict[str, tuple[Node, Node]]
 """A mapping's entries: key → (key node, value node)."""
 
 
-def compose(text: str, filename: str) -> tuple[Node | None, list[str]]:
-    """The node tree of ``text`` (None when empty), or the syntax error as ``file:line``."""
+def _finite(v: float) -> bool:
     try:
-        return yaml.compose(text, Loader=yaml.SafeLoader), []
-    except yaml.MarkedYAMLError as e:
-        mark = e.problem_mark or e.context_mark
-        line = mark.line + 1 if mark is not None else 1
-        return None, [f"{filename}:{line}: YAML syntax error: {e.problem}"]
-    except yaml.YAMLError as e:
-        return None, [f"{filename}:1: YAML error: {e}"]
-
-
-def by_line(errors: list[str]) -> list[str]:
-    """Errors of one file in line order (stable for errors on the same line)."""
-    def line(e: str) -> int:
-        m = re.match(r"^.*?:(\d+): ", e)
-        return int(m.group(1)) if m else 0
-    return sorted(errors, key=line)
+        return math.isfinite(v)
+    except OverflowError:  # an int too large for a float
+        return False
 
 
 class Reader:
-    """Walks a composed YAML node tree, collecting ``file:line: message`` errors."""
+    """Walks the nodes of one :class:`located_yaml.Document`, recording every problem."""
 
-    def __init__(self, filename: str) -> None:
-        self.filename = filename
-        self.errors: list[str] = []
-        self._ctor = yaml.constructor.SafeConstructor()
+    def __init__(self, doc: Document) -> None:
+        self.doc = doc
+        self.filename = doc.file
+
+    @property
+    def errors(self) -> list[str]:
+        """Every problem recorded so far, ``file:line: message``, in the order found."""
+        return [str(p) for p in self.doc.problems]
+
+    def sorted_errors(self) -> list[str]:
+        """Every problem, in line order, without repeats."""
+        return [str(p) for p in LocatedError(self.doc.problems).problems]
 
     def where(self, node: Node) -> str:
-        return f"{self.filename}:{node.start_mark.line + 1}"
+        return node.where
 
     def error(self, node: Node, msg: str) -> None:
-        self.errors.append(f"{self.where(node)}: {msg}")
+        self.doc.report(node.line, msg)
 
     def scalar(self, node: Node) -> Any:
-        if not isinstance(node, yaml.ScalarNode):
+        """The value of a scalar node; MISSING for a list or mapping, or (recorded) for a
+        value that does not construct (``!!int abc``)."""
+        if not node.is_scalar:
             return MISSING
         try:
-            return self._ctor.construct_object(node, deep=True)
-        except yaml.YAMLError as e:
-            self.error(node, f"bad value: {getattr(e, 'problem', e)}")
+            return node.value()
+        except LocatedError as e:
+            self.doc.problems.extend(e.problems)
             return MISSING
+
+    def failed(self, node: Node, v: Any) -> bool:
+        """A scalar whose bad value :meth:`scalar` already reported."""
+        return v is MISSING and node.is_scalar
 
     def mapping(self, node: Node, what: str, dup: str = "key {key!r} given twice in {what}"
                 ) -> Keys | None:
         """Key → (key node, value node); None (and an error) if not a mapping."""
-        if not isinstance(node, yaml.MappingNode):
+        if not node.is_mapping:
             self.error(node, f"{what} must be a mapping")
             return None
         out: Keys = {}
-        for knode, vnode in node.value:
+        for k, v in node.node.value:
+            knode = Node(self.doc, k, node.path)
             key = self.scalar(knode)
             if not isinstance(key, str):
-                self.error(knode, f"keys of {what} must be names, got {key!r}"
-                           if key is not MISSING else f"keys of {what} must be names")
+                if not self.failed(knode, key):
+                    self.error(knode, f"keys of {what} must be names, got {key!r}"
+                               if key is not MISSING else f"keys of {what} must be names")
                 continue
             if key in out:
                 self.error(knode, dup.format(key=key, what=what)
                            + f" (first at {self.where(out[key][0])})")
                 continue
-            out[key] = (knode, vnode)
+            out[key] = (knode, Node(self.doc, v, (*node.path, key)))
         return out
 
     def keys(self, m: Keys, allowed: Iterable[str], what: str, hint: str = "") -> None:
@@ -98,41 +114,55 @@ class Reader:
     def string(self, node: Node, what: str) -> str | None:
         v = self.scalar(node)
         if not isinstance(v, str) or not v:
-            self.error(node, f"{what} must be a non-empty string")
+            if not self.failed(node, v):
+                self.error(node, f"{what} must be a non-empty string")
             return None
         return v
 
     def boolean(self, node: Node, what: str) -> bool | None:
         v = self.scalar(node)
         if not isinstance(v, bool):
-            self.error(node, f"{what} must be true or false")
+            if not self.failed(node, v):
+                self.error(node, f"{what} must be true or false")
             return None
         return v
 
+    def items(self, node: Node) -> list[Node]:
+        """The items of a list node ([] for anything else), without an error."""
+        if not node.is_sequence:
+            return []
+        return [Node(self.doc, n, (*node.path, i)) for i, n in enumerate(node.node.value)]
+
     def sequence(self, node: Node, what: str) -> list[Node] | None:
-        if not isinstance(node, yaml.SequenceNode):
+        if not node.is_sequence:
             self.error(node, f"{what} must be a list")
             return None
-        return list(node.value)
+        return self.items(node)
 
     def is_sequence(self, node: Node) -> bool:
-        return isinstance(node, yaml.SequenceNode)
+        return node.is_sequence
 
     def is_mapping(self, node: Node) -> bool:
-        return isinstance(node, yaml.MappingNode)
+        return node.is_mapping
 
-    def quantity_value(self, node: Node, quantity: str) -> tuple[float, str]:
-        """:func:`parse_quantity` of a node (a non-scalar reads as None: a QuantityError)."""
-        return parse_quantity(self.scalar(node) if isinstance(node, yaml.ScalarNode) else None,
-                              quantity)
+    def quantity_value(self, node: Node, quantity: str) -> tuple[float, str] | None:
+        """:func:`parse_quantity` of a node (a list or mapping reads as None: a
+        QuantityError); None when its bad YAML value was already reported."""
+        v = self.scalar(node) if node.is_scalar else None
+        if self.failed(node, v):
+            return None
+        return parse_quantity(v, quantity)
 
     def quantity(self, node: Node, quantity: str, what: str, lo: float, hi: float, *,
                  lo_open: bool = False) -> float | None:
         try:
-            v, _ = self.quantity_value(node, quantity)
+            q = self.quantity_value(node, quantity)
         except QuantityError as e:
             self.error(node, f"{e}, in {what}")
             return None
+        if q is None:
+            return None
+        v = q[0]
         if v < lo or v > hi or (lo_open and v == lo):
             b = "(" if lo_open else "["
             self.error(node, f"{what} {self.scalar(node)} is out of range "
@@ -142,8 +172,9 @@ class Reader:
 
     def number(self, node: Node, what: str, lo: float, hi: float) -> float | None:
         v = self.scalar(node)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            self.error(node, f"{what} must be a number in [{lo:g}, {hi:g}]")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not _finite(v):
+            if not self.failed(node, v):
+                self.error(node, f"{what} must be a number in [{lo:g}, {hi:g}]")
             return None
         if not lo <= v <= hi:
             self.error(node, f"{what} {v:g} is out of range [{lo:g}, {hi:g}]")

@@ -59,14 +59,15 @@ def skeleton_frames(layout: str) -> Iterator[tuple[str, BodyFrame]]:
     rows = LAYOUT_INDEX[layout]
     n = len(LAYOUTS[layout])
     arms = arm_poses()
+    pairs = [(left, right) for left in arms for right in arms]
+    upper = {"r": np.array([_in_body(r[1], 1.0) for _, r in pairs]),
+             "l": np.array([_in_body(lf[1], -1.0) for lf, _ in pairs])}
+    fore = {"r": np.array([_in_body(r[2], 1.0) for _, r in pairs]),
+            "l": np.array([_in_body(lf[2], -1.0) for lf, _ in pairs])}
+    confidence = np.ones(n)
     for height in HEIGHTS:
-        model = BodyModel.of_height(height)
-        for ldesc, lu, lf in arms:
-            for rdesc, ru, rf in arms:
-                pts = still_skeleton(
-                    model, upper={"r": _in_body(ru, 1.0), "l": _in_body(lu, -1.0)},
-                    fore={"r": _in_body(rf, 1.0), "l": _in_body(lf, -1.0)})
-                desc = (f"{height:g} m person, left arm {_mirror_words(ldesc)}, "
-                        f"right arm {rdesc}")
-                yield desc, BodyFrame(timestamp=0.0, layout=layout, joints=pts[rows],
-                                      confidence=np.ones(n))
+        pts = still_skeleton(BodyModel.of_height(height), upper, fore)[:, rows]
+        for k, ((ldesc, _, _), (rdesc, _, _)) in enumerate(pairs):
+            desc = f"{height:g} m person, left arm {_mirror_words(ldesc)}, right arm {rdesc}"
+            yield desc, BodyFrame(timestamp=0.0, layout=layout, joints=pts[k],
+                                  confidence=confidence)

@@ -45,7 +45,10 @@ def parse_quantity(value: Any, quantity: str) -> tuple[float, str]:
         raise QuantityError(f"bad value {value!r} for {name} (a number with a unit, "
                             f"e.g. {_EXAMPLE[quantity]})")
     if isinstance(value, (int, float)):
-        v, unit = float(value), _SI[quantity]
+        try:
+            v, unit = float(value), _SI[quantity]
+        except OverflowError:
+            raise QuantityError(f"bad value {value!r} for {name} (not finite)") from None
     else:
         m = _NUMBER_RE.match(str(value))
         if m is None:

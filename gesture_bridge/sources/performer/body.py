@@ -227,27 +227,29 @@ def hand_path_length(model: BodyModel, q0: np.ndarray, q1: np.ndarray, n: int = 
 
 def still_skeleton(model: BodyModel, upper: dict[str, np.ndarray], fore: dict[str, np.ndarray]
                    ) -> np.ndarray:
-    """All master joints in B, (M, 3) metres: ``model`` standing still, head straight, each
-    arm (``"r"``, ``"l"``) with its upper arm along ``upper[side]`` and its forearm along
-    ``fore[side]`` (unit vectors in B), the hand continuing the forearm.
+    """All master joints in B, (F, M, 3) metres: ``model`` standing still, head straight,
+    each arm (``"r"``, ``"l"``) with its upper arm along ``upper[side]`` and its forearm
+    along ``fore[side]`` ((F, 3) unit vectors in B), the hand continuing the forearm.
 
     For poses given as segment directions rather than angles (the vocabulary linter's
     grid); shoulders (lifted with the arm's elevation), neck and the hand's points as
     :func:`body_skeleton` places them.
     """
-    pts = model.rest.copy()
-    theta = {s: np.array([np.arccos(np.clip(-float(upper[s][2]), -1.0, 1.0))]) for s in "rl"}
+    u = {s: np.atleast_2d(np.asarray(upper[s], float)) for s in "rl"}
+    f = {s: np.atleast_2d(np.asarray(fore[s], float)) for s in "rl"}
+    nf = u["r"].shape[0]
+    pts = np.broadcast_to(model.rest, (nf, *model.rest.shape)).copy()
+    theta = {s: np.arccos(np.clip(-u[s][:, 2], -1.0, 1.0)) for s in "rl"}
     sr, sl = _shoulders(model, theta["r"], theta["l"])
-    pts[_J["neck"]] = 0.5 * (sr[0] + sl[0])
-    for side, sh in (("r", sr[0]), ("l", sl[0])):
-        u, f = np.asarray(upper[side], float), np.asarray(fore[side], float)
-        elbow = sh + model.upper_arm * u
-        wrist = elbow + model.forearm * f
+    pts[:, _J["neck"]] = 0.5 * (sr + sl)
+    for side, sh in (("r", sr), ("l", sl)):
+        elbow = sh + model.upper_arm * u[side]
+        wrist = elbow + model.forearm * f[side]
         for part, p in (("shoulder", sh), ("elbow", elbow), ("wrist", wrist),
-                        ("hand", wrist + 0.40 * model.hand * f),
-                        ("hand_tip", wrist + 0.95 * model.hand * f),
-                        ("thumb", wrist + 0.45 * model.hand * f)):
-            pts[_J[f"{side}_{part}"]] = p
+                        ("hand", wrist + 0.40 * model.hand * f[side]),
+                        ("hand_tip", wrist + 0.95 * model.hand * f[side]),
+                        ("thumb", wrist + 0.45 * model.hand * f[side])):
+            pts[:, _J[f"{side}_{part}"]] = p
     return pts
 
 

@@ -58,10 +58,12 @@ def _range01(r: Reader, node: Node, what: str) -> tuple[float, float] | None:
 
 def _count(r: Reader, node: Node, what: str) -> tuple[int, int] | None:
     v = r.scalar(node)
+    if r.failed(node, v):
+        return None
     if isinstance(v, int) and not isinstance(v, bool):
         lo = hi = v
-    elif r.is_sequence(node) and len(node.value) == 2:
-        a, b = (r.scalar(n) for n in node.value)
+    elif len(items := r.items(node)) == 2:
+        a, b = (r.scalar(n) for n in items)
         if not (isinstance(a, int) and not isinstance(a, bool)
                 and isinstance(b, int) and not isinstance(b, bool)):
             r.error(node, f"{what} must be whole numbers of fingers")

@@ -52,10 +52,13 @@ def parse(ctx: ParseContext, d: Definition) -> PostureSpec | None:
 
 def _body_length(r: Reader, node: Node, what: str, lo_m: float, hi_m: float) -> Length | None:
     try:
-        v, unit = r.quantity_value(node, "body length")
+        q = r.quantity_value(node, "body length")
     except QuantityError as e:
         r.error(node, f"{e}, in {what}")
         return None
+    if q is None:
+        return None
+    v, unit = q
     basis = cast(LengthBasis, unit if unit in ("torso", "shoulder") else "m")
     # body units: a torso is ~0.5 m and a shoulder width ~0.4 m; allow generous ranges
     lo, hi = (lo_m, hi_m) if basis == "m" else (lo_m * 4.0, hi_m * 4.0)

@@ -59,8 +59,9 @@ def _direction(ctx: ParseContext, d: Definition) -> tuple[float, float, float] |
     r = ctx.reader
     dnode = d.keys["direction"][1]
     if r.is_sequence(dnode):
-        vals = [r.scalar(n) for n in dnode.value]
-        nums = [float(v) for v in vals if isinstance(v, (int, float)) and not isinstance(v, bool)]
+        vals = [r.scalar(n) for n in r.items(dnode)]
+        nums = [float(v) for v in vals if isinstance(v, float)
+                or (isinstance(v, int) and not isinstance(v, bool) and abs(v) < 1e300)]
         if len(vals) != 3 or len(nums) != 3:
             r.error(dnode, "direction vector must be [x, y, z] numbers")
             return None
