@@ -11,8 +11,9 @@ outcome back with :meth:`Teaching.saved`.
 
 Rules:
 
-- **Only what finished is taught.** An operation (a :data:`~gesture_bridge.control.
-  program.PROGRAM_VERBS` command: a task primitive, ``MOVE``, ``GRIP``, ``SPEED``)
+- **Only what finished is taught.** An operation (a programmable request,
+  :attr:`decoder.protocol.Request.programmable`: a task primitive, ``MOVE``, ``GRIP``,
+  ``SPEED``)
   confirmed with ``OK`` in program mode waits for its ``* DONE`` (matched by the
   motion id of its ``OK``) before it joins the program under the task being taught
   when it was confirmed; ``* ABORTED`` drops it and says why. A lost link drops every
@@ -35,12 +36,7 @@ from pathlib import Path
 
 from decoder import protocol as p
 from gesture_bridge.control.gesture import Command, check_directive
-from gesture_bridge.control.program import (
-    DASHBOARD_TASKS,
-    PROGRAM_VERBS,
-    Program,
-    ProgramError,
-)
+from gesture_bridge.control.program import DASHBOARD_TASKS, Program, ProgramError
 
 TEACHING_DIRECTIVES = ("@task", "@save")
 """The directives :meth:`Teaching.on_directive` handles (``@mode`` and ``@arm`` are
@@ -150,7 +146,7 @@ class Teaching:
     def on_reply(self, cmd: Command, reply: p.Ok | p.Err, mode: str) -> None:
         """The decoder answered ``cmd``; an ``OK``'d operation in program mode waits for its end."""
         if (self.program is None or mode != "program" or not isinstance(reply, p.Ok)
-                or cmd.line.split(" ", 1)[0].upper() not in PROGRAM_VERBS):
+                or not p.parse_request(cmd.line).programmable):  # OK: the decoder parsed it
             return
         self._pending[reply.get("motion", "")] = _Pending(self.current_task, cmd.line,
                                                           cmd.gesture)
