@@ -65,6 +65,7 @@ from typing import Any
 
 import numpy as np
 
+from decoder import protocol as p
 from gesture_bridge.evaluation.stats import Summary
 from gesture_bridge_cli.bench import MeasurementError
 from gesture_bridge_cli.bench.bus import ClockMap, SetpointProbe
@@ -92,7 +93,6 @@ PAIRS: tuple[tuple[str, str], ...] = (
 )
 """Each pair returns the robot to where it began; ``MOVE there``/``back`` are filled in
 from the home pose (:func:`move_lines`)."""
-BIMANUAL = frozenset({"BI_APPROACH", "BI_MOVE_AWAY", "BI_INSERT", "BI_EXTRACT", "ROTATE"})
 SETTLE_COUNTS = 2
 """Settled: every drive's actual position within this many counts (µrad, µm) of its target."""
 
@@ -158,8 +158,6 @@ class MotionClient:
     async def request_timed(self, line: str) -> tuple[dict[str, str], int, int]:
         """Send ``line``; its OK fields, the link's send stamp and its read stamp of the
         OK (monotonic ns)."""
-        from decoder import protocol as p
-
         reply = await self.link.request(line)
         if not isinstance(reply, p.Ok):
             raise MeasurementError(f"{line!r} -> {p.format_reply(reply)}")
@@ -227,7 +225,9 @@ async def measure(plan: Plan, rig: DecoderRig, probe: SetpointProbe,
             print(f"  repetition {k + 1}/{plan.repeats} ({len(result.motions)}/{total} motions)",
                   file=sys.stderr, flush=True)
             for line in lines:
-                verb = line.split()[0]
+                req = p.parse_request(line)
+                verb = req.VERB
+                bimanual = isinstance(req, p.Primitive) and req.arm is None
                 if not await await_settled(probe, 1.0):
                     result.unsettled += 1
                 count = await asyncio.to_thread(rig.tick_count)
@@ -244,11 +244,11 @@ async def measure(plan: Plan, rig: DecoderRig, probe: SetpointProbe,
                 cap = probe.end()
                 ticks = await asyncio.to_thread(rig.ticks, count)
                 tick = next((t for t, _ in moving_ticks_of(ticks) if t >= sent), None)
-                plan_arms = arms if verb in BIMANUAL else (MOVE_ARM,)
+                plan_arms = arms if bimanual else (MOVE_ARM,)
                 result.motions.append(analyse_capture(
                     verb, line, duration, ok_read, sent, tick, cap, plan_arms,
                     nodes.__getitem__,
-                    rig.model.tcp_pose_drive if verb in BIMANUAL else None, POSITION_UNIT))
+                    rig.model.tcp_pose_drive if bimanual else None, POSITION_UNIT))
     finally:
         await client.link.close()
 

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from decoder import protocol as p
 from gesture_bridge.evaluation.stats import Summary, period_stats
 
 from .bus import Transition
@@ -175,7 +176,7 @@ def _matched_round_trips(records: Sequence[Any], round_trips: Sequence[Any]) -> 
     used: dict[str, int] = {}
     out = []
     for rec in records:
-        verb = rec.command.line.split(" ", 1)[0].upper()
+        verb = p.parse_request(rec.command.line).VERB
         rts = by_verb.get(verb, [])
         j = max(bisect.bisect_left([rt.sent_ns for rt in rts], rec.sent_ns), used.get(verb, 0))
         if j < len(rts):
