@@ -272,7 +272,6 @@ def regression_sessions(arm: str, tcp: tuple[float, float, float]
 OWNER_WEIGHTS = {"JOG": 6, "SERVO": 3, "MOVE": 3, "GRIP": 2, "SPEED": 2, "FRAME": 2, "ROTATE": 1,
                  "HELLO": 0.5, "STOP": 0.2, "ENABLE": 0.5, "QUIT": 0.2, "SUBSCRIBE": 0.3}
 OTHER_WEIGHTS = {"STOP": 0.05, "QUIT": 0.3, "SUBSCRIBE": 0.3}
-MOTION_REQUESTS = (p.Jog, p.Servo, p.Move, p.Grip, p.Primitive, p.Enable)
 
 
 # --- the run ------------------------------------------------------------------------------
@@ -624,7 +623,9 @@ class Fuzz:
                     self.t.example("motion", f"{line!r} -> {text}: moved {d:.6f}")
                     await send(b"HALT\n")
                     before = await rest()
-            elif code == "OK" and isinstance(req, (*MOTION_REQUESTS, p.Stop)):
+            elif code == "OK" and req is not None and (
+                    req.moves_robot or isinstance(req, (p.Enable, p.Stop))):
+                # it may be moving, or will again: halt and wait for rest before the next check
                 await send(b"HALT\n")
                 before = await rest()
             if "needs the control role" in text:
