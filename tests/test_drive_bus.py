@@ -23,7 +23,9 @@ from decoder.can.cia402 import (
     CW_SHUTDOWN,
     CW_SWITCH_ON,
     Cia402State,
+    Statusword,
     decode_statusword,
+    encode_statusword,
 )
 from decoder.can.drive_sim import DriveParams, SimulatedDrive, SimulatedDriveRack
 from decoder.can.frames import NmtState
@@ -234,6 +236,42 @@ def test_communication_loss_and_reset() -> None:
     assert drive.state is S.FAULT
     drive.reset()
     assert drive.state is S.SWITCH_ON_DISABLED and drive.error_code == 0
+
+
+def test_the_drive_statusword_is_encode_statusword_of_its_state_and_flags() -> None:
+    # SimulatedDrive.statusword() computes the word inline (it runs for every frame); it
+    # must stay what cia402.encode_statusword makes of the flags its docstring lists.
+    drive = SimulatedDrive(DriveParams(1, velocity_limit=1.0, tau=0.0, following_error_window=0.05))
+    seen: set[Cia402State] = set()
+
+    def check() -> None:
+        state = drive.state
+        expected = Statusword(
+            state,
+            voltage_enabled=state not in (S.NOT_READY_TO_SWITCH_ON, S.SWITCH_ON_DISABLED, S.FAULT),
+            remote=True,
+            target_reached=abs(drive.demand - drive.position) <= drive.params.position_window,
+            follows_command=state is S.OPERATION_ENABLED,
+            following_error=drive.following_error,
+        )
+        assert drive.statusword() == encode_statusword(expected), state
+        seen.add(state)
+
+    check()
+    for word in (CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE_OPERATION):
+        drive.apply_controlword(word)
+        check()
+    drive.receive_rpdo(CW_ENABLE_OPERATION, 0.5)
+    drive.step(0.002)  # takes the target: not reached
+    check()
+    drive.step(0.002)  # following error: FAULT
+    check()
+    drive.apply_controlword(CW_FAULT_RESET)
+    check()
+    enabled(drive).apply_controlword(CW_QUICK_STOP)
+    check()
+    assert seen >= {S.SWITCH_ON_DISABLED, S.READY_TO_SWITCH_ON, S.SWITCHED_ON,
+                    S.OPERATION_ENABLED, S.FAULT, S.QUICK_STOP_ACTIVE}
 
 
 def test_negative_step_is_rejected() -> None:
