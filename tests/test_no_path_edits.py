@@ -26,10 +26,11 @@ def _edits(tree: ast.AST) -> list[int]:
 
 def test_no_python_file_of_the_repository_edits_sys_path():
     found = []
-    for path in sorted(REPO.rglob("*.py")):
+    tops = [d for d in REPO.iterdir() if not d.name.startswith(".") and d.name != "build"]
+    paths = [t for t in tops if t.suffix == ".py"] + [f for t in tops if t.is_dir()
+                                                     for f in t.rglob("*.py")]
+    for path in sorted(paths):
         rel = path.relative_to(REPO)
-        if rel.parts[0] in {".venv", "build", ".git"} or "site-packages" in rel.parts:
-            continue
         tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
         found += [f"{rel}:{line}" for line in _edits(tree)]
     assert not found, "sys.path edited at " + ", ".join(found)
