@@ -390,7 +390,7 @@ def parse_robot_config(text: str, source: Path) -> RobotConfig:
     try:
         doc = located_yaml.parse(text, file, syntax="invalid YAML")
         if doc.root is None:
-            raise RobotConfigError(file, None, "empty robot config")
+            raise RobotConfigError(file, 1, "empty robot config")
         return doc.run(_build, doc.root, source, doc.lines)
     except located_yaml.LocatedError as exc:
         raise _config_error(exc) from None

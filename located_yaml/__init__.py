@@ -93,10 +93,15 @@ _TAG = "tag:yaml.org,2002:"
 _MAP_TAG = _TAG + "map"
 _SEQ_TAG = _TAG + "seq"
 _NULL_TAG = _TAG + "null"
+_STR_TAG = _TAG + "str"
 _CONSTRUCT_ERRORS = (yaml.YAMLError, ValueError, TypeError, KeyError, AttributeError,
                      IndexError, OverflowError, RecursionError)
 """What PyYAML's safe constructors raise on a bad value: ``int('abc')`` is a ValueError,
 ``!!bool maybe`` a KeyError, ``!!timestamp x`` an AttributeError."""
+_SCALAR_CONSTRUCTORS = {
+    _TAG + name: yaml.constructor.SafeConstructor.yaml_constructors[_TAG + name]
+    for name in ("null", "bool", "int", "float", "binary", "timestamp", "str")}
+"""The safe constructors of scalar tags, which return their value (no generator)."""
 
 
 @dataclass(frozen=True)
@@ -284,7 +289,15 @@ class Node:
     def value(self, what: str | None = None) -> Any:
         """The node as plain Python data (safe YAML types); a bad value is a LocatedError."""
         try:
-            return self.doc._ctor.construct_object(self.node, deep=True)
+            node = self.node
+            if isinstance(node, yaml.ScalarNode):  # the common case, without the bookkeeping
+                construct = _SCALAR_CONSTRUCTORS.get(node.tag)
+                if construct is not None:
+                    return construct(self.doc._ctor, node)
+            try:
+                return self.doc._ctor.construct_object(node, deep=True)
+            finally:
+                self._reset()
         except _CONSTRUCT_ERRORS as e:
             bad, err = self._culprit(self.node, e)
             mark = getattr(err, "problem_mark", None)
@@ -296,8 +309,6 @@ class Node:
             raise LocatedError([Problem(
                 self.doc.file, line, f"{what or self.dotted}: bad {tag} value {raw}({detail})"
             )]) from None
-        finally:
-            self._reset()
 
     def _reset(self) -> None:
         self.doc._ctor.constructed_objects.clear()
@@ -337,28 +348,31 @@ class Node:
     def mapping(self, what: str | None = None, *,
                 duplicate: str = "{what}: duplicate key {key!r}") -> dict[str, Node]:
         """Key → value node. A non-string or repeated key is recorded and skipped."""
-        what = what or self.dotted
         if not isinstance(self.node, yaml.MappingNode):
-            raise self.error(f"{what}: expected a mapping, got {self.kind}")
+            raise self.error(f"{what or self.dotted}: expected a mapping, got {self.kind}")
         self._tagged(_MAP_TAG, what)
         out: dict[str, Node] = {}
         key_lines: dict[str, int] = {}
         for key_node, value_node in self.node.value:
             line = key_node.start_mark.line + 1
             if not isinstance(key_node, yaml.ScalarNode):
-                self.doc.report(line, f"{what}: keys must be strings, got a "
+                self.doc.report(line, f"{what or self.dotted}: keys must be strings, got a "
                                       f"{'mapping' if key_node.id == 'mapping' else 'list'}")
                 continue
-            try:
-                key = Node(self.doc, key_node, self.path).value(f"{what}: key")
-            except LocatedError as e:
-                self.doc.problems.extend(e.problems)
-                continue
+            if key_node.tag == _STR_TAG:
+                key = key_node.value
+            else:
+                try:
+                    key = Node(self.doc, key_node, self.path).value(what)
+                except LocatedError as e:
+                    self.doc.problems.extend(e.problems)
+                    continue
             if not isinstance(key, str):
-                self.doc.report(line, f"{what}: keys must be strings, got {key_node.value!r}")
+                self.doc.report(line, f"{what or self.dotted}: keys must be strings, "
+                                      f"got {key_node.value!r}")
                 continue
             if key in out:
-                self.doc.report(line, duplicate.format(key=key, what=what)
+                self.doc.report(line, duplicate.format(key=key, what=what or self.dotted)
                                 + f" (first on line {key_lines[key]})")
                 continue
             key_lines[key] = line
@@ -370,29 +384,29 @@ class Node:
         """The mapping holding every ``required`` key. An unknown key is recorded and
         skipped; missing keys raise, or, if there are unknown keys too (most likely the
         missing ones misspelt), the unknown keys raise in their place."""
-        what = what or self.dotted
         items = self.mapping(what)
         required = list(required)
-        allowed = [*required, *(k for k in optional if k not in required)]
+        allowed = {*required, *optional}
         unknown: list[Problem] = []
         for key in list(items):
             if key not in allowed:
-                close = difflib.get_close_matches(key, allowed, n=1)
+                close = difflib.get_close_matches(key, sorted(allowed), n=1)
                 hint = f" (did you mean {close[0]!r}?)" if close else ""
-                unknown += self.error(f"{what}: unknown key {key!r}{hint} (allowed: "
-                                      f"{', '.join(sorted(allowed))})", key=key).problems
+                unknown += self.error(f"{what or self.dotted}: unknown key {key!r}{hint} "
+                                      f"(allowed: {', '.join(sorted(allowed))})",
+                                      key=key).problems
                 del items[key]
         missing = [k for k in required if k not in items]
         if missing:
             raise LocatedError(unknown or [
-                Problem(self.doc.file, self.line, f"{what}: missing key {k!r}") for k in missing])
+                Problem(self.doc.file, self.line, f"{what or self.dotted}: missing key {k!r}")
+                for k in missing])
         self.doc.problems.extend(unknown)
         return items
 
     def sequence(self, what: str | None = None) -> list[Node]:
-        what = what or self.dotted
         if not isinstance(self.node, yaml.SequenceNode):
-            raise self.error(f"{what}: expected a list, got {self.kind}")
+            raise self.error(f"{what or self.dotted}: expected a list, got {self.kind}")
         self._tagged(_SEQ_TAG, what)
         return [self._child(n, i) for i, n in enumerate(self.node.value)]
 
@@ -422,42 +436,44 @@ class Node:
 
     def integer(self, what: str | None = None, *, low: int | None = None,
                 high: int | None = None) -> int:
-        what = what or self.dotted
         value = self._scalar(what)
         if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(f"{what}: expected an integer, got {self.kind}")
+            raise self.error(f"{what or self.dotted}: expected an integer, got {self.kind}")
         if low is not None and high is not None and not low <= value <= high:
-            raise self.error(f"{what}: must be in {low}..{high}, got {value}")
+            raise self.error(f"{what or self.dotted}: must be in {low}..{high}, got {value}")
         if low is not None and value < low:
-            raise self.error(f"{what}: must be >= {low}, got {value}")
+            raise self.error(f"{what or self.dotted}: must be >= {low}, got {value}")
         if high is not None and value > high:
-            raise self.error(f"{what}: must be <= {high}, got {value}")
+            raise self.error(f"{what or self.dotted}: must be <= {high}, got {value}")
         return value
 
     def number(self, what: str | None = None, *, low: float | None = None,
                high: float | None = None, low_open: bool = False, unit: str = "") -> float:
         """A finite int or float, as float, in [low, high] (or (low, high] if ``low_open``)."""
-        what = what or self.dotted
         value = self._scalar(what)
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.error(f"{what}: expected a number, got {self.kind}")
+            raise self.error(f"{what or self.dotted}: expected a number, got {self.kind}")
         try:
             value = float(value)
         except OverflowError:
-            raise self.error(f"{what}: expected a finite number, got {self.kind}") from None
+            raise self.error(f"{what or self.dotted}: expected a finite number, "
+                             f"got {self.kind}") from None
         if not math.isfinite(value):
-            raise self.error(f"{what}: expected a finite number, got {value}")
+            raise self.error(f"{what or self.dotted}: expected a finite number, got {value}")
         unit_s = f" {unit}" if unit else ""
         if low is not None and (value <= low if low_open else value < low):
             op = ">" if low_open else ">="
-            raise self.error(f"{what}: must be {op} {low:g}{unit_s}, got {value:g}")
+            raise self.error(f"{what or self.dotted}: must be {op} {low:g}{unit_s}, "
+                             f"got {value:g}")
         if high is not None and value > high:
-            raise self.error(f"{what}: must be <= {high:g}{unit_s}, got {value:g}")
+            raise self.error(f"{what or self.dotted}: must be <= {high:g}{unit_s}, "
+                             f"got {value:g}")
         return value
 
     def numbers(self, n: int, what: str | None = None) -> tuple[float, ...]:
         """A list of exactly ``n`` numbers."""
         items = self.sequence(what)
         if len(items) != n:
-            raise self.error(f"{what or self.dotted}: expected {n} numbers, got {len(items)}")
+            raise self.error(f"{what or self.dotted}: expected {n} numbers, "
+                             f"got {len(items)}")
         return tuple(item.number(what and f"{what}[{i}]") for i, item in enumerate(items))
