@@ -533,3 +533,15 @@ def test_the_linter_sees_that_pointing_and_the_pistol_never_overlap_but_a_pose_m
     loose = parse_vocabulary(POINT_OK.replace("thumb: curled", "thumb: any"), "v.yaml")
     (w,) = overlaps(loose)
     assert "gestures 'POINT' and 'PISTOL'" in w
+
+
+def test_a_bad_yaml_value_is_one_located_error_not_a_value_error():
+    text = HAND_OK.replace("fingers: 1", "fingers: !!int abc").replace(
+        "min_speed: 800mm/s", "min_speed: !!float x")
+    errors = errors_of(text)
+    assert errors == [
+        f"v.yaml:{line_of(text, 'fingers:')}: gestures.FLICK.fingers: bad !!int value 'abc' "
+        "(invalid literal for int() with base 10: 'abc')",
+        f"v.yaml:{line_of(text, 'min_speed:')}: gestures.FLICK.min_speed: bad !!float value "
+        "'x' (could not convert string to float: 'x')",
+    ]

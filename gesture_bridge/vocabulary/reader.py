@@ -51,6 +51,8 @@ class Reader:
     def __init__(self, doc: Document) -> None:
         self.doc = doc
         self.filename = doc.file
+        self._bad: set[int] = set()
+        """The YAML nodes whose value did not construct (reported once, by :meth:`scalar`)."""
 
     @property
     def errors(self) -> list[str]:
@@ -65,7 +67,10 @@ class Reader:
         return node.where
 
     def error(self, node: Node, msg: str) -> None:
-        self.doc.report(node.line, msg)
+        """Record ``file:line: msg`` at ``node``; nothing more about a node whose bad YAML
+        value :meth:`scalar` already reported."""
+        if id(node.node) not in self._bad:
+            self.doc.report(node.line, msg)
 
     def scalar(self, node: Node) -> Any:
         """The value of a scalar node; MISSING for a list or mapping, or (recorded) for a
@@ -75,12 +80,14 @@ class Reader:
         try:
             return node.value()
         except LocatedError as e:
-            self.doc.problems.extend(e.problems)
+            if id(node.node) not in self._bad:
+                self._bad.add(id(node.node))
+                self.doc.problems.extend(e.problems)
             return MISSING
 
     def failed(self, node: Node, v: Any) -> bool:
-        """A scalar whose bad value :meth:`scalar` already reported."""
-        return v is MISSING and node.is_scalar
+        """``v`` (from :meth:`scalar`) is the bad value of a scalar, already reported."""
+        return v is MISSING and id(node.node) in self._bad
 
     def mapping(self, node: Node, what: str, dup: str = "key {key!r} given twice in {what}"
                 ) -> Keys | None:

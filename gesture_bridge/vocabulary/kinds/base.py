@@ -89,7 +89,8 @@ class Definition:
     node: Node
     """The gesture's key node: errors about the gesture as a whole go there."""
     keys: Keys
-    """Its keys (known to be allowed for the kind) → (key node, value node)."""
+    """Its keys → (key node, value node); the loader has reported those the kind does not
+    allow."""
     stop: bool
     timing: Timing | None
     """Timed kinds: the file's default timing with this gesture's own keys applied."""
