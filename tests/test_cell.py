@@ -279,3 +279,22 @@ def test_structural_errors():
     assert errors("a: [\n")[0].startswith("c.yaml:")
     dup = GOOD + "  A: {at: [0, 0, 0]}\n"
     assert any("'A' given twice" in e and e.startswith("c.yaml:9:") for e in errors(dup))
+
+
+def test_values_yaml_cannot_construct_are_errors_at_their_lines():
+    bad = GOOD.replace("units: mm", "units: !!int abc").replace("horizontal: 0",
+                                                                "horizontal: !!float x")
+    errs = errors(bad)
+    assert errs[0].startswith("c.yaml:2: units: bad !!int value 'abc'"), errs
+    assert any(e.startswith("c.yaml:6: ") and "bad !!float value 'x'" in e for e in errs), errs
+    tagged = GOOD.replace("surface: table}", "surface: !where table}")
+    assert errors(tagged) == ["c.yaml:8: marker 'A' surface: bad !where value 'table' (could "
+                              "not determine a constructor for the tag '!where')"]
+
+
+def test_a_cell_file_that_is_not_utf8_is_an_error_at_its_line(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_bytes(GOOD.encode().replace(b"cell: t", b"cell: t\xe9", 1))
+    with pytest.raises(CellError) as info:
+        CellCalibration.from_yaml(path)
+    assert info.value.errors[0].startswith(f"{path}:1: not UTF-8 text")

@@ -63,3 +63,30 @@ def test_save_and_load_round_trip(tmp_path):
 def test_adding_a_bad_operation_is_refused():
     with pytest.raises(ProgramError, match="unknown operation"):
         Program().add("t", "FLY", "UP")
+
+
+@pytest.mark.parametrize("old, new, where, needle", [
+    ("program: dash", "program: !!int abc", 1, "program: bad !!int value 'abc'"),
+    ("gesture: LEFT", "gesture: !!float x", 6, "gesture: bad !!float value 'x'"),
+    ("- OPEN_GRIPPERS", "- !fly OPEN_GRIPPERS", 10, "bad !fly value 'OPEN_GRIPPERS'"),
+])
+def test_values_yaml_cannot_construct_are_refused_with_file_and_line(old, new, where, needle):
+    with pytest.raises(ProgramError) as e:
+        parse_program(GOOD.replace(old, new), "p.yaml")
+    assert str(e.value).startswith(f"p.yaml:{where}: "), str(e.value)
+    assert needle in str(e.value)
+
+
+def test_every_bad_operation_is_reported_at_once():
+    bad = GOOD.replace("BI_APPROACH", "BI_FLY").replace("OPEN_GRIPPERS", "JOG arm=left axis=+x")
+    with pytest.raises(ProgramError) as e:
+        parse_program(bad, "p.yaml")
+    lines = str(e.value).splitlines()
+    assert [line.split(": ", 1)[0] for line in lines] == ["p.yaml:7", "p.yaml:10"], lines
+
+
+def test_a_program_file_that_is_not_utf8_is_refused_with_its_line(tmp_path):
+    path = tmp_path / "p.yaml"
+    path.write_bytes(GOOD.encode().replace(b"robot: baxter", b"robot: bax\xc3", 1))
+    with pytest.raises(ProgramError, match=rf"^{path}:2: not UTF-8 text"):
+        load_program(path)

@@ -330,3 +330,28 @@ def test_user_frame_rotation_is_the_quaternion_matrix() -> None:
     rx = quat_xyzw_to_matrix((math.sin(half), 0.0, 0.0, math.cos(half)))
     c, s = math.cos(2 * half), math.sin(2 * half)
     np.testing.assert_allclose(rx, [[1, 0, 0], [0, c, -s], [0, s, c]], atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "fragment"),
+    [
+        ("node_id: 13}", "node_id: !!int abc}", "node_id: bad !!int value 'abc'"),
+        ("max_linear_speed: 0.25", "max_linear_speed: !!float x", "bad !!float value 'x'"),
+        ("servo_rate_hz: 500", "servo_rate_hz: !!bool maybe", "bad !!bool value 'maybe'"),
+        ("base_frame: base", "base_frame: !frame base", "bad !frame value 'base'"),
+        ("  left_s1: 0.3133", "  left_s1: !!python/name:os.system", "bad !!python/name"),
+    ],
+)
+def test_a_value_yaml_cannot_construct_gives_file_and_line(
+    tmp_path: Path, old: str, new: str, fragment: str
+) -> None:
+    path = write_variant(tmp_path, old, new)
+    expect_error(path, line_of(BAXTER_YAML, old.strip()), fragment)
+
+
+def test_a_byte_that_is_not_utf8_gives_file_and_line(tmp_path: Path) -> None:
+    path = tmp_path / "robot.yaml"
+    line = line_of(BAXTER_YAML, "servo_rate_hz: 500")
+    data = BAXTER_YAML.encode().replace(b"servo_rate_hz: 500", b"servo_rate_hz: 5\xff00", 1)
+    path.write_bytes(data)
+    expect_error(path, line, "not UTF-8")
