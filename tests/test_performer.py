@@ -116,6 +116,12 @@ def test_shorthand_flow_and_block_steps_mean_the_same():
     ("steps:\n  - gesture: UP\n  - [UP, 1]\n", 3, "mapping"),
     ("steps:\n  - gesture: UP, modality: hand\n", 2, "only for idle"),
     ("steps:\n  - gesture: UP\n   - gesture: DOWN\n", 3, "YAML error"),
+    ("steps:\n  - gesture: UP, for: !!float x\n", 2, "step 1 for: bad !!float value 'x'"),
+    ("performer: {seed: !!int abc}\nsteps:\n  - gesture: UP\n", 1,
+     "performer.seed: bad !!int value 'abc'"),
+    ("steps:\n  - gesture: UP\n  - {gesture: !move UP}\n", 3, "bad !move value 'UP'"),
+    ("steps:\n  - gesture: POINT, at: [0.6, !!int y, 0], for: 1s\n", 2, "bad !!int value 'y'"),
+    ("performer: {sensors: [[body]]}\nsteps:\n  - gesture: UP\n", 1, "sensors must be"),
 ])
 def test_script_errors_say_line_and_what(text, line, words):
     with pytest.raises(ScriptError) as e:
@@ -643,22 +649,6 @@ def test_pointing_script_errors_carry_lines():
     s = load_script("steps:\n  - gesture: POINT, at: [0.6, -0.1, 0.0], for: 1.5s  # note\n"
                     "  - {gesture: PISTOL, for: 0.5s}\n")
     assert s.steps[0].at == (0.6, -0.1, 0.0) and s.steps[1].at is None
-
-
-@pytest.mark.parametrize("text, line, words", [
-    ("steps:\n  - gesture: UP, for: !!float x\n", 2, "step 1 for: bad !!float value 'x'"),
-    ("performer: {seed: !!int abc}\nsteps:\n  - gesture: UP\n", 1,
-     "performer.seed: bad !!int value 'abc'"),
-    ("steps:\n  - gesture: UP\n  - {gesture: !move UP}\n", 3, "bad !move value 'UP'"),
-    ("steps:\n  - gesture: POINT, at: [0.6, !!int y, 0], for: 1s\n", 2, "bad !!int value 'y'"),
-    ("performer: {sensors: [[body]]}\nsteps:\n  - gesture: UP\n", 1, "sensors must be"),
-])
-def test_script_values_yaml_cannot_construct_say_line_and_what(text, line, words):
-    with pytest.raises(ScriptError) as e:
-        load_script(text)
-    msg = str(e.value)
-    assert msg.startswith(f"<script>:{line}:"), msg
-    assert words in msg
 
 
 def test_a_script_file_that_is_not_utf8_names_the_file_and_line(tmp_path):
