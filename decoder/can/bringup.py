@@ -51,7 +51,7 @@ from canopen.sdo import SdoAbortedError, SdoCommunicationError
 
 from decoder.can import frames
 from decoder.can.cia402 import MODE_CSP
-from decoder.can.drive_od import DEFAULT_EDS, PDO_INVALID, load_eds
+from decoder.can.drive_od import DEFAULT_EDS, PDO_INVALID, SendOnlyNetwork, load_eds
 from decoder.errors import DecoderError
 
 if TYPE_CHECKING:  # master imports this module
@@ -137,18 +137,6 @@ def expected_identity(od: ObjectDictionary) -> Identity:
     )
 
 
-class _SendOnlyNetwork(canopen.Network):
-    """A canopen network whose frames go out through the owner's ``send`` and whose
-    responses the owner feeds in (:meth:`notify`): no bus, no Notifier of its own."""
-
-    def __init__(self, send: Callable[[can.Message], None]) -> None:
-        super().__init__(None)
-        self._send = send
-
-    def send_message(self, can_id: int, data: bytes, remote: bool = False) -> None:
-        self._send(frames.message(can_id, bytes(data)))
-
-
 class BringUp:
     """SDO bring-up of a set of nodes against one EDS (see the module docstring).
 
@@ -177,7 +165,7 @@ class BringUp:
         self.where = where
         self.od = eds_dictionary(settings.eds)
         self.expected = expected_identity(self.od)
-        self._network = _SendOnlyNetwork(send)
+        self._network = SendOnlyNetwork(send)
         self._lock = threading.Lock()
         self.last_seconds = 0.0
         """Wall time of the last :meth:`configure`, s."""

@@ -328,9 +328,13 @@ class DriveNode:
             d.latched_target = value * frames.POSITION_UNIT  # else ignored, as an RPDO1's
 
 
-class RackNetwork(canopen.Network):
-    """A canopen network that only sends, through the rack's locked ``send``: the rack's
-    own Notifier feeds the SDO requests to the nodes (no second receiver on the bus)."""
+class SendOnlyNetwork(canopen.Network):
+    """A canopen network with no bus and no receiver of its own: its frames go out through
+    the owner's (locked) ``send``, and the owner's Notifier feeds it the frames meant for
+    it (:meth:`notify`), so there is never a second receiver on the bus. Used by the
+    rack's SDO servers (the owner feeds them the requests) and by the master's bring-up
+    client (:mod:`decoder.can.bringup`, fed the responses). Periodic frames are the
+    owner's own (heartbeats, SYNC): :meth:`send_periodic` refuses."""
 
     def __init__(self, send: Callable[[can.Message], None]) -> None:
         super().__init__(None)
@@ -340,4 +344,4 @@ class RackNetwork(canopen.Network):
         self._send(frames.message(can_id, bytes(data)))
 
     def send_periodic(self, *args: object, **kwargs: object) -> canopen.network.PeriodicMessageTask:
-        raise RuntimeError("the rack's heartbeat thread sends the periodic frames")
+        raise RuntimeError("a send-only network sends no periodic frames: its owner does")

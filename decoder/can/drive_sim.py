@@ -35,7 +35,7 @@ from decoder.can.cia402 import (
     Cia402State,
     PowerStateMachine,
 )
-from decoder.can.drive_od import DEFAULT_EDS, DriveNode, RackNetwork, load_eds
+from decoder.can.drive_od import DEFAULT_EDS, DriveNode, SendOnlyNetwork, load_eds
 from decoder.can.frames import PDO1_STRUCT, Emcy, NmtCommand, NmtState
 
 log = logging.getLogger(__name__)
@@ -493,7 +493,7 @@ class SimulatedDriveRack:
     def _make_sdo_nodes(self, eds: str | Path | None) -> dict[int, DriveNode]:
         """One canopen LocalNode per drive on one send-only canopen network."""
         od = load_eds(DEFAULT_EDS if eds is None else eds)
-        network = RackNetwork(self._send)
+        network = SendOnlyNetwork(self._send)
         heartbeat_ms = round(self.heartbeat_period * 1000)
         return {
             node: DriveNode(drive, od, network, heartbeat_ms=heartbeat_ms,
