@@ -114,3 +114,14 @@ def test_calibration_errors_are_located(tmp_path: Path, text: str, line: int, ne
         Calibration.from_yaml(path)
     assert str(info.value).startswith(f"{path}:{line}: "), str(info.value)
     assert needle in str(info.value)
+
+
+def test_the_reader_imports_nothing_of_the_project_and_no_numpy():
+    import subprocess
+    import sys
+
+    code = ("import sys, located_yaml; print(sorted({m.split('.')[0] for m in sys.modules} & "
+            "{'numpy', 'decoder', 'gesture_bridge', 'gesture_bridge_cli'}))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "[]"
