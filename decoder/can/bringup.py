@@ -112,6 +112,20 @@ class Identity:
     revision: int
     serial: int
 
+    def mismatches(self, expected: Identity) -> list[tuple[str, int, int]]:
+        """(what, this value, the expected one) of each of vendor id, product code and
+        device type that differs from ``expected``: what makes a node another drive (the
+        revision and serial may differ)."""
+        return [
+            (what, got, want)
+            for what, got, want in (
+                ("vendor id", self.vendor_id, expected.vendor_id),
+                ("product code", self.product_code, expected.product_code),
+                ("device type", self.device_type, expected.device_type),
+            )
+            if got != want
+        ]
+
 
 def eds_dictionary(path: str | Path) -> ObjectDictionary:
     """The parsed EDS (cached per file and modification time; treat as read-only)."""
@@ -276,15 +290,7 @@ class BringUp:
 
     def _check_identity(self, node_id: int, got: Identity) -> None:
         want = self.expected
-        wrong = [
-            f"{what} 0x{g:08X}, expected 0x{w:08X}"
-            for what, g, w in (
-                ("vendor id", got.vendor_id, want.vendor_id),
-                ("product code", got.product_code, want.product_code),
-                ("device type", got.device_type, want.device_type),
-            )
-            if g != w
-        ]
+        wrong = [f"{what} 0x{g:08X}, expected 0x{w:08X}" for what, g, w in got.mismatches(want)]
         if wrong:
             raise BringUpError(
                 f"node {node_id} is not the drive of {self.settings.eds.name}: "

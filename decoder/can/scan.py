@@ -149,14 +149,7 @@ def _read(network: canopen.Network, node: ScannedNode, od: object, sdo_timeout: 
 
 
 def _compare(got: Identity, want: Identity) -> str:
-    wrong = [
-        what for what, g, w in (
-            ("vendor", got.vendor_id, want.vendor_id),
-            ("product", got.product_code, want.product_code),
-            ("device type", got.device_type, want.device_type),
-        )
-        if g != w
-    ]
+    wrong = [what for what, _, _ in got.mismatches(want)]
     return "match" if not wrong else "differs: " + ", ".join(wrong)
 
 
