@@ -34,8 +34,11 @@ __all__ = ["KIND", "changed_fingers"]
 
 def changed_fingers(a: object, b: object) -> tuple[str, ...]:
     """Fingers one of two hand gestures' specs requires extended and the other curled."""
-    ea, ca = getattr(a, "extended", frozenset()), getattr(a, "curled", frozenset())
-    eb, cb = getattr(b, "extended", frozenset()), getattr(b, "curled", frozenset())
+    none: frozenset[str] = frozenset()
+    ea: frozenset[str] = getattr(a, "extended", none)
+    ca: frozenset[str] = getattr(a, "curled", none)
+    eb: frozenset[str] = getattr(b, "extended", none)
+    cb: frozenset[str] = getattr(b, "curled", none)
     diff = (ea & cb) | (ca & eb)
     return tuple(f for f in FINGER_NAMES if f in diff)
 
