@@ -12,13 +12,13 @@ A loader parses the text once, walks the nodes with typed accessors, and turns t
     def load_thing(path):
         try:
             doc = ly.parse(ly.read_text(path), str(path))   # syntax errors: LocatedError
+            if doc.root is None:
+                raise ThingError(f"{path}:1: empty file")
             return doc.run(_build, doc.root)                 # every problem, in line order
         except ly.LocatedError as e:
             raise ThingError([str(p) for p in e.problems]) from None
 
-    def _build(top: ly.Node | None) -> Thing:
-        if top is None:
-            raise ly.LocatedError([ly.Problem(doc_file, 1, "empty file")])
+    def _build(top: ly.Node) -> Thing:
         f = top.fields("the thing", required=("name",), optional=("size", "parts"))
         name = f["name"].string()                             # raises LocatedError
         size = f["size"].number(low=0.0, unit="m") if "size" in f else 1.0
