@@ -250,6 +250,7 @@ def test_controlword_outside_16_bits_is_rejected(bad: int) -> None:
         decode_controlword(bad)
 
 
+@pytest.mark.slow
 def test_every_statusword_decodes_to_the_state_whose_pattern_it_matches() -> None:
     for word in range(0x10000):
         matched = [s for s, p in SPEC_STATUS_PATTERNS.items() if matches(word, p)]

@@ -8,7 +8,10 @@ import signal
 import socket
 import sys
 
+import pytest
 from conftest import LineClient
+
+pytestmark = pytest.mark.e2e  # real sockets, a whole decoder or processes
 
 
 def free_port() -> int:

@@ -50,6 +50,7 @@ def people(n: int, seed: int, **fixed) -> list[dict]:
 
 @pytest.mark.parametrize("name", ["HandSplay-110fps.json", "grab.json", "pinch.json",
                                   "test-paddle-rightwards.json"])
+@pytest.mark.slow
 def test_real_leap_recordings_switch_no_arm_and_confirm_no_pistol(vocab, name):
     """Hands splaying, grabbing, pinching and paddling over a real Leap: nobody meant an arm
     switch or a confirm (HandSplay holds a spread hand still for 0.84 s)."""
@@ -59,6 +60,7 @@ def test_real_leap_recordings_switch_no_arm_and_confirm_no_pistol(vocab, name):
 
 # --- the performer's natural hands ----------------------------------------------------
 
+@pytest.mark.slow
 def test_waving_flapping_resting_and_leaving_hands_with_flicker_decide_nothing(vocab):
     steps = [("idle", 1.0, "hand"), ("wave", 6.0), ("rest", 12.0), ("flap", 6.0),
              ("away", 1.5), ("rest", 12.0), ("wave", 4.0), ("idle", 2.0)]
@@ -188,7 +190,7 @@ def test_progress_events_show_the_build_up_and_control_says_what_it_will_do():
             seen.append((ph, round(g.fraction(i), 1)))
     assert seen == [("progress", 0.2), ("progress", 0.4), ("progress", 0.6),
                     ("progress", 0.8), ("start", 0.0)]
-    ctl = GestureControl(lambda g, m: "@arm next", describe=lambda line: "arm=right")
+    ctl = GestureControl(lambda g, m: "@arm next")  # left arm now: next is right
     ctl.on_event(GestureEvent("OPEN_PALM", "progress", 1.4, 0, "hand", side="right",
                               progress=0.4))
     assert ctl.feedback == ["[    1.400] OPEN_PALM: arming arm=right 40%"]

@@ -23,6 +23,8 @@ from decoder.can.master import DriveBus, DriveError
 from decoder.daemon import Decoder, DecoderOptions
 from decoder.drives import DrivesError
 
+pytestmark = pytest.mark.e2e  # real sockets, a whole decoder or processes
+
 ROBOT = "ur5"
 WAIT = 30.0
 """Seconds any one condition may take on a loaded machine (none takes that long)."""

@@ -11,6 +11,8 @@ from conftest import LineClient, unique_channel
 
 from decoder.server import DecoderServer, ServerLimits
 
+pytestmark = pytest.mark.e2e  # real sockets, a whole decoder or processes
+
 TOKEN = "correct-horse-battery"  # 21 characters
 
 

@@ -16,6 +16,8 @@ from gesture_bridge.sources import SourceConnectionError, SourceFormatError, ope
 from gesture_bridge.sources.leap import LeapStreamDecoder, LeapWebSocketSource, parse_ws_spec
 from gesture_bridge.tracking.filters import FrameFilter
 
+pytestmark = pytest.mark.e2e  # real sockets, a whole decoder or processes
+
 GRAB = SHARED_DATA / "leap_v6" / "grab.json"
 HANDSHAKE = {"serviceVersion": "2.3.1+33747", "version": 6}
 

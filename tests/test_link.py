@@ -9,6 +9,8 @@ import pytest
 from decoder import protocol as p
 from gesture_bridge.link import DecoderLink, LinkError, LinkTimeout
 
+pytestmark = pytest.mark.e2e  # real sockets, a whole decoder or processes
+
 
 async def test_start_returns_after_hello_with_the_session_info(decoder):
     link = DecoderLink("127.0.0.1", decoder.port)

@@ -4,9 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
 from conftest import LineClient
 
 from gesture_bridge.controller import Controller, ControllerOptions
+
+pytestmark = pytest.mark.e2e  # real sockets, a whole decoder or processes
 
 ROOT = Path(__file__).resolve().parents[1]
 V = ROOT / "vocabularies"

@@ -6,10 +6,13 @@ import asyncio
 from pathlib import Path
 
 import numpy as np
+import pytest
 from conftest import LineClient, tcp
 
 from gesture_bridge.control.program import Program, run_program
 from gesture_bridge.link import DecoderLink
+
+pytestmark = pytest.mark.e2e  # real sockets, a whole decoder or processes
 
 
 async def owner(decoder) -> LineClient:

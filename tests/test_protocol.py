@@ -269,6 +269,7 @@ requests = st.one_of(
 )
 
 
+@pytest.mark.slow
 @given(requests)
 @settings(max_examples=400)
 def test_parse_of_format_is_identity(req):
@@ -287,6 +288,7 @@ replies = st.one_of(
 )
 
 
+@pytest.mark.slow
 @given(replies)
 @settings(max_examples=400)
 def test_parse_reply_of_format_is_identity(reply):

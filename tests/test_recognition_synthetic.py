@@ -96,6 +96,7 @@ def test_every_body_posture_is_recognized_on_every_performer(body_tally):
     assert body_tally.confusions == [], body_tally.summary()
 
 
+@pytest.mark.slow
 def test_every_hand_gesture_is_recognized_on_every_performer(hand_tally):
     assert set(hand_tally.shown) == {"SWIPE_UP", "SWIPE_DOWN", "SWIPE_LEFT", "SWIPE_RIGHT",
                                      "SWIPE3_RIGHT", "SWIPE3_LEFT", "FIST", "OPEN_PALM"}

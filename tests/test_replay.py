@@ -91,6 +91,7 @@ def test_round_trip_is_exact_and_keeps_labels(tmp_path):
     assert again.read_text().replace(f"replay:{path}", "list:test") == path.read_text()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("spec", [f"leap:{GRAB}", f"kinect-csv:{KINECT}"])
 def test_real_recordings_round_trip_exactly(tmp_path, spec):
     for frame in ("G", "sensor"):
@@ -113,6 +114,7 @@ def test_limit_keeps_the_labels_that_started(tmp_path):
     assert rep.frame_count == 12 and [lb.gesture for lb in rep.labels] == ["UP", "idle"]
 
 
+@pytest.mark.slow
 async def test_record_stream_from_an_async_source(tmp_path):
     src = open_source(f"leap:{GRAB}")
     path = tmp_path / "live.jsonl"
@@ -219,6 +221,7 @@ def test_source_registry_and_spec_errors(tmp_path):
         register_source("replay", lambda spec, **kw: None)
 
 
+@pytest.mark.slow
 def test_synthetic_source_records_and_replays_exactly(tmp_path):
     performer = pytest.importorskip("gesture_bridge.sources.performer")
     if not hasattr(performer, "Performer"):

@@ -23,6 +23,8 @@ from decoder.can import frames
 from decoder.robot_config import ROBOTS_DIR, load_robot_config, parse_robot_config
 from decoder.session import Ownership, Session
 
+pytestmark = pytest.mark.e2e  # real sockets, a whole decoder or processes
+
 STILL = ("idle", "stopped", "fault")
 
 

@@ -31,6 +31,8 @@ from decoder.servo import (
     ServoStep,
 )
 
+pytestmark = pytest.mark.slow  # the servo loop run for seconds of simulated time, test by test
+
 AXES = {"x": 0, "y": 1, "z": 2, "rx": 3, "ry": 4, "rz": 5}
 USER_FRAME = {"baxter": "table", "ur5": "fixture"}
 ARMS = [("baxter", "left"), ("baxter", "right"), ("ur5", "arm")]

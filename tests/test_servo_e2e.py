@@ -10,6 +10,8 @@ from conftest import LineClient
 
 from decoder import protocol as p
 
+pytestmark = pytest.mark.e2e  # real sockets, a whole decoder or processes
+
 
 async def owner(decoder) -> LineClient:
     c = await LineClient.connect(decoder.port)

@@ -13,6 +13,8 @@ from decoder.kinematics import RobotModel
 from decoder.robot_config import load_robot_config
 from decoder.servo import SERVO_EXPIRED, JogError, ServoLoop, ServoTarget
 
+pytestmark = pytest.mark.slow  # the servo loop run for seconds of simulated time, test by test
+
 ARMS = [("baxter", "left"), ("ur5", "arm")]
 
 

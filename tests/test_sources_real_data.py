@@ -30,6 +30,7 @@ KINECT_FILES = {"Ges02_balancinghands.csv": 161, "Ges03_drawlines.csv": 213,
                 "KinectReader_joints_sample.csv": 371}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name,count", sorted(LEAP_FILES.items()))
 def test_every_leap_recording_parses_one_right_hand_with_five_fingers(name, count):
     src = open_source(f"leap:{LEAP / name}", frame="sensor")

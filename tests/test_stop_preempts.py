@@ -13,6 +13,8 @@ from conftest import LineClient, tcp
 from decoder import protocol as p
 from decoder.can import frames
 
+pytestmark = pytest.mark.e2e  # real sockets, a whole decoder or processes
+
 
 async def owner(decoder) -> LineClient:
     c = await LineClient.connect(decoder.port)
