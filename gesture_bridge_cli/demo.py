@@ -180,7 +180,7 @@ async def gesture_phase(port: int, name: str, vocabulary: Path, script: Path,
             end_ns = (nxt.sent_ns + (int(0.3e9) if nxt.command.kind in ("halt", "stop") else 0)
                       if nxt is not None else rec.sent_ns + int(1.5e9))
             a, b = track.at(rec.sent_ns), track.at(end_ns)
-            arm = cmd.line.split("arm=")[1].split()[0] if "arm=" in cmd.line else ctl.arm
+            arm = getattr(p.parse_request(cmd.line), "arm", None) or ctl.arm
             if a and b and arm in a:
                 d = (b[arm] - a[arm]) * 1e3
                 disp = f"{d[0]:+6.1f},{d[1]:+6.1f},{d[2]:+6.1f}"
@@ -333,9 +333,10 @@ async def run_pointing_demo() -> int:
     aim_errors: list[float] = []
     reached = 0
     for rec in moves:
-        words = rec.command.line.split()
-        goal_base = np.array([float(w) for w in words[2:5]])
-        approach = next((float(w.split("=")[1]) for w in words if w.startswith("approach=")), 0.0)
+        move = p.parse_request(rec.command.line)
+        assert isinstance(move, p.Move), rec.command.line
+        goal_base = np.array([move.x, move.y, move.z])
+        approach = move.approach
         goal_g = cell.from_base(goal_base)
         marker = min(markers, key=lambda m: float(np.linalg.norm(m.point_G - goal_g)))
         surf = cell.surfaces[marker.surface]
