@@ -88,7 +88,29 @@ __all__ = ["Document", "LocatedError", "Node", "Problem", "parse", "read_text"]
 
 T = TypeVar("T")
 
-_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+_BASE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+class _Loader(_BASE_LOADER):  # type: ignore[misc,valid-type]
+    """The safe loader, remembering the tag of each plain scalar it resolved (the implicit
+    resolvers' regular expressions are most of composing; the safe loader has no path
+    resolvers, so the tag depends on the text alone)."""
+
+    _tags: dict[tuple[str, tuple[bool, bool]], str] = {}
+
+    def resolve(self, kind: type, value: Any, implicit: Any) -> str:
+        if kind is not yaml.ScalarNode:
+            return super().resolve(kind, value, implicit)
+        key = (value, implicit)
+        tag = self._tags.get(key)
+        if tag is None:
+            if len(self._tags) > 50_000:
+                self._tags.clear()
+            tag = self._tags[key] = super().resolve(kind, value, implicit)
+        return tag
+
+
+_LOADER = _Loader
 _TAG = "tag:yaml.org,2002:"
 _MAP_TAG = _TAG + "map"
 _SEQ_TAG = _TAG + "seq"
