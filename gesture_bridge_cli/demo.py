@@ -19,9 +19,9 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import os
-import socket
-import sys
+import tempfile
 import time
+from collections.abc import AsyncIterator
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +30,7 @@ from decoder import protocol as p
 from gesture_bridge.controller import Controller, ControllerOptions, ControllerReport
 from gesture_bridge.evaluation import Tally, percentiles_text, score_stream
 from gesture_bridge.link import DecoderLink
+from gesture_bridge_cli.bench.campaign import DecoderProcess
 
 ROOT = Path(__file__).resolve().parents[1]
 VOCABULARIES = ROOT / "vocabularies"
@@ -38,12 +39,6 @@ PHASES = (
     ("hand", VOCABULARIES / "hand_jog.yaml", VOCABULARIES / "scripts" / "demo_hand.yaml"),
 )
 AXES = ("+x", "-x", "+y", "-y", "+z", "-z")
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class StateTrack:
@@ -70,16 +65,19 @@ class StateTrack:
         return self.tcp[min(i, len(self.tcp) - 1)]
 
 
-async def _start_decoder(port: int) -> asyncio.subprocess.Process:
-    proc = await asyncio.create_subprocess_exec(
-        sys.executable, "-m", "gesture_bridge_cli", "decoder", "--port", str(port),
-        stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.STDOUT,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"})
-    line = await asyncio.wait_for(proc.stdout.readline(), 60)
-    print(line.decode().rstrip())
-    if b"listening" not in line:
-        raise RuntimeError(f"decoder did not start: {line.decode()!r}")
-    return proc
+@contextlib.asynccontextmanager
+async def _decoder() -> AsyncIterator[int]:
+    """The decoder (Baxter, simulated drives) in a process of its own, as a user starts it
+    (:class:`gesture_bridge_cli.bench.campaign.DecoderProcess`), on a free port: its
+    banner printed, its port yielded, stopped at the end (SIGTERM)."""
+    with tempfile.TemporaryDirectory(prefix="gb-demo-") as work:
+        dec = DecoderProcess(workdir=work)
+        await asyncio.to_thread(dec.start)
+        print(dec.banner)
+        try:
+            yield dec.port
+        finally:
+            await asyncio.to_thread(dec.close)
 
 
 async def _state(link: DecoderLink) -> dict[str, str]:
@@ -191,10 +189,8 @@ async def gesture_phase(port: int, name: str, vocabulary: Path, script: Path,
 
 
 async def run_demo() -> int:
-    port = _free_port()
     started = time.monotonic()
-    proc = await _start_decoder(port)
-    try:
+    async with _decoder() as port:
         await scripted_jogs(port)
         tally = Tally()
         reports = [await gesture_phase(port, name, vocab, script, tally)
@@ -215,12 +211,6 @@ async def run_demo() -> int:
               f"{percentiles_text(rtts)}")
         print(f"demo took {time.monotonic() - started:.0f} s")
         return 0 if all_ok else 1
-    finally:
-        proc.terminate()
-        with contextlib.suppress(asyncio.TimeoutError):
-            await asyncio.wait_for(proc.wait(), 10)
-        if proc.returncode is None:
-            proc.kill()
 
 
 def _poses(state: dict[str, str]) -> str:
@@ -244,9 +234,7 @@ async def run_dashboard_demo() -> int:
     script = VOCABULARIES / "scripts" / "teach_dashboard.yaml"
     print(f"== Teach: the performer programs the dashboard assembly "
           f"({script.relative_to(ROOT)}) ==")
-    port = _free_port()
-    proc = await _start_decoder(port)
-    try:
+    async with _decoder() as port:
         lines: list[str] = []
         ctl = Controller(ControllerOptions(
             vocabularies=[str(VOCABULARIES / "dashboard_assembly.yaml"),
@@ -259,16 +247,11 @@ async def run_dashboard_demo() -> int:
         await link.start()
         taught_state = await _settle(link)
         await link.close()
-    finally:
-        proc.terminate()
-        await proc.wait()
     program = load_program(program_path)
     print(f"\n== The taught program ({program_path}) ==")
     print(program.table())
     print("\n== Replay: gesture-bridge program run on a fresh decoder ==")
-    port = _free_port()
-    proc = await _start_decoder(port)
-    try:
+    async with _decoder() as port:
         link = DecoderLink("127.0.0.1", port)
         await link.start()
         print(f"{'#':>3}  {'task':18} {'operation':18} {'gesture':12} {'outcome':22} "
@@ -276,9 +259,6 @@ async def run_dashboard_demo() -> int:
         report = await run_program(program, link)
         replay_state = await _settle(link)
         await link.close()
-    finally:
-        proc.terminate()
-        await proc.wait()
     print(f"\nafter teaching: {_poses(taught_state)}")
     print(f"after replay:   {_poses(replay_state)}")
     worst = max(float(np.linalg.norm(_xyz(taught_state, a) - _xyz(replay_state, a)))
@@ -298,9 +278,7 @@ async def run_pointing_demo() -> int:
     script = VOCABULARIES / "scripts" / "demo_pointing.yaml"
     cell = CellCalibration.from_yaml(cell_path)
     print(f"== Point and go: {script.relative_to(ROOT)} over {cell_path.relative_to(ROOT)} ==")
-    port = _free_port()
-    proc = await _start_decoder(port)
-    try:
+    async with _decoder() as port:
         track = StateTrack()
         done: list[tuple[int, str]] = []
 
@@ -319,9 +297,6 @@ async def run_pointing_demo() -> int:
         report = await ctl.run()
         await asyncio.sleep(0.3)
         await monitor.close()
-    finally:
-        proc.terminate()
-        await proc.wait()
     moves = [r for r in report.commands if r.pointing]
     markers = list(cell.markers.values())
 

@@ -52,7 +52,8 @@ REST_EPS = 2e-6
 class DecoderProcess:
     """``gesture-bridge decoder`` as a user starts it (``python -m gesture_bridge_cli
     decoder``), its output in ``log_path``; ``port`` 0 takes a free one (read from the
-    banner)."""
+    banner, which :attr:`banner` keeps). The demo and the campaign tools start their
+    decoders with it."""
 
     def __init__(self, robot: str = "baxter", extra: list[str] | None = None, port: int = 0,
                  workdir: str | None = None, source: str | None = None) -> None:
@@ -68,6 +69,8 @@ class DecoderProcess:
         self.port = 0
         self.drives = 0
         self.starts = 0
+        self.banner = ""
+        """The decoder's ``... listening on HOST:PORT`` line of its last start."""
 
     def start(self, timeout: float = 60.0) -> DecoderProcess:
         self.starts += 1
@@ -88,8 +91,10 @@ class DecoderProcess:
         while time.monotonic() < end:
             text = log_path.read_bytes()
             m = BANNER_RE.search(text)
-            if m:
+            if m and text.find(b"\n", m.end()) >= 0:  # the whole line: the whole port
                 self.drives, self.port = int(m.group(1)), int(m.group(3))
+                line = text[text.rfind(b"\n", 0, m.start()) + 1:text.find(b"\n", m.end())]
+                self.banner = line.decode(errors="replace").rstrip("\r")
                 return self
             if self.proc.poll() is not None:
                 raise RuntimeError(f"decoder exited {self.proc.returncode} before serving: "
