@@ -28,6 +28,7 @@ import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -490,26 +491,24 @@ def _build(top: Node, source: Path, lines: dict[tuple[str | int, ...], int]) -> 
         for j, opened in zip(g.joints, g.open, strict=True):
             home.setdefault(j.name, opened)
 
-    limits = _limits(f["limits"], joint_seen) if "limits" in f else Limits()
-    singularity = _singularity(f["singularity"]) if "singularity" in f else SingularityLimits()
-    servo_rate = (
-        f["servo_rate_hz"].number(low=0.0, low_open=True, high=10_000.0, unit="Hz")
-        if "servo_rate_hz" in f
-        else 500.0
-    )
-    override = (
-        f["default_speed_override"].number(low=0.01, high=1.0)
-        if "default_speed_override" in f
-        else 0.20
-    )
-    ttl = (
-        f["default_jog_ttl"].number(low=0.0, low_open=True, high=10.0, unit="s")
-        if "default_jog_ttl" in f
-        else 0.1
-    )
-    frames = _user_frames(f["user_frames"]) if "user_frames" in f else {}
-    drives = _drives(f["drives"], source) if "drives" in f else DrivesConfig()
-    primitives = _primitives(f["primitives"], frames) if "primitives" in f else Primitives()
+    # The sections below do not depend on one another (primitives on the user frames
+    # only): each one's error is collected, so a file with several says them all.
+    def section(key: str, read: Callable[..., Any], default: Any, *args: Any) -> Any:
+        value = top.doc.attempt(read, f[key], *args) if key in f else default
+        return default if value is None else value
+
+    limits = section("limits", _limits, Limits(), joint_seen)
+    singularity = section("singularity", _singularity, SingularityLimits())
+    servo_rate = section("servo_rate_hz", lambda n: n.number(
+        low=0.0, low_open=True, high=10_000.0, unit="Hz"), 500.0)
+    override = section("default_speed_override", lambda n: n.number(low=0.01, high=1.0), 0.20)
+    ttl = section("default_jog_ttl", lambda n: n.number(
+        low=0.0, low_open=True, high=10.0, unit="s"), 0.1)
+    frames = section("user_frames", _user_frames, None)
+    drives = section("drives", _drives, DrivesConfig(), source)
+    primitives = Primitives()
+    if frames is not None or "user_frames" not in f:  # unknown frames would be said twice
+        primitives = section("primitives", _primitives, primitives, frames or {})
 
     return RobotConfig(
         name=name,
@@ -524,7 +523,7 @@ def _build(top: Node, source: Path, lines: dict[tuple[str | int, ...], int]) -> 
         servo_rate_hz=servo_rate,
         default_speed_override=override,
         default_jog_ttl=ttl,
-        user_frames=frames,
+        user_frames=frames or {},
         drives=drives,
         primitives=primitives,
         lines=dict(lines),

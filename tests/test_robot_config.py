@@ -355,3 +355,13 @@ def test_a_byte_that_is_not_utf8_gives_file_and_line(tmp_path: Path) -> None:
     data = BAXTER_YAML.encode().replace(b"servo_rate_hz: 500", b"servo_rate_hz: 5\xff00", 1)
     path.write_bytes(data)
     expect_error(path, line, "not UTF-8")
+
+
+def test_errors_in_independent_sections_are_all_reported(tmp_path: Path) -> None:
+    text = BAXTER_YAML.replace("max_linear_speed: 0.25", "max_linear_speed: !!float x", 1)
+    text = text.replace("halt: 30.0", "halt: 12.0", 1)
+    path = tmp_path / "robot.yaml"
+    path.write_text(text, encoding="utf-8")
+    err = expect_error(path, line_of(BAXTER_YAML, "max_linear_speed: 0.25"), "bad !!float")
+    assert f"{path}:{line_of(BAXTER_YAML, 'halt: 30.0')}: " in err.message
+    assert "must be greater than decelerate" in err.message
