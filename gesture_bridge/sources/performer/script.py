@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import located_yaml
+from gesture_bridge.frames import LAYOUTS
 from located_yaml import Node
 
 __all__ = [
@@ -149,7 +150,6 @@ def gesture_modality(gesture: str) -> Modality | None:
 
 # --- the performer ----------------------------------------------------------
 
-_LAYOUTS = ("coco18", "kinect_v2")
 _SENSORS = ("body", "hand")
 
 
@@ -216,8 +216,8 @@ class PerformerSpec:
                 raise ScriptError(f"{where}: {name} = {v} is outside [{lo}, {hi}]")
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
             raise ScriptError(f"{where}: seed must be a non-negative integer, got {self.seed!r}")
-        if self.layout not in _LAYOUTS:
-            raise ScriptError(f"{where}: layout must be one of {', '.join(_LAYOUTS)}, "
+        if self.layout not in LAYOUTS:
+            raise ScriptError(f"{where}: layout must be one of {', '.join(LAYOUTS)}, "
                               f"got {self.layout!r}")
         if self.hand not in ("right", "left"):
             raise ScriptError(f"{where}: hand must be right or left, got {self.hand!r}")
