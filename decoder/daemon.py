@@ -97,7 +97,7 @@ def drives_transport(interface: str, channel: str | None) -> tuple[str, str]:
     return interface, channel
 
 
-class Decoder:
+class DecoderDaemon:
     """A running decoder: robot, bus, simulated drives and server, closed in reverse order.
 
     ``drive_process`` is the child playing the drives in ``process`` mode (else None);
@@ -201,7 +201,7 @@ class Decoder:
         if self.drive_process is not None:
             await asyncio.to_thread(self.drive_process.close)
 
-    async def __aenter__(self) -> Decoder:
+    async def __aenter__(self) -> DecoderDaemon:
         await self.start()
         return self
 
@@ -216,7 +216,7 @@ async def serve(options: DecoderOptions, *, ready: asyncio.Event | None = None) 
     for sig in (signal.SIGINT, signal.SIGTERM):
         with contextlib.suppress(NotImplementedError, RuntimeError):
             loop.add_signal_handler(sig, stop.set)
-    decoder = Decoder(options)
+    decoder = DecoderDaemon(options)
     await decoder.start()
     where = {"process": f"in process {decoder.drive_process.pid}"
              if decoder.drive_process else "", "inproc": "in-process", "none": "on the bus"}

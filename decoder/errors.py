@@ -12,7 +12,7 @@ base it had before as a second base, so no existing ``except ValueError`` (or
     ├── JogError (ValueError)             decoder.servo: a jog, servo target or plan refused
     ├── RobotError                        decoder.robot: a request the robot refuses
     ├── DrivesError (RuntimeError)        decoder.drives: the drive process failed
-    ├── FrameError (ValueError)           decoder.can.frames: a CAN frame malformed
+    ├── CanFrameError (ValueError)           decoder.can.frames: a CAN frame malformed
     ├── DriveError (RuntimeError)         decoder.can.master: the drives did not obey
     └── BringUpError (RuntimeError)       decoder.can.bringup: a node not brought up
 

@@ -194,7 +194,7 @@ class Speed(Request):
 
 
 @dataclass(frozen=True, slots=True)
-class Frame(Request):
+class FrameRequest(Request):
     """Select a user frame (``pose`` None) or define it: ``(x, y, z, qx, qy, qz, qw)``.
 
     Position in metres and orientation as a unit quaternion, both in the robot's base frame.
@@ -339,8 +339,8 @@ PRIMITIVE_TYPES: tuple[type[Primitive], ...] = (
 PRIMITIVES: frozenset[str] = frozenset(t.VERB for t in PRIMITIVE_TYPES)
 
 REQUEST_TYPES: dict[str, type[Request]] = {
-    t.VERB: t for t in (Hello, Ping, State, Jog, Halt, Stop, Enable, Speed, Frame, Subscribe, Quit,
-                        Move, Servo, Grip, *PRIMITIVE_TYPES)
+    t.VERB: t for t in (Hello, Ping, State, Jog, Halt, Stop, Enable, Speed, FrameRequest,
+                        Subscribe, Quit, Move, Servo, Grip, *PRIMITIVE_TYPES)
 }
 VERBS: frozenset[str] = frozenset(REQUEST_TYPES)
 """Every verb of protocol v1."""
@@ -565,10 +565,10 @@ def _p_frame(a: _Args) -> Request:
         if a.positional:
             raise a.bad(f"frame {name!r} is built in and cannot be redefined")
         a.done()
-        return Frame(seq=a.seq, name=name)
+        return FrameRequest(seq=a.seq, name=name)
     if not a.positional:
         a.done()
-        return Frame(seq=a.seq, name=name)
+        return FrameRequest(seq=a.seq, name=name)
     nums = a.positional
     if len(nums) not in (3, 7):
         raise a.bad(f"frame {name} needs x y z [qx qy qz qw], got {len(nums)} numbers")
@@ -579,7 +579,7 @@ def _p_frame(a: _Args) -> Request:
     a.unit_quaternion(vals[3:])
     a.positional = []
     a.done()
-    return Frame(seq=a.seq, name=name, pose=tuple(vals))  # type: ignore[arg-type]
+    return FrameRequest(seq=a.seq, name=name, pose=tuple(vals))  # type: ignore[arg-type]
 
 
 def _p_subscribe(a: _Args) -> Request:
@@ -707,7 +707,7 @@ def format_request(req: Request) -> str:
     elif isinstance(req, Speed):
         if req.value is not None:
             parts.append(_num(req.value))
-    elif isinstance(req, Frame):
+    elif isinstance(req, FrameRequest):
         parts.append(req.name)
         if req.pose is not None:
             parts += [_num(v) for v in req.pose]

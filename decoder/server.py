@@ -158,7 +158,7 @@ class Dispatcher:
                 if req.value is not None:
                     robot.set_speed(req.value)
                 return ok(req.seq, (("speed", f"{robot.speed:g}"),))
-            case p.Frame():
+            case p.FrameRequest():
                 extra: p.Fields = ()
                 if req.pose is not None:
                     qn = math.sqrt(sum(v * v for v in req.pose[3:]))

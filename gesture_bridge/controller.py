@@ -40,12 +40,12 @@ from gesture_bridge import topics
 from gesture_bridge.control.gesture import Command, GestureControl
 from gesture_bridge.control.point_and_go import PointAndGo
 from gesture_bridge.control.teaching import SaveProgram, Teaching
-from gesture_bridge.frames import BodyFrame, Frame
+from gesture_bridge.frames import BodyFrame, TrackingFrame
 from gesture_bridge.link import DecoderLink, LinkError
 from gesture_bridge.recognizers.events import GestureEvent
 from gesture_bridge.sources import open_source
 from gesture_bridge.sources.base import Source
-from gesture_bridge.tracking.cell import CellCalibration, CellError
+from gesture_bridge.tracking.cell import Cell, CellError
 from gesture_bridge.tracking.filters import FrameFilter, FrameFilterConfig
 from gesture_bridge.vocabulary import Vocabulary, VocabularyError, load_vocabulary, merge
 
@@ -159,7 +159,7 @@ def load_vocabularies(paths: Sequence[str]) -> Vocabulary:
     return merge([load_vocabulary(path) for path in paths])
 
 
-class Controller:
+class ControllerDaemon:
     """A running external controller (see the module docstring)."""
 
     def __init__(self, options: ControllerOptions, *,
@@ -227,7 +227,7 @@ class Controller:
             raise ValueError(f"vocabulary {vocab.name} points at targets ({{target}} in a "
                              "binding): give the cell calibration with --cell FILE")
         try:
-            cell = CellCalibration.from_yaml(self.options.cell)
+            cell = Cell.from_yaml(self.options.cell)
         except CellError as e:
             raise ValueError("\n".join(e.errors)) from None
         return PointAndGo.from_vocabulary(cell, vocab, arm=self.control.arm)
@@ -322,7 +322,7 @@ class Controller:
             self.process(frame)
 
     @staticmethod
-    def _next_frame(a: topics.Subscription, b: topics.Subscription) -> Frame | None:
+    def _next_frame(a: topics.Subscription, b: topics.Subscription) -> TrackingFrame | None:
         """The older of the two queues' heads (frames in sensor-time order across sensors)."""
         if not b:
             return a.get_nowait() if a else None
@@ -330,7 +330,7 @@ class Controller:
             return b.get_nowait()
         return (a if a.peek().timestamp <= b.peek().timestamp else b).get_nowait()
 
-    def process(self, frame: Frame) -> list[Command]:
+    def process(self, frame: TrackingFrame) -> list[Command]:
         """One frame through filter, recognizers and control; returns the commands sent."""
         if self.filter is not None:
             filtered = self.filter.process(frame)
@@ -462,7 +462,7 @@ class Controller:
 
 
 async def run_controller(options: ControllerOptions, **kw) -> ControllerReport:
-    return await Controller(options, **kw).run()
+    return await ControllerDaemon(options, **kw).run()
 
 
 def main(args) -> int:
@@ -487,4 +487,5 @@ def main(args) -> int:
     return 0
 
 
-__all__ = ["REPORT_KEEP", "Controller", "ControllerOptions", "ControllerReport", "run_controller"]
+__all__ = ["REPORT_KEEP", "ControllerDaemon", "ControllerOptions", "ControllerReport",
+           "run_controller"]

@@ -202,7 +202,7 @@ class HandFrame:
         return None
 
 
-Frame = Union[BodyFrame, HandFrame]
+TrackingFrame = Union[BodyFrame, HandFrame]
 
 
 @dataclass(frozen=True, slots=True)
@@ -226,7 +226,7 @@ def unit(v: np.ndarray) -> np.ndarray:
 
 # --- JSON Lines (record / replay) ------------------------------------------
 
-def frame_to_dict(frame: Frame) -> dict:
+def frame_to_dict(frame: TrackingFrame) -> dict:
     """A frame as plain JSON types; inverse of :func:`frame_from_dict`."""
     if isinstance(frame, BodyFrame):
         joints = [[None if not math.isfinite(c) else float(c) for c in j] for j in frame.joints]
@@ -254,7 +254,7 @@ def frame_to_dict(frame: Frame) -> dict:
     }
 
 
-def frame_from_dict(d: dict, arrival_ns: int = 0) -> Frame:
+def frame_from_dict(d: dict, arrival_ns: int = 0) -> TrackingFrame:
     """Build a frame from :func:`frame_to_dict` output. Raises KeyError/ValueError if malformed."""
     kind = d["kind"]
     if kind == "body":

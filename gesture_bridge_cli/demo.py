@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from decoder import protocol as p
-from gesture_bridge.controller import Controller, ControllerOptions, ControllerReport
+from gesture_bridge.controller import ControllerDaemon, ControllerOptions, ControllerReport
 from gesture_bridge.evaluation import Tally, percentiles_text, score_stream
 from gesture_bridge.link import DecoderLink
 from gesture_bridge_cli.bench.campaign import DecoderProcess
@@ -155,7 +155,7 @@ async def gesture_phase(port: int, name: str, vocabulary: Path, script: Path,
     await monitor.start()
     await monitor.request("SUBSCRIBE state rate=50")
     lines: list[str] = []
-    ctl = Controller(ControllerOptions(vocabularies=[str(vocabulary)],
+    ctl = ControllerDaemon(ControllerOptions(vocabularies=[str(vocabulary)],
                                        source=f"synthetic:{script}", decoder=f"127.0.0.1:{port}",
                                        enable=True), out=lines.append)
     labels = list(ctl.source.labels)
@@ -236,7 +236,7 @@ async def run_dashboard_demo() -> int:
           f"({script.relative_to(ROOT)}) ==")
     async with _decoder() as port:
         lines: list[str] = []
-        ctl = Controller(ControllerOptions(
+        ctl = ControllerDaemon(ControllerOptions(
             vocabularies=[str(VOCABULARIES / "dashboard_assembly.yaml"),
                           str(VOCABULARIES / "dashboard_assembly_hand.yaml")],
             source=f"synthetic:{script}", decoder=f"127.0.0.1:{port}", mode="program",
@@ -272,11 +272,11 @@ async def run_dashboard_demo() -> int:
 async def run_pointing_demo() -> int:
     """Point at the pointing paper's 6 table and 3 board markers, confirm each, print target vs
     reached."""
-    from gesture_bridge.tracking.cell import CellCalibration
+    from gesture_bridge.tracking.cell import Cell
 
     cell_path = VOCABULARIES / "cells" / "cocohrip.yaml"
     script = VOCABULARIES / "scripts" / "demo_pointing.yaml"
-    cell = CellCalibration.from_yaml(cell_path)
+    cell = Cell.from_yaml(cell_path)
     print(f"== Point and go: {script.relative_to(ROOT)} over {cell_path.relative_to(ROOT)} ==")
     async with _decoder() as port:
         track = StateTrack()
@@ -290,7 +290,7 @@ async def run_pointing_demo() -> int:
         monitor = DecoderLink("127.0.0.1", port, role="monitor", on_event=on_event)
         await monitor.start()
         await monitor.request("SUBSCRIBE state rate=50")
-        ctl = Controller(ControllerOptions(
+        ctl = ControllerDaemon(ControllerOptions(
             vocabularies=[str(VOCABULARIES / "hand_jog.yaml"), str(VOCABULARIES / "pointing.yaml")],
             source=f"synthetic:{script}", decoder=f"127.0.0.1:{port}", cell=str(cell_path),
             enable=True), out=print)

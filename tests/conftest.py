@@ -88,9 +88,9 @@ def tcp(fields: dict[str, str], arm: str = "left") -> tuple[float, ...]:
 @pytest.fixture
 async def decoder():
     """A real decoder (Baxter, simulated CiA 402 drives on a fresh virtual bus) on a free port."""
-    from decoder.daemon import Decoder, DecoderOptions
+    from decoder.daemon import DecoderDaemon, DecoderOptions
 
-    d = Decoder(DecoderOptions(robot="baxter", port=0, can_channel=unique_channel()))
+    d = DecoderDaemon(DecoderOptions(robot="baxter", port=0, can_channel=unique_channel()))
     await d.start()
     yield d
     await d.close()
@@ -100,9 +100,9 @@ async def decoder():
 async def ur5():
     """A real UR5 decoder: 6 drives, light enough that its servo keeps its slots on a slow
     host (a woken tick needs a slot to be pulled from; a servo that overruns has none)."""
-    from decoder.daemon import Decoder, DecoderOptions
+    from decoder.daemon import DecoderDaemon, DecoderOptions
 
-    d = Decoder(DecoderOptions(robot="ur5", port=0, can_channel=unique_channel()))
+    d = DecoderDaemon(DecoderOptions(robot="ur5", port=0, can_channel=unique_channel()))
     await d.start()
     yield d
     await d.close()

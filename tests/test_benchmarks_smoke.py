@@ -24,6 +24,8 @@ from gesture_bridge_cli.bench import gesture_motion as gm
 from gesture_bridge_cli.bench import primitives as bp
 from gesture_bridge_cli.bench.bus import Capture, ClockMap, SetpointProbe, Transition
 
+pytestmark = pytest.mark.e2e  # the benchmarks in --quick mode, decoders and processes
+
 REPO = Path(__file__).resolve().parents[1]
 
 NODES = (11, 12, 21, 22)

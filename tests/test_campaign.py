@@ -21,6 +21,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.e2e  # the campaign tools against real decoder processes
+
 REPO = Path(__file__).resolve().parents[1]
 SOURCE = os.environ.get("GB_DECODER_SOURCE")
 

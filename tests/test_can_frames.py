@@ -15,9 +15,9 @@ from hypothesis import strategies as st
 
 from decoder.can import frames
 from decoder.can.frames import (
+    CanFrameError,
+    CanFrameKind,
     Emcy,
-    FrameError,
-    FrameKind,
     Heartbeat,
     Nmt,
     NmtCommand,
@@ -56,7 +56,7 @@ def load_make_dbc():  # tools/ is not a package
 
 
 @given(any_frame)
-def test_every_frame_round_trips_through_a_can_message(frame: frames.Frame) -> None:
+def test_every_frame_round_trips_through_a_can_message(frame: frames.CanFrame) -> None:
     encoded = frames.encode(frame)
     assert not encoded.is_extended_id
     assert frames.decode(encoded) == frame
@@ -74,7 +74,7 @@ def test_pdo_layout_is_little_endian_word_then_signed_position() -> None:
 def test_pdo_payload_decoders_and_the_dbc_path() -> None:
     assert frames.decode_tpdo1(bytes([0x40, 0x02, 0xFE, 0xFF, 0xFF, 0xFF])) == (0x0240, -2)
     assert frames.decode_rpdo1(frames.encode_rpdo1(1, 0x0F, 7).data) == (0x0F, 7)
-    with pytest.raises(FrameError, match="TPDO1: expected 6 data bytes, got 2"):
+    with pytest.raises(CanFrameError, match="TPDO1: expected 6 data bytes, got 2"):
         frames.decode_tpdo1(b"\x00\x00")
     assert frames.DBC_PATH == DBC
 
@@ -94,17 +94,17 @@ def test_cob_ids_follow_the_predefined_connection_set() -> None:
 
 def test_classify_covers_every_11_bit_id() -> None:
     expected_functions = {
-        0x080: FrameKind.EMCY,
-        0x180: FrameKind.TPDO1,
-        0x200: FrameKind.RPDO1,
-        0x700: FrameKind.HEARTBEAT,
+        0x080: CanFrameKind.EMCY,
+        0x180: CanFrameKind.TPDO1,
+        0x200: CanFrameKind.RPDO1,
+        0x700: CanFrameKind.HEARTBEAT,
     }
     for cob in range(0x800):
         got = frames.classify(cob)
         if cob == 0x000:
-            assert got == (FrameKind.NMT, 0)
+            assert got == (CanFrameKind.NMT, 0)
         elif cob == 0x080:
-            assert got == (FrameKind.SYNC, 0)
+            assert got == (CanFrameKind.SYNC, 0)
         elif cob & 0x780 in expected_functions and cob & 0x7F:
             assert got == (expected_functions[cob & 0x780], cob & 0x7F)
         else:
@@ -137,35 +137,35 @@ def test_foreign_frames_decode_to_none() -> None:
 def test_malformed_payloads_are_rejected_naming_the_cob_id(
     cob: int, data: bytes, complaint: str
 ) -> None:
-    with pytest.raises(FrameError, match=complaint.replace("(", r"\(").replace(")", r"\)")):
+    with pytest.raises(CanFrameError, match=complaint.replace("(", r"\(").replace(")", r"\)")):
         frames.decode(message(cob, data))
 
 
 def test_remote_frames_on_our_ids_are_rejected() -> None:
-    with pytest.raises(FrameError, match="remote"):
+    with pytest.raises(CanFrameError, match="remote"):
         frames.decode(message(0x181, b"", is_remote_frame=True, dlc=6))
 
 
 @pytest.mark.parametrize("bad", [0, 128, -3, 1.0, True, "1"])
 def test_bad_node_ids_are_rejected(bad: object) -> None:
-    with pytest.raises(FrameError, match="TPDO1 node id"):
+    with pytest.raises(CanFrameError, match="TPDO1 node id"):
         frames.encode_tpdo1(bad, 0, 0)  # type: ignore[arg-type]
 
 
 def test_encoders_check_their_fields() -> None:
-    with pytest.raises(FrameError, match="PDO word"):
+    with pytest.raises(CanFrameError, match="PDO word"):
         frames.encode_rpdo1(1, 0x10000, 0)
-    with pytest.raises(FrameError, match="i32"):
+    with pytest.raises(CanFrameError, match="i32"):
         frames.encode_rpdo1(1, 0, 2**31)
-    with pytest.raises(FrameError, match="error code"):
+    with pytest.raises(CanFrameError, match="error code"):
         frames.encode_emcy(1, 0x10000, 0)
-    with pytest.raises(FrameError, match="error register"):
+    with pytest.raises(CanFrameError, match="error register"):
         frames.encode_emcy(1, 0, 256)
-    with pytest.raises(FrameError, match="5 bytes"):
+    with pytest.raises(CanFrameError, match="5 bytes"):
         frames.encode_emcy(1, 0, 0, b"\x00")
-    with pytest.raises(FrameError, match="SYNC counter"):
+    with pytest.raises(CanFrameError, match="SYNC counter"):
         frames.encode_sync(241)
-    with pytest.raises(FrameError, match="NMT node id"):
+    with pytest.raises(CanFrameError, match="NMT node id"):
         frames.encode_nmt(NmtCommand.START, 200)
 
 
@@ -177,7 +177,7 @@ def test_position_scaling_is_one_micro_unit_per_count() -> None:
     assert frames.to_si(3_141_593) == pytest.approx(math.pi, abs=1e-6)
     assert frames.to_counts(2147.483647) == frames.I32_MAX
     for bad in (2147.5, -2147.5, math.nan, math.inf):
-        with pytest.raises(FrameError, match="position"):
+        with pytest.raises(CanFrameError, match="position"):
             frames.to_counts(bad)
 
 

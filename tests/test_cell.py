@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from gesture_bridge.tracking.cell import (
-    CellCalibration,
+    Cell,
     CellError,
     Surface,
     axis_rotation,
@@ -116,7 +116,7 @@ def test_axis_rotation_is_the_right_hand_rule():
 # --- the shipped COCOHRIP cell ----------------------------------------------------------
 
 def test_the_cocohrip_cell_has_the_papers_transforms_in_metres():
-    cell = CellCalibration.from_yaml(COCOHRIP)
+    cell = Cell.from_yaml(COCOHRIP)
     leap = cell.sensors["leap"]
     a = 0.707
     assert np.allclose(leap[:3, :3], [[1, 0, 0], [0, math.cos(a), -math.sin(a)],
@@ -130,7 +130,7 @@ def test_the_cocohrip_cell_has_the_papers_transforms_in_metres():
 
 
 def test_the_cocohrip_markers_sit_on_their_surfaces_within_baxters_reach():
-    cell = CellCalibration.from_yaml(COCOHRIP)
+    cell = Cell.from_yaml(COCOHRIP)
     assert [m for m in cell.markers] == ["H1", "H2", "H3", "H4", "H5", "H6", "V1", "V2", "V3"]
     for m in cell.markers.values():
         surf = cell.surfaces[m.surface]
@@ -151,7 +151,7 @@ def test_baxters_left_arm_moves_through_every_marker_in_the_demo_order():
     from decoder.kinematics import RobotModel
     from decoder.robot_config import load_robot_config
 
-    cell = CellCalibration.from_yaml(COCOHRIP)
+    cell = Cell.from_yaml(COCOHRIP)
     model = RobotModel(load_robot_config("baxter"))
     q = model.home_drive.copy()
     for m in cell.markers.values():
@@ -163,7 +163,7 @@ def test_baxters_left_arm_moves_through_every_marker_in_the_demo_order():
 
 
 def test_to_base_inverts_eq_9():
-    cell = CellCalibration.from_yaml(COCOHRIP)
+    cell = Cell.from_yaml(COCOHRIP)
     m = cell.robot_transform("baxter")
     p_base = np.array([0.6, 0.3, -0.15])
     p_g = m[:3, :3] @ p_base + m[:3, 3]
@@ -173,7 +173,7 @@ def test_to_base_inverts_eq_9():
 
 
 def test_a_cell_hit_is_given_in_g_and_in_the_robots_base():
-    cell = CellCalibration.from_yaml(COCOHRIP)
+    cell = Cell.from_yaml(COCOHRIP)
     hand = np.array([0.67, 0.015, 0.24])
     h2 = cell.markers["H2"].point_G
     hit = cell.hit(hand, h2 - hand)
@@ -296,5 +296,5 @@ def test_a_cell_file_that_is_not_utf8_is_an_error_at_its_line(tmp_path):
     path = tmp_path / "c.yaml"
     path.write_bytes(GOOD.encode().replace(b"cell: t", b"cell: t\xe9", 1))
     with pytest.raises(CellError) as info:
-        CellCalibration.from_yaml(path)
+        Cell.from_yaml(path)
     assert info.value.errors[0].startswith(f"{path}:1: not UTF-8 text")

@@ -11,9 +11,11 @@ import numpy as np
 import pytest
 from conftest import LineClient, tcp, unique_channel
 
-from gesture_bridge.controller import Controller, ControllerOptions
+from gesture_bridge.controller import ControllerDaemon, ControllerOptions
 from gesture_bridge.sources import open_source
 from gesture_bridge.sources.replay import record
+
+pytestmark = pytest.mark.e2e  # real sockets, a whole decoder or processes
 
 ROOT = Path(__file__).resolve().parents[1]
 BODY = ROOT / "vocabularies" / "body_jog.yaml"
@@ -26,9 +28,9 @@ def script(tmp_path: Path, body: str, name: str = "script.yaml") -> Path:
     return path
 
 
-def controller(port: int, source: str, *vocab: Path, out=None, **kw) -> Controller:
+def controller(port: int, source: str, *vocab: Path, out=None, **kw) -> ControllerDaemon:
     lines = out if out is not None else []
-    return Controller(ControllerOptions(vocabularies=[str(v) for v in (vocab or (BODY,))],
+    return ControllerDaemon(ControllerOptions(vocabularies=[str(v) for v in (vocab or (BODY,))],
                                         source=source, decoder=f"127.0.0.1:{port}", **kw),
                       out=lines.append)
 
@@ -125,9 +127,9 @@ async def test_broken_edit_keeps_the_running_vocabulary_and_says_why(decoder, tm
 
 
 async def test_decoder_restart_reconnects_and_nothing_moves_until_a_fresh_gesture(tmp_path):
-    from decoder.daemon import Decoder, DecoderOptions
+    from decoder.daemon import DecoderDaemon, DecoderOptions
 
-    first = Decoder(DecoderOptions(port=0, can_channel=unique_channel()))
+    first = DecoderDaemon(DecoderOptions(port=0, can_channel=unique_channel()))
     await first.start()
     port = first.port
     path = script(tmp_path, "  - gesture: idle, for: 0.5s\n  - gesture: UP, for: 4.0s\n"
@@ -140,7 +142,7 @@ async def test_decoder_restart_reconnects_and_nothing_moves_until_a_fresh_gestur
         await asyncio.sleep(0.05)
     await asyncio.sleep(0.3)
     await first.close()                       # the decoder goes away mid-jog ...
-    second = Decoder(DecoderOptions(port=port, can_channel=unique_channel()))
+    second = DecoderDaemon(DecoderOptions(port=port, can_channel=unique_channel()))
     await second.start()                      # ... and comes back on the same port
     try:
         mon = await monitor(port)
@@ -179,7 +181,7 @@ async def test_replayed_recording_gives_the_same_commands_as_the_live_run(decode
 
 async def test_bad_decoder_address_is_a_clear_error():
     with pytest.raises(ValueError, match="HOST:PORT"):
-        Controller(ControllerOptions(vocabularies=[str(BODY)], source="synthetic:x.yaml",
+        ControllerDaemon(ControllerOptions(vocabularies=[str(BODY)], source="synthetic:x.yaml",
                                      decoder="localhost"))
 
 

@@ -14,7 +14,7 @@ from gesture_bridge.control.program import load_program
 from gesture_bridge.controller import (
     REPORT_KEEP,
     CommandRecord,
-    Controller,
+    ControllerDaemon,
     ControllerOptions,
     ControllerReport,
 )
@@ -38,9 +38,9 @@ def test_the_report_keeps_the_last_entries_and_counts_all():
         ControllerReport(keep=0)
 
 
-async def run(script: Path, keep: int) -> Controller:
+async def run(script: Path, keep: int) -> ControllerDaemon:
     """Every frame of ``script`` through the controller (recognizers, control, link)."""
-    ctl = Controller(ControllerOptions(vocabularies=[str(BODY)], source=f"synthetic:{script}",
+    ctl = ControllerDaemon(ControllerOptions(vocabularies=[str(BODY)], source=f"synthetic:{script}",
                                        report_keep=keep), out=lambda line: None)
     async for frame in ctl.source.stream(fast=True):
         ctl.process(frame)
@@ -82,7 +82,7 @@ async def test_a_long_run_stays_bounded_and_counts_everything(tmp_path):
 async def test_the_shell_writes_what_teaching_asks_and_reports_a_failed_write(tmp_path):
     out: list[str] = []
     path = tmp_path / "taught.yaml"
-    ctl = Controller(ControllerOptions(vocabularies=DASHBOARD, source=SCRIPT,
+    ctl = ControllerDaemon(ControllerOptions(vocabularies=DASHBOARD, source=SCRIPT,
                                        mode="program", program=str(path)), out=out.append)
     ctl.teaching.program.add("Pick up traverse", "BI_APPROACH", "DOWN")
     ctl.save_program(2.0)
@@ -90,7 +90,7 @@ async def test_the_shell_writes_what_teaching_asks_and_reports_a_failed_write(tm
     assert [(o.op, o.gesture) for _, o in load_program(path).operations] == [
         ("BI_APPROACH", "DOWN")]
     bad = tmp_path / "no" / "such" / "dir" / "p.yaml"
-    ctl = Controller(ControllerOptions(vocabularies=DASHBOARD, source=SCRIPT,
+    ctl = ControllerDaemon(ControllerOptions(vocabularies=DASHBOARD, source=SCRIPT,
                                        mode="program", program=str(bad)), out=out.append)
     ctl.save_program(3.0)                                  # no exception: a feedback line
     assert out[-1].startswith(f"[    3.000] program NOT saved to {bad}: ")
@@ -99,7 +99,7 @@ async def test_the_shell_writes_what_teaching_asks_and_reports_a_failed_write(tm
 
 async def test_save_without_a_program_file_writes_nothing(tmp_path):
     out: list[str] = []
-    ctl = Controller(ControllerOptions(vocabularies=DASHBOARD, source=SCRIPT),
+    ctl = ControllerDaemon(ControllerOptions(vocabularies=DASHBOARD, source=SCRIPT),
                      out=out.append)
     ctl.save_program(1.0)
     assert out == ["[    1.000] @save: not teaching (start with --program FILE)"]

@@ -360,10 +360,10 @@ async def test_bus_log_decodes_with_the_shipped_dbc(tmp_path):
     import cantools
 
     from decoder.can import master
-    from decoder.daemon import Decoder, DecoderOptions
+    from decoder.daemon import DecoderDaemon, DecoderOptions
 
     log = tmp_path / "bus.log"
-    d = Decoder(DecoderOptions(port=0, can_channel=unique_channel(), can_log=str(log)))
+    d = DecoderDaemon(DecoderOptions(port=0, can_channel=unique_channel(), can_log=str(log)))
     await d.start()
     c = await owner(d)
     await hold_jog(c, "JOG arm=left axis=+x ttl=0.1", 0.3)
@@ -386,16 +386,17 @@ async def test_bus_log_decodes_with_the_shipped_dbc(tmp_path):
 
 
 async def test_non_loopback_bind_needs_a_token():
-    from decoder.daemon import Decoder, DecoderOptions
+    from decoder.daemon import DecoderDaemon, DecoderOptions
 
     with pytest.raises(ValueError, match="needs --token"):
-        Decoder(DecoderOptions(host="0.0.0.0", port=0, can_channel=unique_channel()))
+        DecoderDaemon(DecoderOptions(host="0.0.0.0", port=0, can_channel=unique_channel()))
 
 
 async def test_token_is_required_when_configured():
-    from decoder.daemon import Decoder, DecoderOptions
+    from decoder.daemon import DecoderDaemon, DecoderOptions
 
-    d = Decoder(DecoderOptions(port=0, token="s3cret-s3cret-s3cret", can_channel=unique_channel()))
+    d = DecoderDaemon(DecoderOptions(port=0, token="s3cret-s3cret-s3cret",
+                                     can_channel=unique_channel()))
     await d.start()
     c = await LineClient.connect(d.port)
     assert (await c.request("HELLO role=control")).startswith("- ERR AUTH")

@@ -37,7 +37,7 @@ def test_each_keeps_its_builtin_base_so_no_except_changes_meaning() -> None:
         "decoder.kinematics.UrdfNotFoundError": FileNotFoundError,
         "decoder.servo.JogError": ValueError,
         "decoder.drives.DrivesError": RuntimeError,
-        "decoder.can.frames.FrameError": ValueError,
+        "decoder.can.frames.CanFrameError": ValueError,
         "decoder.can.master.DriveError": RuntimeError,
         "decoder.can.bringup.BringUpError": RuntimeError,
     }

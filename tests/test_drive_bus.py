@@ -31,6 +31,8 @@ from decoder.can.drive_sim import DriveParams, SimulatedDrive, SimulatedDriveRac
 from decoder.can.frames import NmtState
 from decoder.can.master import DriveBus, DriveError
 
+pytestmark = pytest.mark.e2e  # a drive bus with a rack of simulated drives, threads and timing
+
 S = Cia402State
 DBC = Path(__file__).resolve().parents[1] / "decoder" / "can" / "gesture_bridge.dbc"
 WAIT = 5.0  # generous: a loaded 2-core machine
@@ -71,7 +73,7 @@ class Tap:
         self.messages: list[can.Message] = []
         self.notifier = can.Notifier(self.bus, [self.messages.append], timeout=0.05)
 
-    def frames(self) -> list[frames.Frame]:
+    def frames(self) -> list[frames.CanFrame]:
         return [f for f in (frames.decode(m) for m in list(self.messages)) if f is not None]
 
     def close(self) -> None:
@@ -117,7 +119,7 @@ def master(channel: str, rack: SimulatedDriveRack) -> Iterator[DriveBus]:
 
 
 def test_drive_params_are_validated_with_the_field_named() -> None:
-    with pytest.raises(frames.FrameError, match="drive 'knee': node_id"):
+    with pytest.raises(frames.CanFrameError, match="drive 'knee': node_id"):
         DriveParams(0, "knee")
     with pytest.raises(ValueError, match="velocity_limit must be finite and > 0"):
         DriveParams(1, velocity_limit=0.0)
@@ -286,7 +288,7 @@ def test_rack_and_master_reject_bad_configuration() -> None:
         SimulatedDriveRack([])
     with pytest.raises(ValueError, match="duplicate node ids \\[5\\]"):
         DriveBus([5, 5])
-    with pytest.raises(frames.FrameError, match=r"node_ids\[1\]"):
+    with pytest.raises(frames.CanFrameError, match=r"node_ids\[1\]"):
         DriveBus([5, 200])
     with pytest.raises(ValueError, match="at least one node"):
         DriveBus([])

@@ -20,7 +20,7 @@ from conftest import LineClient, tcp, unique_channel
 
 from decoder.can.drive_sim import SimulatedDriveRack
 from decoder.can.master import DriveBus, DriveError
-from decoder.daemon import Decoder, DecoderOptions
+from decoder.daemon import DecoderDaemon, DecoderOptions
 from decoder.drives import DrivesError
 
 pytestmark = pytest.mark.e2e  # real sockets, a whole decoder or processes
@@ -58,7 +58,7 @@ def pid_alive(pid: int) -> bool:
 
 @pytest.fixture
 async def process_decoder():
-    d = Decoder(DecoderOptions(robot=ROBOT, port=0, drives="process"))
+    d = DecoderDaemon(DecoderOptions(robot=ROBOT, port=0, drives="process"))
     await d.start()
     yield d
     await d.close()
@@ -85,7 +85,7 @@ async def jog_moves(c: LineClient, arm: str) -> float:
 
 
 async def test_decoder_with_drives_in_their_own_process_jogs_stops_survives_a_kill_and_a_restart(
-    process_decoder: Decoder,
+    process_decoder: DecoderDaemon,
 ):
     d = process_decoder
     assert d.drive_process is not None and d.drive_process.alive()
@@ -171,7 +171,7 @@ async def test_a_drive_process_that_cannot_start_is_a_clear_start_up_error():
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         url = f"ws://127.0.0.1:{taken.getsockname()[1]}/"
-        d = Decoder(DecoderOptions(robot=ROBOT, port=0, drives="process",
+        d = DecoderDaemon(DecoderOptions(robot=ROBOT, port=0, drives="process",
                                    can_interface="remote", can_channel=url))
         with pytest.raises(DrivesError) as info:
             await d.start()
@@ -182,7 +182,7 @@ async def test_a_drive_process_that_cannot_start_is_a_clear_start_up_error():
 
 
 async def test_a_decoder_whose_drive_process_died_still_closes():
-    d = Decoder(DecoderOptions(robot=ROBOT, port=0, drives="process"))
+    d = DecoderDaemon(DecoderOptions(robot=ROBOT, port=0, drives="process"))
     await d.start()
     d.drive_process.kill(signal.SIGKILL)
     await until(lambda: d.drive_process_exit is not None, "the decoder notices the exit")
@@ -192,10 +192,10 @@ async def test_a_decoder_whose_drive_process_died_still_closes():
 
 def test_drive_options_are_checked_with_the_reason():
     with pytest.raises(DrivesError, match="loopback only"):
-        Decoder(DecoderOptions(robot=ROBOT, port=0, drives="process", can_interface="remote",
+        DecoderDaemon(DecoderOptions(robot=ROBOT, port=0, drives="process", can_interface="remote",
                                can_channel="ws://0.0.0.0:5600/"))
     with pytest.raises(ValueError, match="expected one of process, inproc, none"):
-        Decoder(DecoderOptions(robot=ROBOT, port=0, drives="elsewhere"))
+        DecoderDaemon(DecoderOptions(robot=ROBOT, port=0, drives="elsewhere"))
 
 
 async def test_drives_subcommand_prints_one_ready_line_and_stops_on_sigterm():

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from gesture_bridge.evaluation import pointing_experiment as ev
-from gesture_bridge.tracking.cell import CellCalibration
+from gesture_bridge.tracking.cell import Cell
 from gesture_bridge.vocabulary import load_vocabulary
 
 REPO = Path(__file__).resolve().parents[1]
@@ -22,7 +22,7 @@ VOCABULARY = REPO / "vocabularies" / "pointing.yaml"
 
 
 def test_noise_free_pointings_land_within_1_mm_and_every_one_moves():
-    cell = CellCalibration.from_yaml(CELL)
+    cell = Cell.from_yaml(CELL)
     vocab = load_vocabulary(VOCABULARY)
     ps = ev.run_pointings(cell, vocab, "none", markers=["H3", "V1"], reps=2, seed=2)
     assert [(p.marker, p.rep) for p in ps] == [("H3", 0), ("H3", 1), ("V1", 0), ("V1", 1)]
@@ -39,7 +39,7 @@ def test_noise_free_pointings_land_within_1_mm_and_every_one_moves():
 
 
 def test_leap_noise_gives_millimetre_errors_that_the_pipeline_reports():
-    cell = CellCalibration.from_yaml(CELL)
+    cell = Cell.from_yaml(CELL)
     vocab = load_vocabulary(VOCABULARY)
     ps = ev.run_pointings(cell, vocab, "leap", markers=["H2"], reps=3, seed=5,
                           filter_preset="paper_leap_ur10")

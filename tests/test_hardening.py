@@ -17,9 +17,9 @@ TOKEN = "correct-horse-battery"  # 21 characters
 
 
 def ur5_decoder(**limits: float):
-    from decoder.daemon import INPROC_FEEDBACK_LATE_S, Decoder, DecoderOptions
+    from decoder.daemon import INPROC_FEEDBACK_LATE_S, DecoderDaemon, DecoderOptions
 
-    return Decoder(DecoderOptions(
+    return DecoderDaemon(DecoderOptions(
         robot="ur5", port=0, can_channel=unique_channel(), token=limits.pop("token", None),
         limits=ServerLimits(stop_confirm_s=INPROC_FEEDBACK_LATE_S, **limits)))
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 import located_yaml as ly
-from gesture_bridge.tracking.calibration import Calibration, CalibrationError
+from gesture_bridge.tracking.calibration import CalibrationError, SensorCalibration
 
 
 def problems(text: str, build) -> list[str]:
@@ -111,7 +111,7 @@ def test_calibration_errors_are_located(tmp_path: Path, text: str, line: int, ne
     path = tmp_path / "cal.yaml"
     path.write_text(text, encoding="utf-8")
     with pytest.raises(CalibrationError) as info:
-        Calibration.from_yaml(path)
+        SensorCalibration.from_yaml(path)
     assert str(info.value).startswith(f"{path}:{line}: "), str(info.value)
     assert needle in str(info.value)
 

@@ -14,7 +14,7 @@ from gesture_bridge.control.point_and_go import PointAndGo, hit_drift, hit_sprea
 from gesture_bridge.frames import FINGER_NAMES, Finger, Hand, HandFrame
 from gesture_bridge.recognizers import GestureEvent
 from gesture_bridge.sources.performer import Performer, load_script, make_script
-from gesture_bridge.tracking.cell import CellCalibration, Surface
+from gesture_bridge.tracking.cell import Cell, Surface
 from gesture_bridge.vocabulary import load_vocabulary, merge
 
 REPO = Path(__file__).resolve().parents[1]
@@ -29,8 +29,8 @@ ROBOT[:3, :3] = np.diag([-1.0, -1.0, 1.0])
 ROBOT[:3, 3] = [1.0, 0.5, 0.2]
 
 
-def small_cell() -> CellCalibration:
-    return CellCalibration(
+def small_cell() -> Cell:
+    return Cell(
         name="test", sensors={}, robots={"bot": ROBOT},
         surfaces={"table": Surface.horizontal("table", 0.0, x=(0.0, 1.0), y=(0.0, 0.9)),
                   "board": Surface.vertical("board", 1.0, x=(0.0, 1.0), z=(0.0, 0.6),
@@ -278,7 +278,7 @@ def test_from_vocabulary_takes_the_pistol_binding_and_the_pointing_joints():
 # --- end to end: performer → recognizers → PointAndGo -------------------------------------
 
 def test_the_performer_pointing_at_markers_gets_one_move_each_near_the_marker():
-    cell = CellCalibration.from_yaml(COCOHRIP)
+    cell = Cell.from_yaml(COCOHRIP)
     vocab = merge([load_vocabulary(VOCABS / "pointing.yaml"),
                    load_vocabulary(VOCABS / "hand_jog.yaml")])
     markers = ["H1", "H5", "V2"]
@@ -307,7 +307,7 @@ def test_the_performer_pointing_at_markers_gets_one_move_each_near_the_marker():
 
 
 def test_the_demo_script_points_at_every_cocohrip_marker_and_confirms_each():
-    cell = CellCalibration.from_yaml(COCOHRIP)
+    cell = Cell.from_yaml(COCOHRIP)
     script = load_script(VOCABS / "scripts" / "demo_pointing.yaml")
     points = [s for s in script.steps if s.gesture == "POINT"]
     assert np.allclose([s.at for s in points], [m.point_G for m in cell.markers.values()])

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from conftest import LineClient
 
-from gesture_bridge.controller import Controller, ControllerOptions
+from gesture_bridge.controller import ControllerDaemon, ControllerOptions
 
 pytestmark = pytest.mark.e2e  # real sockets, a whole decoder or processes
 
@@ -15,8 +15,8 @@ ROOT = Path(__file__).resolve().parents[1]
 V = ROOT / "vocabularies"
 
 
-def controller(port: int, script: Path, *vocab: str, out: list[str]) -> Controller:
-    return Controller(ControllerOptions(
+def controller(port: int, script: Path, *vocab: str, out: list[str]) -> ControllerDaemon:
+    return ControllerDaemon(ControllerOptions(
         vocabularies=[str(V / v) for v in vocab], source=f"synthetic:{script}",
         decoder=f"127.0.0.1:{port}", cell=str(V / "cells" / "cocohrip.yaml")), out=out.append)
 

@@ -133,7 +133,7 @@ async def test_stop_during_bi_insert_disables_the_drives_and_program_run_says_wh
 async def test_a_program_run_twice_from_the_same_start_ends_at_the_same_pose(tmp_path):
     from conftest import unique_channel
 
-    from decoder.daemon import Decoder, DecoderOptions
+    from decoder.daemon import DecoderDaemon, DecoderOptions
     from gesture_bridge.control.program import load_program
 
     prog = Program(name="dash", robot="baxter")
@@ -146,7 +146,7 @@ async def test_a_program_run_twice_from_the_same_start_ends_at_the_same_pose(tmp
     prog.save(path)
     finals = []
     for _ in range(2):
-        d = Decoder(DecoderOptions(port=0, can_channel=unique_channel()))
+        d = DecoderDaemon(DecoderOptions(port=0, can_channel=unique_channel()))
         await d.start()
         link = DecoderLink("127.0.0.1", d.port)
         await link.start()
@@ -166,9 +166,9 @@ async def test_a_program_run_twice_from_the_same_start_ends_at_the_same_pose(tmp
 async def test_teach_by_gesture_save_and_run_again_reaches_the_same_state(tmp_path):
     from conftest import unique_channel
 
-    from decoder.daemon import Decoder, DecoderOptions
+    from decoder.daemon import DecoderDaemon, DecoderOptions
     from gesture_bridge.control.program import load_program
-    from gesture_bridge.controller import Controller, ControllerOptions
+    from gesture_bridge.controller import ControllerDaemon, ControllerOptions
 
     root = Path(__file__).resolve().parents[1] / "vocabularies"
     script = tmp_path / "teach.yaml"
@@ -177,10 +177,10 @@ async def test_teach_by_gesture_save_and_run_again_reaches_the_same_state(tmp_pa
                       "  - gesture: LEFT, for: 0.8s\n  - gesture: idle, for: 3.0s\n")
     program_path = tmp_path / "taught.yaml"
     states = []
-    d = Decoder(DecoderOptions(port=0, can_channel=unique_channel()))
+    d = DecoderDaemon(DecoderOptions(port=0, can_channel=unique_channel()))
     await d.start()
     try:
-        ctl = Controller(ControllerOptions(
+        ctl = ControllerDaemon(ControllerOptions(
             vocabularies=[str(root / "dashboard_assembly.yaml")], source=f"synthetic:{script}",
             decoder=f"127.0.0.1:{d.port}", mode="program", program=str(program_path)),
             out=lambda line: None)
@@ -194,7 +194,7 @@ async def test_teach_by_gesture_save_and_run_again_reaches_the_same_state(tmp_pa
     program = load_program(program_path)
     assert [(o.op, o.gesture) for _, o in program.operations] == [
         ("BI_APPROACH", "DOWN"), ("ROTATE dir=left", "LEFT")]
-    d = Decoder(DecoderOptions(port=0, can_channel=unique_channel()))
+    d = DecoderDaemon(DecoderOptions(port=0, can_channel=unique_channel()))
     await d.start()
     try:
         link = DecoderLink("127.0.0.1", d.port)

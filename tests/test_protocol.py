@@ -39,11 +39,11 @@ def err(line: bytes | str) -> p.ProtocolError:
     ("SPEED 0.2", p.Speed(value=0.2)),
     ("SPEED", p.Speed()),
     ("SPEED value=1", p.Speed(value=1.0)),
-    ("FRAME table", p.Frame(name="table")),
-    ("FRAME base", p.Frame(name="base")),
-    ("FRAME t2 0.5 -0.1 0.2", p.Frame(name="t2", pose=(0.5, -0.1, 0.2, 0.0, 0.0, 0.0, 1.0))),
+    ("FRAME table", p.FrameRequest(name="table")),
+    ("FRAME base", p.FrameRequest(name="base")),
+    ("FRAME t2 0.5 -0.1 0.2", p.FrameRequest(name="t2", pose=(0.5, -0.1, 0.2, 0.0, 0.0, 0.0, 1.0))),
     ("FRAME t3 1 2 3 0 0 0.7071068 0.7071068",
-     p.Frame(name="t3", pose=(1.0, 2.0, 3.0, 0.0, 0.0, 0.7071068, 0.7071068))),
+     p.FrameRequest(name="t3", pose=(1.0, 2.0, 3.0, 0.0, 0.0, 0.7071068, 0.7071068))),
     ("SUBSCRIBE state rate=50", p.Subscribe(topic="state", rate=50.0)),
     ("SUBSCRIBE topic=state", p.Subscribe(topic="state", rate=10.0)),
     ("SUBSCRIBE state rate=0", p.Subscribe(topic="state", rate=0.0)),
@@ -228,7 +228,7 @@ coords = st.floats(-1e3, 1e3, allow_nan=False)
 def frames(draw):
     name = draw(names.filter(lambda n: n not in ("base", "tool")))
     if draw(st.booleans()):
-        return p.Frame(seq=draw(seqs), name=name)
+        return p.FrameRequest(seq=draw(seqs), name=name)
     q = draw(st.tuples(*[st.floats(-1, 1, allow_nan=False)] * 4).filter(
         lambda q: sum(v * v for v in q) > 1e-3))
     n = math.sqrt(sum(v * v for v in q))
@@ -236,7 +236,7 @@ def frames(draw):
     if abs(math.sqrt(sum(v * v for v in quat)) - 1) > 1e-3:
         quat = (0.0, 0.0, 0.0, 1.0)
     xyz = draw(st.tuples(coords, coords, coords))
-    return p.Frame(seq=draw(seqs), name=name, pose=(*xyz, *quat))
+    return p.FrameRequest(seq=draw(seqs), name=name, pose=(*xyz, *quat))
 
 
 requests = st.one_of(

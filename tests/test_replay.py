@@ -14,8 +14,8 @@ from conftest import SHARED_DATA
 from gesture_bridge.frames import (
     COCO18,
     BodyFrame,
-    Frame,
     GroundTruth,
+    TrackingFrame,
     frame_to_dict,
 )
 from gesture_bridge.sources import (
@@ -39,12 +39,12 @@ KINECT = DATA / "kinect_v2" / "KinectReader_joints_sample.csv"
 class ListSource(Source):
     """Frames and labels given up front."""
 
-    def __init__(self, frames: list[Frame], labels: list[GroundTruth] = ()) -> None:
+    def __init__(self, frames: list[TrackingFrame], labels: list[GroundTruth] = ()) -> None:
         super().__init__("list:test")
         self._frames = frames
         self.labels = list(labels)
 
-    def iter_frames(self) -> Iterator[Frame]:
+    def iter_frames(self) -> Iterator[TrackingFrame]:
         yield from self._frames
 
 
@@ -63,7 +63,7 @@ LABELS = [GroundTruth("UP", 0.0, 1.0), GroundTruth("idle", 1.0, 2.5, "body", {"n
           GroundTruth("SWIPE_UP", 2.5, 3.0, "hand")]
 
 
-def assert_frames_equal(got: list[Frame], want: list[Frame]) -> None:
+def assert_frames_equal(got: list[TrackingFrame], want: list[TrackingFrame]) -> None:
     assert len(got) == len(want)
     for a, b in zip(got, want):
         assert type(a) is type(b) and a.timestamp == b.timestamp and a.frame_id == b.frame_id

@@ -358,7 +358,7 @@ async def test_point_and_go_puts_the_tool_above_the_pointed_spot(decoder, tmp_pa
     MOVE's target is compared with the spot the performer pointed at (G → base through the
     cell file) and the tool the drives report with the MOVE's end pose (approach above
     the target, tool pointing down)."""
-    from gesture_bridge.controller import Controller, ControllerOptions
+    from gesture_bridge.controller import ControllerDaemon, ControllerOptions
     from gesture_bridge.tracking.cell import parse_cell
 
     root = ROBOTS_DIR.parents[1]
@@ -372,7 +372,7 @@ async def test_point_and_go_puts_the_tool_above_the_pointed_spot(decoder, tmp_pa
                       "  - gesture: PISTOL, for: 0.6s\n  - gesture: PISTOL, for: 0.6s\n"
                       "  - gesture: idle, for: 5.5s\n")
     out: list[str] = []
-    ctl = Controller(ControllerOptions(
+    ctl = ControllerDaemon(ControllerOptions(
         vocabularies=[str(root / "vocabularies" / v) for v in ("hand_jog.yaml", "pointing.yaml")],
         source=f"synthetic:{script}", decoder=f"127.0.0.1:{decoder.port}",
         cell=str(cell_path)), out=out.append)

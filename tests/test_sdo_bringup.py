@@ -32,6 +32,8 @@ from decoder.robot_config import (
 )
 from gesture_bridge_cli import main as cli_main
 
+pytestmark = pytest.mark.e2e  # simulated drives answering SDO on a bus, and a whole decoder
+
 S = Cia402State
 WAIT = 5.0
 BAXTER = [*range(11, 20), *range(21, 30)]  # the 18 node ids of decoder/robots/baxter.yaml
@@ -429,14 +431,14 @@ def test_configure_nodes_switches_a_powered_drive_off_first(channel: str) -> Non
 async def test_decoder_with_a_wrong_eds_in_its_robot_config_does_not_start(
     tmp_path: Path,
 ) -> None:
-    from decoder.daemon import Decoder, DecoderOptions
+    from decoder.daemon import DecoderDaemon, DecoderOptions
 
     copy_eds(tmp_path, 0x999).rename(tmp_path / "their_drive.eds")
     text = (ROBOTS_DIR / "baxter.yaml").read_text()
     hb = next(ln for ln in text.splitlines() if ln.startswith("  heartbeat_ms: 100"))
     config = tmp_path / "baxter_real.yaml"
     config.write_text(text.replace(hb, hb + "\n  eds: their_drive.eds", 1))
-    d = Decoder(DecoderOptions(robot=str(config), port=0, can_channel=unique_channel(),
+    d = DecoderDaemon(DecoderOptions(robot=str(config), port=0, can_channel=unique_channel(),
                                drives="inproc"))
     try:
         with pytest.raises(DriveError, match=r"node 11 is not the drive of their_drive\.eds: "

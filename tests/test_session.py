@@ -23,7 +23,8 @@ def test_monitor_may_read_and_stop_but_not_move():
     assert s.state is SessionState.MONITOR and own.owner is None
     for req in (p.State(), p.Subscribe(), p.Halt(), p.Stop(), p.Ping(), p.Speed()):
         assert s.admit(req) is None  # SPEED without a value reads the override
-    for req in (p.Jog(arm="left", axis="+x"), p.Enable(), p.Speed(value=0.5), p.Frame(name="t")):
+    for req in (p.Jog(arm="left", axis="+x"), p.Enable(), p.Speed(value=0.5),
+                p.FrameRequest(name="t")):
         e = s.admit(req)
         assert e.code is ErrorCode.STATE and "control role" in e.message
 

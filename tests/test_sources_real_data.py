@@ -15,8 +15,8 @@ from gesture_bridge.sources.leap import LeapFileSource, parse_leap_frame
 from gesture_bridge.tracking.calibration import (
     KINECT_TO_G,
     LEAP_TO_G,
-    Calibration,
     CalibrationError,
+    SensorCalibration,
     validate_rigid,
 )
 
@@ -242,10 +242,10 @@ def test_default_transforms_are_proper_rotations_and_bad_ones_are_refused(tmp_pa
                    "    - [0, 0, 1, 2.0]\n    - [0, 0, 0, 1]\n  leap: [[1, 0, 0, 0], [0, 1, 0, 0],"
                    " [0, 0, -1, 0], [0, 0, 0, 1]]\n")
     with pytest.raises(CalibrationError, match=r"cal.yaml:7: leap: .*det -1"):
-        Calibration.from_yaml(yml)
+        SensorCalibration.from_yaml(yml)
     yml.write_text("kinect:\n  - [1, 0, 0, 0.5]\n  - [0, 1, 0, 0]\n  - [0, 0, 1, 2.0]\n"
                    "  - [0, 0, 0, 1]\n")
-    cal = Calibration.from_yaml(yml)
+    cal = SensorCalibration.from_yaml(yml)
     np.testing.assert_array_equal(cal.transform("leap"), LEAP_TO_G)   # default kept
     src = open_source(f"kinect-csv:{KINECT / 'Ges02_balancinghands.csv'}", calibration=cal)
     raw = next(open_source(f"kinect-csv:{KINECT / 'Ges02_balancinghands.csv'}",

@@ -28,6 +28,8 @@ import yaml
 
 from gesture_bridge.sources.performer.script import _rewrite_shorthand
 
+pytestmark = pytest.mark.slow  # 10 000 mutated YAML files through every loader
+
 REPO = Path(__file__).resolve().parents[1]
 PER_SEED = 600
 """Mutations per seed file: 17 seeds (3 robots, 5 vocabularies, a cell, 5 scripts, a program,
@@ -79,9 +81,9 @@ def _vocabulary(path: Path) -> tuple[Callable[[Path], object], type[Exception]]:
 
 
 def _cell(path: Path) -> tuple[Callable[[Path], object], type[Exception]]:
-    from gesture_bridge.tracking.cell import CellCalibration, CellError
+    from gesture_bridge.tracking.cell import Cell, CellError
 
-    return CellCalibration.from_yaml, CellError
+    return Cell.from_yaml, CellError
 
 
 def _script(path: Path) -> tuple[Callable[[Path], object], type[Exception]]:
@@ -97,9 +99,9 @@ def _program(path: Path) -> tuple[Callable[[Path], object], type[Exception]]:
 
 
 def _calibration(path: Path) -> tuple[Callable[[Path], object], type[Exception]]:
-    from gesture_bridge.tracking.calibration import Calibration, CalibrationError
+    from gesture_bridge.tracking.calibration import CalibrationError, SensorCalibration
 
-    return Calibration.from_yaml, CalibrationError
+    return SensorCalibration.from_yaml, CalibrationError
 
 
 def _owner(rel: str) -> Callable[[Path], tuple[Callable[[Path], object], type[Exception]]]:

@@ -327,11 +327,11 @@ def measure_deployed(mode: str, robot: str, seconds: float) -> dict:
     (the drives' answers to the last SYNC, sampled every 50 ms)."""
     import asyncio
 
-    from decoder.daemon import Decoder, DecoderOptions
+    from decoder.daemon import DecoderDaemon, DecoderOptions
     from decoder.robot import RobotError
 
     async def run() -> dict:
-        d = Decoder(DecoderOptions(robot=robot, port=0, drives=mode))
+        d = DecoderDaemon(DecoderOptions(robot=robot, port=0, drives=mode))
         await d.start()
         try:
             pids = {"decoder": os.getpid()}

@@ -5,7 +5,7 @@ ms, beyond the hold time), per drives mode (``--drives process|inproc|both``, se
 :class:`gesture_bridge_cli.bench.rig.DecoderRig`: ``process`` is the deployed shape, the
 decoder in a process of its own and its simulated drives in theirs over python-can-remote):
 
-- the real controller (:class:`gesture_bridge.controller.Controller`) runs in this
+- the real controller (:class:`gesture_bridge.controller.ControllerDaemon`) runs in this
   process (``--controller-process``: in one of its own) with
   ``vocabularies/body_jog.yaml`` and a ``synthetic:`` source: K performers (random
   bodies, noise, tremor, dropouts: ``random_performer_params``), each doing UP, DOWN,
@@ -165,9 +165,9 @@ class RunResult:
 async def run_performer(script: Path, port: int, arm: str, result: RunResult,
                         feedback: list[str]) -> None:
     """One controller run over one performer script; appends its motion commands."""
-    from gesture_bridge.controller import Controller, ControllerOptions
+    from gesture_bridge.controller import ControllerDaemon, ControllerOptions
 
-    ctl = Controller(ControllerOptions(vocabularies=[str(VOCABULARY)],
+    ctl = ControllerDaemon(ControllerOptions(vocabularies=[str(VOCABULARY)],
                                        source=f"synthetic:{script}",
                                        decoder=f"127.0.0.1:{port}", arm=arm),
                      out=feedback.append)

@@ -60,7 +60,7 @@ from gesture_bridge.evaluation.pointing_experiment import (
     evaluate,
 )
 from gesture_bridge.evaluation.stats import json_plain
-from gesture_bridge.tracking.cell import CellCalibration
+from gesture_bridge.tracking.cell import Cell
 from gesture_bridge.vocabulary import load_vocabulary
 
 REPO = Path(__file__).resolve().parents[1]
@@ -140,7 +140,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print one JSON document")
     args = ap.parse_args(argv)
 
-    cell = CellCalibration.from_yaml(args.cell)
+    cell = Cell.from_yaml(args.cell)
     vocab = load_vocabulary(args.vocabulary)
     markers = args.markers.split(",") if args.markers else list(cell.markers)
     unknown = [m for m in markers if m not in cell.markers]

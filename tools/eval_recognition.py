@@ -87,7 +87,7 @@ from gesture_bridge.evaluation.recognition import LAYOUTS, CostMeter, evaluate, 
 from gesture_bridge.evaluation.scoring import NONE, STATE_KINDS, UNLABELLED, Tally
 from gesture_bridge.evaluation.stats import json_plain, percentile
 from gesture_bridge.evaluation.windows import LEAD_S, SLACK_S
-from gesture_bridge.frames import Frame, GroundTruth
+from gesture_bridge.frames import GroundTruth, TrackingFrame
 from gesture_bridge.sources import SourceError, open_source
 from gesture_bridge.sources.performer import BODY_GESTURES, HAND_GESTURES
 from gesture_bridge.tracking.filters import PRESETS
@@ -362,7 +362,7 @@ def _load(paths: Sequence[str | Path]) -> Vocabulary:
         raise _CannotMeasure("\n".join(e.errors)) from None
 
 
-def _streams_jsonl(paths: Sequence[str]) -> Iterator[tuple[str, Iterable[Frame],
+def _streams_jsonl(paths: Sequence[str]) -> Iterator[tuple[str, Iterable[TrackingFrame],
                                                              list[GroundTruth]]]:
     for path in paths:
         try:

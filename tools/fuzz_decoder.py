@@ -129,9 +129,9 @@ class Generator:
                 return p.Speed(seq=seq, value=a([None, 0.01, 0.2, 1.0, self._r(0.01, 1)]))
             case "FRAME":
                 if r.random() < 0.5:
-                    return p.Frame(seq=seq, name=a(["base", "tool", "fz", "table"]))
+                    return p.FrameRequest(seq=seq, name=a(["base", "tool", "fz", "table"]))
                 ang = r.uniform(-math.pi, math.pi)
-                return p.Frame(seq=seq, name=a(["fz", "g1"]),
+                return p.FrameRequest(seq=seq, name=a(["fz", "g1"]),
                                pose=(self._r(-1, 1), self._r(-1, 1), self._r(-1, 1),
                                      0.0, 0.0, math.sin(ang / 2), math.cos(ang / 2)))
             case "SUBSCRIBE":

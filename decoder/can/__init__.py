@@ -2,7 +2,7 @@
 
 from decoder.can.cia402 import Cia402State, Command
 from decoder.can.drive_sim import DriveParams, SimulatedDrive, SimulatedDriveRack
-from decoder.can.frames import FrameError, NmtState
+from decoder.can.frames import CanFrameError, NmtState
 from decoder.can.master import DriveBus, DriveError
 
 __all__ = [
@@ -11,7 +11,7 @@ __all__ = [
     "DriveBus",
     "DriveError",
     "DriveParams",
-    "FrameError",
+    "CanFrameError",
     "NmtState",
     "SimulatedDrive",
     "SimulatedDriveRack",

@@ -459,7 +459,7 @@ class SimulatedDriveRack:
     def _on_nmt(self, message: can.Message) -> None:
         try:
             nmt = frames.decode(message)
-        except frames.FrameError as exc:
+        except frames.CanFrameError as exc:
             log.warning("drive rack on %s: %s", self.channel, exc)
             return
         assert isinstance(nmt, frames.Nmt)

@@ -171,7 +171,7 @@ PDO1_DLC = PDO1_STRUCT.size
 _EMCY = struct.Struct("<HB5s")
 
 
-class FrameError(DecoderError, ValueError):
+class CanFrameError(DecoderError, ValueError):
     """A frame that cannot be encoded or decoded: says which frame and what is wrong."""
 
 
@@ -194,7 +194,7 @@ class NmtState(enum.IntEnum):
     PRE_OPERATIONAL = 0x7F
 
 
-class FrameKind(enum.Enum):
+class CanFrameKind(enum.Enum):
     """What a COB-ID carries."""
 
     NMT = "NMT"
@@ -248,25 +248,25 @@ class Heartbeat:
     state: NmtState
 
 
-Frame = Nmt | Sync | Emcy | Tpdo1 | Rpdo1 | Heartbeat
+CanFrame = Nmt | Sync | Emcy | Tpdo1 | Rpdo1 | Heartbeat
 
 
 def check_node_id(node_id: int, what: str = "node id") -> int:
-    """Return node_id if it is an int in 1..127, else raise FrameError naming `what`."""
+    """Return node_id if it is an int in 1..127, else raise CanFrameError naming `what`."""
     if isinstance(node_id, bool) or not isinstance(node_id, int):
-        raise FrameError(f"{what} must be an int in 1..127, got {node_id!r}")
+        raise CanFrameError(f"{what} must be an int in 1..127, got {node_id!r}")
     if not NODE_ID_MIN <= node_id <= NODE_ID_MAX:
-        raise FrameError(f"{what} must be in 1..127, got {node_id}")
+        raise CanFrameError(f"{what} must be in 1..127, got {node_id}")
     return node_id
 
 
 def to_counts(position: float) -> int:
-    """SI position (rad or m) to bus counts, rounded; FrameError outside the i32 range."""
+    """SI position (rad or m) to bus counts, rounded; CanFrameError outside the i32 range."""
     if not math.isfinite(position):
-        raise FrameError(f"position must be finite, got {position!r}")
+        raise CanFrameError(f"position must be finite, got {position!r}")
     counts = round(position * COUNTS_PER_UNIT)
     if not I32_MIN <= counts <= I32_MAX:
-        raise FrameError(
+        raise CanFrameError(
             f"position {position!r} is outside the i32 range of 1e-6 counts (+-2147.48)"
         )
     return counts
@@ -277,16 +277,16 @@ def to_si(counts: int) -> float:
     return counts * POSITION_UNIT
 
 
-def classify(arbitration_id: int) -> tuple[FrameKind, int] | None:
+def classify(arbitration_id: int) -> tuple[CanFrameKind, int] | None:
     """(kind, node id) of an 11-bit COB-ID, node 0 for NMT and SYNC; None if foreign."""
     if not 0 <= arbitration_id <= 0x7FF:
         return None
     function = arbitration_id & FUNCTION_MASK
     node = arbitration_id & NODE_MASK
     if arbitration_id == COB_NMT:
-        return FrameKind.NMT, 0
+        return CanFrameKind.NMT, 0
     if arbitration_id == COB_SYNC:
-        return FrameKind.SYNC, 0
+        return CanFrameKind.SYNC, 0
     if node == 0:
         return None
     kind = _KIND_BY_FUNCTION.get(function)
@@ -294,10 +294,10 @@ def classify(arbitration_id: int) -> tuple[FrameKind, int] | None:
 
 
 _KIND_BY_FUNCTION = {
-    COB_EMCY: FrameKind.EMCY,
-    COB_TPDO1: FrameKind.TPDO1,
-    COB_RPDO1: FrameKind.RPDO1,
-    COB_HEARTBEAT: FrameKind.HEARTBEAT,
+    COB_EMCY: CanFrameKind.EMCY,
+    COB_TPDO1: CanFrameKind.TPDO1,
+    COB_RPDO1: CanFrameKind.RPDO1,
+    COB_HEARTBEAT: CanFrameKind.HEARTBEAT,
 }
 
 
@@ -350,7 +350,7 @@ def encode_sync(counter: int | None = None) -> can.Message:
     if counter is None:
         return _message(COB_SYNC, b"")
     if not 1 <= counter <= 240:
-        raise FrameError(f"SYNC counter must be in 1..240, got {counter}")
+        raise CanFrameError(f"SYNC counter must be in 1..240, got {counter}")
     return _message(COB_SYNC, bytes((counter,)))
 
 
@@ -358,20 +358,20 @@ def encode_emcy(node_id: int, code: int, register: int, data: bytes = b"\x00" * 
     """EMCY frame of a node: error code u16, error register u8, 5 manufacturer bytes."""
     check_node_id(node_id, "EMCY node id")
     if not 0 <= code <= 0xFFFF:
-        raise FrameError(f"EMCY error code must be in 0..0xFFFF, got {code}")
+        raise CanFrameError(f"EMCY error code must be in 0..0xFFFF, got {code}")
     if not 0 <= register <= 0xFF:
-        raise FrameError(f"EMCY error register must be in 0..0xFF, got {register}")
+        raise CanFrameError(f"EMCY error register must be in 0..0xFF, got {register}")
     if len(data) != 5:
-        raise FrameError(f"EMCY manufacturer data must be 5 bytes, got {len(data)}")
+        raise CanFrameError(f"EMCY manufacturer data must be 5 bytes, got {len(data)}")
     return _message(COB_EMCY + node_id, _EMCY.pack(code, register, bytes(data)))
 
 
 def pack_pdo1(word: int, position_counts: int) -> bytes:
     """6-byte PDO1 payload: a u16 control/status word and an i32 position in counts."""
     if not 0 <= word <= 0xFFFF:
-        raise FrameError(f"PDO word must be in 0..0xFFFF, got {word}")
+        raise CanFrameError(f"PDO word must be in 0..0xFFFF, got {word}")
     if not I32_MIN <= position_counts <= I32_MAX:
-        raise FrameError(f"PDO position {position_counts} counts is outside the i32 range")
+        raise CanFrameError(f"PDO position {position_counts} counts is outside the i32 range")
     return PDO1_STRUCT.pack(word, position_counts)
 
 
@@ -394,9 +394,9 @@ def encode_heartbeat(node_id: int, state: NmtState) -> can.Message:
 
 
 def decode_pdo1(data: bytes | bytearray, what: str = "PDO1") -> tuple[int, int]:
-    """(word, position counts) of a 6-byte PDO1 payload; FrameError for another length."""
+    """(word, position counts) of a 6-byte PDO1 payload; CanFrameError for another length."""
     if len(data) != PDO1_DLC:
-        raise FrameError(f"{what}: expected {PDO1_DLC} data bytes, got {len(data)}")
+        raise CanFrameError(f"{what}: expected {PDO1_DLC} data bytes, got {len(data)}")
     word, position = PDO1_STRUCT.unpack(data)
     return word, position
 
@@ -411,10 +411,10 @@ def decode_rpdo1(data: bytes | bytearray) -> tuple[int, int]:
     return decode_pdo1(data, "RPDO1")
 
 
-def decode(message: can.Message) -> Frame | None:
+def decode(message: can.Message) -> CanFrame | None:
     """Decode a frame of this bus; None for frames of other protocols or ids.
 
-    Raises FrameError, naming the COB-ID, for a known id with a malformed payload
+    Raises CanFrameError, naming the COB-ID, for a known id with a malformed payload
     (wrong length, unknown NMT command or state) and for remote or error frames on a
     known id.
     """
@@ -426,45 +426,45 @@ def decode(message: can.Message) -> Frame | None:
     kind, node = kind_node
     cob = f"COB-ID 0x{message.arbitration_id:03X} ({kind.value})"
     if message.is_remote_frame:
-        raise FrameError(f"{cob}: unexpected remote frame")
+        raise CanFrameError(f"{cob}: unexpected remote frame")
     data = bytes(message.data)
-    if kind is FrameKind.TPDO1 or kind is FrameKind.RPDO1:
+    if kind is CanFrameKind.TPDO1 or kind is CanFrameKind.RPDO1:
         word, position = decode_pdo1(data, cob)
-        if kind is FrameKind.TPDO1:
+        if kind is CanFrameKind.TPDO1:
             return Tpdo1(node, word, position)
         return Rpdo1(node, word, position)
-    if kind is FrameKind.SYNC:
+    if kind is CanFrameKind.SYNC:
         if len(data) == 0:
             return Sync()
         if len(data) == 1 and 1 <= data[0] <= 240:
             return Sync(data[0])
-        raise FrameError(f"{cob}: expected no data or a counter 1..240, got {data.hex()}")
-    if kind is FrameKind.HEARTBEAT:
+        raise CanFrameError(f"{cob}: expected no data or a counter 1..240, got {data.hex()}")
+    if kind is CanFrameKind.HEARTBEAT:
         if len(data) != 1:
-            raise FrameError(f"{cob}: expected 1 data byte, got {len(data)}")
+            raise CanFrameError(f"{cob}: expected 1 data byte, got {len(data)}")
         try:
             return Heartbeat(node, NmtState(data[0] & 0x7F))
         except ValueError:
-            raise FrameError(f"{cob}: unknown NMT state 0x{data[0]:02X}") from None
-    if kind is FrameKind.EMCY:
+            raise CanFrameError(f"{cob}: unknown NMT state 0x{data[0]:02X}") from None
+    if kind is CanFrameKind.EMCY:
         if len(data) != EMCY_DLC:
-            raise FrameError(f"{cob}: expected {EMCY_DLC} data bytes, got {len(data)}")
+            raise CanFrameError(f"{cob}: expected {EMCY_DLC} data bytes, got {len(data)}")
         code, register, extra = _EMCY.unpack(data)
         return Emcy(node, code, register, extra)
     # NMT
     if len(data) != 2:
-        raise FrameError(f"{cob}: expected 2 data bytes, got {len(data)}")
+        raise CanFrameError(f"{cob}: expected 2 data bytes, got {len(data)}")
     try:
         command = NmtCommand(data[0])
     except ValueError:
-        raise FrameError(f"{cob}: unknown NMT command 0x{data[0]:02X}") from None
+        raise CanFrameError(f"{cob}: unknown NMT command 0x{data[0]:02X}") from None
     target = data[1]
     if target > NODE_ID_MAX:
-        raise FrameError(f"{cob}: NMT node id {target} is outside 0..127")
+        raise CanFrameError(f"{cob}: NMT node id {target} is outside 0..127")
     return Nmt(command, target)
 
 
-def encode(frame: Frame) -> can.Message:
+def encode(frame: CanFrame) -> can.Message:
     """Encode any decoded frame back into a message (inverse of :func:`decode`)."""
     if isinstance(frame, Tpdo1):
         return encode_tpdo1(frame.node_id, frame.statusword, frame.position)
@@ -478,4 +478,4 @@ def encode(frame: Frame) -> can.Message:
         return encode_emcy(frame.node_id, frame.code, frame.register, frame.data)
     if isinstance(frame, Nmt):
         return encode_nmt(frame.command, frame.node_id)
-    raise FrameError(f"not a drive-bus frame: {frame!r}")
+    raise CanFrameError(f"not a drive-bus frame: {frame!r}")

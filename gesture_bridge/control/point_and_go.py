@@ -17,7 +17,7 @@ States::
 - **pointing**: on every hand frame whose hand has the pointing shape (the pointing
   finger extended, the other long fingers curled; the thumb either way, since the
   finger still points while the thumb comes out), the ray (:func:`pointing_ray`,
-  eq. 2–4) is intersected with the cell's surfaces (:meth:`CellCalibration.hit`,
+  eq. 2–4) is intersected with the cell's surfaces (:meth:`Cell.hit`,
   eq. 5–8) and a :class:`PointingFeedback` goes out: the spot in G and in the
   robot's base frame, its *spread*, the RMS distance of the hits of the last
   ``window`` seconds from their mean p̄, ``sqrt(mean ‖p_i − p̄‖²)`` (m: the jitter
@@ -60,7 +60,7 @@ from gesture_bridge.control.gesture import Command
 from gesture_bridge.frames import FINGER_NAMES, Hand, HandFrame
 from gesture_bridge.recognizers.events import GestureEvent
 from gesture_bridge.recognizers.pointing import FINGER_JOINTS, finger_ray
-from gesture_bridge.tracking.cell import CellCalibration, Hit
+from gesture_bridge.tracking.cell import Cell, Hit
 
 __all__ = [
     "DEFAULT_TEMPLATE", "MIN_COVERAGE", "Confirmation", "PointAndGo", "PointingFeedback",
@@ -195,7 +195,7 @@ class PointAndGo:
             ``{approach}``, ``{speed}``), e.g. the vocabulary's binding.
     """
 
-    def __init__(self, cell: CellCalibration, *, arm: str = "left", robot: str | None = None,
+    def __init__(self, cell: Cell, *, arm: str = "left", robot: str | None = None,
                  approach: float = 0.10, frame: str = "base", speed: float | None = None,
                  joints: tuple[str, str, str] = ("index", "mcp", "tip"),
                  hand: Literal["any", "left", "right"] = "any", window: float = 0.3,
@@ -237,7 +237,7 @@ class PointAndGo:
         self._was_steady = False
 
     @classmethod
-    def from_vocabulary(cls, cell: CellCalibration, vocabulary: object, **kw: object
+    def from_vocabulary(cls, cell: Cell, vocabulary: object, **kw: object
                         ) -> PointAndGo:
         """A machine using a vocabulary's pointing gesture (finger, joints, hand) and the
         gesture whose binding has ``{target}`` as the confirm, with that template."""

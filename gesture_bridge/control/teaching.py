@@ -6,7 +6,7 @@ yet finished. Like :class:`~gesture_bridge.control.gesture.GestureControl` it do
 I/O and reads no clock: directive :class:`~gesture_bridge.control.gesture.Command`
 values, decoder replies and events come in (with the sensor time they belong to);
 feedback lines and :class:`SaveProgram` requests go out. Writing the file is the
-shell's job (:class:`gesture_bridge.controller.Controller`), which reports the
+shell's job (:class:`gesture_bridge.controller.ControllerDaemon`), which reports the
 outcome back with :meth:`Teaching.saved`.
 
 Rules:

@@ -32,7 +32,7 @@ import numpy as np
 from gesture_bridge.control.point_and_go import PointAndGo, pointing_ray
 from gesture_bridge.frames import HandFrame
 from gesture_bridge.sources.performer import Performer, make_script
-from gesture_bridge.tracking.cell import CellCalibration
+from gesture_bridge.tracking.cell import Cell
 from gesture_bridge.tracking.filters import FrameFilter
 from gesture_bridge.vocabulary import Vocabulary
 
@@ -113,7 +113,7 @@ class RunResult:
 
 # --- the experiment -------------------------------------------------------------------------
 
-def pointing_script(cell: CellCalibration, markers: Sequence[str], reps: int, *, hold: float,
+def pointing_script(cell: Cell, markers: Sequence[str], reps: int, *, hold: float,
                     pistol: float, rest: float, model: str, seed: int,
                     hand_origin: Sequence[float]):
     """The performer script: per marker, ``reps`` × (POINT ``hold`` s, PISTOL, rest)."""
@@ -126,7 +126,7 @@ def pointing_script(cell: CellCalibration, markers: Sequence[str], reps: int, *,
                        hand_origin=tuple(hand_origin), **NOISE_MODELS[model])
 
 
-def run_pointings(cell: CellCalibration, vocabulary: Vocabulary, model: str, *,
+def run_pointings(cell: Cell, vocabulary: Vocabulary, model: str, *,
                   markers: Sequence[str], reps: int = 10, filter_preset: str | None = None,
                   seed: int = 1, hold: float = 1.2, pistol: float = 0.5, rest: float = 0.8,
                   window: float = 0.3, hand_origin: Sequence[float] | None = None
@@ -190,7 +190,7 @@ def run_pointings(cell: CellCalibration, vocabulary: Vocabulary, model: str, *,
     return out
 
 
-def _clean_hits(performer: Performer, cell: CellCalibration) -> tuple[np.ndarray, np.ndarray]:
+def _clean_hits(performer: Performer, cell: Cell) -> tuple[np.ndarray, np.ndarray]:
     """(times, hits (N, 3) with NaN rows for no hit) of the noise-free frames' index rays."""
     times, hits = [], []
     for frame in performer.iter_frames(clean=True):
@@ -224,14 +224,14 @@ def _why(machine: PointAndGo, t0: float, t1: float) -> str:
 
 # --- statistics -------------------------------------------------------------------------------
 
-def _axes(cell: CellCalibration, surface: str) -> tuple[tuple[str, str], tuple[int, int]]:
+def _axes(cell: Cell, surface: str) -> tuple[tuple[str, str], tuple[int, int]]:
     s = cell.surfaces[surface]
     k = int(np.argmax(np.abs(s.normal)))
     keep = tuple(i for i in range(3) if i != k)
     return (("x", "y", "z")[keep[0]], ("x", "y", "z")[keep[1]]), keep  # type: ignore[return-value]
 
 
-def summarize(cell: CellCalibration, pointings: Iterable[Pointing]) -> list[MarkerSummary]:
+def summarize(cell: Cell, pointings: Iterable[Pointing]) -> list[MarkerSummary]:
     """Per-marker statistics in the paper's shape (mm)."""
     by: dict[str, list[Pointing]] = {}
     for p in pointings:
@@ -280,7 +280,7 @@ def overall(summaries: Sequence[MarkerSummary], pointings: Sequence[Pointing]) -
     return res
 
 
-def evaluate(cell: CellCalibration, vocabulary: Vocabulary, configs: Sequence[tuple[str, str]],
+def evaluate(cell: Cell, vocabulary: Vocabulary, configs: Sequence[tuple[str, str]],
              **kw) -> list[RunResult]:
     """Run every (model, filter preset or ``none``) configuration."""
     results = []

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gesture_bridge.frames import BodyFrame, Frame, GroundTruth, Hand, HandFrame
+from gesture_bridge.frames import BodyFrame, GroundTruth, Hand, HandFrame, TrackingFrame
 from gesture_bridge.frames import mirrored_hand as reflect_hand
 from gesture_bridge.recognizers import GestureEvent, GestureRecognizer
 from gesture_bridge.sources.performer import (
@@ -77,7 +77,7 @@ class CostMeter:
         return out
 
 
-def frame_key(frame: Frame) -> str:
+def frame_key(frame: TrackingFrame) -> str:
     """Cost category of a frame: ``body:LAYOUT`` or ``hand:N`` (N hands)."""
     if isinstance(frame, BodyFrame):
         return f"body:{frame.layout}"
@@ -101,7 +101,7 @@ class StreamResult:
     frames: int
 
 
-def run_stream(frames: Iterable[Frame], recognizer: GestureRecognizer, cost: CostMeter, *,
+def run_stream(frames: Iterable[TrackingFrame], recognizer: GestureRecognizer, cost: CostMeter, *,
                frame_filter: FrameFilter | None = None,
                mirror: GestureRecognizer | None = None,
                clock: Callable[[], int] = time.perf_counter_ns) -> StreamResult:
@@ -141,7 +141,7 @@ def run_stream(frames: Iterable[Frame], recognizer: GestureRecognizer, cost: Cos
     return StreamResult(events, {m: (first[m], last[m]) for m in first}, periods, n)
 
 
-def evaluate(vocab: Vocabulary, streams: Iterable[tuple[str, Iterable[Frame],
+def evaluate(vocab: Vocabulary, streams: Iterable[tuple[str, Iterable[TrackingFrame],
                                                          list[GroundTruth]]], *,
              filter_preset: str | None, slack: float = SLACK_S, lead: float = LEAD_S,
              mirror_hands: bool = True, notes: list[str] | None = None

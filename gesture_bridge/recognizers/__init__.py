@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from ..frames import BodyFrame, Frame, HandFrame
+from ..frames import BodyFrame, HandFrame, TrackingFrame
 from .debounce import TIME_EPS, ExclusiveGroup, Timing
 from .events import GestureEvent, Modality, Phase, Recognizer, stop_first
 from .hand_pose import HandPoseRecognizer, HandPoseSpec
@@ -77,7 +77,7 @@ class GestureRecognizer:
         self._groups = {m: tuple(rs) for m, rs in groups.items()}
         self.gestures = tuple(g for r in self.recognizers for g in r.gestures)
 
-    def feed(self, frame: Frame) -> list[GestureEvent]:
+    def feed(self, frame: TrackingFrame) -> list[GestureEvent]:
         """Consume one frame; return the events it decides, stop events first."""
         modality = FRAME_MODALITY.get(type(frame)) or next(
             (m for t, m in FRAME_MODALITY.items() if isinstance(frame, t)), None)

@@ -24,7 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal, Protocol
 
-from ..frames import Frame
+from ..frames import TrackingFrame
 
 Phase = Literal["start", "hold", "end", "progress"]
 Modality = Literal["body", "hand"]
@@ -59,7 +59,7 @@ class Recognizer(Protocol):
     gestures: tuple[str, ...]
     """Names of the gestures this recognizer can emit, in vocabulary order."""
 
-    def feed(self, frame: Frame) -> list[GestureEvent]:
+    def feed(self, frame: TrackingFrame) -> list[GestureEvent]:
         """Consume one frame of this recognizer's modality; return the events it decides.
 
         Stop events come first in the returned list. A frame older than the last

@@ -13,7 +13,7 @@ Every source can be read two ways:
   ``fast``), with ``arrival_ns = time.monotonic_ns()`` set on each frame as it is
   handed out.
 
-Frames come out in the cell frame G (the source's :class:`Calibration` applied)
+Frames come out in the cell frame G (the source's :class:`SensorCalibration` applied)
 unless the source was opened with ``frame="sensor"``. Sources do not filter:
 put a :class:`gesture_bridge.tracking.filters.FrameFilter` behind them.
 
@@ -29,8 +29,8 @@ from collections.abc import AsyncIterator, Awaitable, Callable, Iterator
 from typing import Literal
 
 from gesture_bridge.errors import GestureBridgeError
-from gesture_bridge.frames import Frame, GroundTruth
-from gesture_bridge.tracking.calibration import Calibration
+from gesture_bridge.frames import GroundTruth, TrackingFrame
+from gesture_bridge.tracking.calibration import SensorCalibration
 
 FrameSpace = Literal["G", "sensor"]
 
@@ -71,19 +71,19 @@ class Source(abc.ABC):
     labels: list[GroundTruth]
 
     def __init__(self, spec: str, *, frame: FrameSpace = "G",
-                 calibration: Calibration | None = None) -> None:
+                 calibration: SensorCalibration | None = None) -> None:
         if frame not in ("G", "sensor"):
             raise SourceSpecError(f"{spec}: frame must be 'G' or 'sensor', got {frame!r}")
         self.spec = spec
         self.labels = []
         self.frame: FrameSpace = frame
-        self.calibration = calibration if calibration is not None else Calibration.default()
+        self.calibration = calibration if calibration is not None else SensorCalibration.default()
 
     @abc.abstractmethod
-    def iter_frames(self) -> Iterator[Frame]:
+    def iter_frames(self) -> Iterator[TrackingFrame]:
         """All frames, as fast as possible, without sleeping; a new pass on every call."""
 
-    def to_output(self, frame: Frame) -> Frame:
+    def to_output(self, frame: TrackingFrame) -> TrackingFrame:
         """``frame`` (in its sensor's coordinates) in the coordinates this source yields."""
         return self.calibration.to_g(frame) if self.frame == "G" else frame
 
@@ -93,7 +93,7 @@ class Source(abc.ABC):
         fast: bool = False,
         clock: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], Awaitable[object]] = asyncio.sleep,
-    ) -> AsyncIterator[Frame]:
+    ) -> AsyncIterator[TrackingFrame]:
         """Frames paced so that frame k is handed out at ``clock()₀ + (t_k − t_0)``.
 
         ``clock`` (seconds) and ``sleep`` are injectable so tests can drive time.

@@ -22,9 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from gesture_bridge.frames import KINECT_V2_25, BodyFrame, Frame
+from gesture_bridge.frames import KINECT_V2_25, BodyFrame, TrackingFrame
 from gesture_bridge.sources.base import FrameSpace, Source, SourceFormatError, SourceSpecError
-from gesture_bridge.tracking.calibration import Calibration
+from gesture_bridge.tracking.calibration import SensorCalibration
 
 N_JOINTS = len(KINECT_V2_25)
 #: Kinect timestamps are in 100 ns ticks.
@@ -80,7 +80,7 @@ class KinectCsvSource(Source):
     """Body frames from a Kinect v2 CSV recording; the whole file is checked when opened."""
 
     def __init__(self, path: str | Path, *, spec: str | None = None, frame: FrameSpace = "G",
-                 calibration: Calibration | None = None,
+                 calibration: SensorCalibration | None = None,
                  inferred_confidence: float = 0.5) -> None:
         self.path = Path(path)
         super().__init__(spec or f"kinect-csv:{self.path}", frame=frame, calibration=calibration)
@@ -99,7 +99,7 @@ class KinectCsvSource(Source):
                     yield parse_kinect_line(line, where=f"{self.path}:{lineno}",
                                             inferred_confidence=self.inferred_confidence)
 
-    def iter_frames(self) -> Iterator[Frame]:
+    def iter_frames(self) -> Iterator[TrackingFrame]:
         for frame in self._parse():
             yield self.to_output(frame)
 

@@ -37,7 +37,7 @@ from urllib.parse import urlsplit
 
 import numpy as np
 
-from gesture_bridge.frames import FINGER_NAMES, Finger, Frame, Hand, HandFrame
+from gesture_bridge.frames import FINGER_NAMES, Finger, Hand, HandFrame, TrackingFrame
 from gesture_bridge.sources.base import (
     FrameSpace,
     Source,
@@ -45,7 +45,7 @@ from gesture_bridge.sources.base import (
     SourceFormatError,
     SourceSpecError,
 )
-from gesture_bridge.tracking.calibration import Calibration
+from gesture_bridge.tracking.calibration import SensorCalibration
 
 #: The protocol version this client speaks (``/v6.json``).
 LEAP_PROTOCOL_VERSION = 6
@@ -193,7 +193,7 @@ class LeapFileSource(Source):
     """Frames from a leapjs-playback recording (``leap:FILE.json``); checked when opened."""
 
     def __init__(self, path: str | Path, *, spec: str | None = None, frame: FrameSpace = "G",
-                 calibration: Calibration | None = None) -> None:
+                 calibration: SensorCalibration | None = None) -> None:
         self.path = Path(path)
         super().__init__(spec or f"leap:{self.path}", frame=frame, calibration=calibration)
         self.metadata, self._raw = load_leap_recording(self.path)
@@ -204,7 +204,7 @@ class LeapFileSource(Source):
     def frame_count(self) -> int:
         return len(self._raw)
 
-    def iter_frames(self) -> Iterator[Frame]:
+    def iter_frames(self) -> Iterator[TrackingFrame]:
         for i, d in enumerate(self._raw):
             yield self.to_output(parse_leap_frame(d, where=f"{self.path}: frames[{i}]"))
 
@@ -300,7 +300,7 @@ class LeapWebSocketSource(Source):
     """
 
     def __init__(self, spec: str = f"leap-ws://127.0.0.1:{DEFAULT_PORT}", *,
-                 frame: FrameSpace = "G", calibration: Calibration | None = None,
+                 frame: FrameSpace = "G", calibration: SensorCalibration | None = None,
                  open_timeout: float = 5.0, background: bool = True, focused: bool = True,
                  enable_gestures: bool = False, max_size: int = 1 << 20) -> None:
         super().__init__(spec, frame=frame, calibration=calibration)
@@ -317,7 +317,7 @@ class LeapWebSocketSource(Source):
         return SourceConnectionError(
             f"{self.uri}: cannot connect ({exc}); is the Leap service running?")
 
-    def iter_frames(self) -> Iterator[Frame]:
+    def iter_frames(self) -> Iterator[TrackingFrame]:
         from websockets.exceptions import ConnectionClosedError, WebSocketException
         from websockets.sync.client import connect
 
@@ -348,7 +348,7 @@ class LeapWebSocketSource(Source):
         fast: bool = False,
         clock: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], Awaitable[object]] | None = None,
-    ) -> AsyncIterator[Frame]:
+    ) -> AsyncIterator[TrackingFrame]:
         from websockets.asyncio.client import connect
         from websockets.exceptions import ConnectionClosedError, WebSocketException
 

@@ -28,13 +28,13 @@ from gesture_bridge.frames import (
     FINGER_NAMES,
     LAYOUTS,
     BodyFrame,
-    Frame,
     GroundTruth,
+    TrackingFrame,
     frame_from_dict,
     frame_to_dict,
 )
 from gesture_bridge.sources.base import FrameSpace, Source, SourceFormatError, SourceSpecError
-from gesture_bridge.tracking.calibration import Calibration
+from gesture_bridge.tracking.calibration import SensorCalibration
 
 FORMAT = "gesture-bridge/frames"
 VERSION = 1
@@ -85,7 +85,7 @@ def label_from_dict(d: Mapping) -> GroundTruth:
                        extra=extra)
 
 
-def check_frame(frame: Frame) -> Frame:
+def check_frame(frame: TrackingFrame) -> TrackingFrame:
     """``frame`` if its arrays have the shapes its type promises, else ValueError."""
     if not math.isfinite(frame.timestamp):
         raise ValueError(f"timestamp must be finite, got {frame.timestamp!r}")
@@ -126,7 +126,7 @@ class _Writer:
         self.fh.write("\n")
         self.fh.flush()
 
-    def frame(self, frame: Frame) -> None:
+    def frame(self, frame: TrackingFrame) -> None:
         self._line(frame_to_dict(frame))
         self.count += 1
         self.last_t = frame.timestamp
@@ -196,7 +196,7 @@ class ReplaySource(Source):
     """
 
     def __init__(self, path: str | Path, *, spec: str | None = None, frame: FrameSpace = "G",
-                 calibration: Calibration | None = None) -> None:
+                 calibration: SensorCalibration | None = None) -> None:
         self.path = Path(path)
         super().__init__(spec or f"replay:{self.path}", frame=frame, calibration=calibration)
         if not self.path.is_file():
@@ -259,7 +259,7 @@ class ReplaySource(Source):
             raise SourceFormatError(where, "header metadata must be a mapping")
         return d
 
-    def _frame(self, lineno: int, d: dict) -> Frame:
+    def _frame(self, lineno: int, d: dict) -> TrackingFrame:
         try:
             return check_frame(frame_from_dict(d))
         except KeyError as exc:
@@ -269,7 +269,7 @@ class ReplaySource(Source):
             raise SourceFormatError(f"{self.path}:{lineno}", f"bad {d.get('kind')} frame: {exc}"
                                     ) from None
 
-    def iter_frames(self) -> Iterator[Frame]:
+    def iter_frames(self) -> Iterator[TrackingFrame]:
         for lineno, d in self._lines():
             if d["kind"] != "label":
                 yield self.to_output(self._frame(lineno, d))

@@ -12,9 +12,9 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from gesture_bridge.frames import Frame, GroundTruth
+from gesture_bridge.frames import GroundTruth, TrackingFrame
 from gesture_bridge.sources.base import FrameSpace, Source
-from gesture_bridge.tracking.calibration import Calibration
+from gesture_bridge.tracking.calibration import SensorCalibration
 
 
 class SyntheticSource(Source):
@@ -30,7 +30,7 @@ class SyntheticSource(Source):
     """
 
     def __init__(self, script: str | Path, *, spec: str | None = None, frame: FrameSpace = "G",
-                 calibration: Calibration | None = None, seed: int | None = None,
+                 calibration: SensorCalibration | None = None, seed: int | None = None,
                  layout: str | None = None) -> None:
         from gesture_bridge.sources.performer import Performer, load_script
 
@@ -55,7 +55,7 @@ class SyntheticSource(Source):
         # Source.__init__ assigns []; the performer is the only truth here.
         pass
 
-    def iter_frames(self) -> Iterator[Frame]:
+    def iter_frames(self) -> Iterator[TrackingFrame]:
         if not self._fresh:
             self._performer = self._make(self._script, **self._options)
         self._fresh = False

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 import located_yaml
-from gesture_bridge.frames import BodyFrame, Finger, Frame, Hand
+from gesture_bridge.frames import BodyFrame, Finger, Hand, TrackingFrame
 
 #: Leap Motion frame → G: (x, y, z)_leap ↦ (x, −z, y).
 LEAP_TO_G: np.ndarray = np.array(
@@ -88,7 +88,7 @@ def validate_rigid(matrix: object, *, where: str = "transform") -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class Calibration:
+class SensorCalibration:
     """Transforms ``T_G_sensor`` by sensor frame id (``"leap"``, ``"kinect"``, ...)."""
 
     transforms: Mapping[str, np.ndarray] = field(
@@ -104,12 +104,12 @@ class Calibration:
         object.__setattr__(self, "transforms", checked)
 
     @classmethod
-    def default(cls) -> Calibration:
+    def default(cls) -> SensorCalibration:
         return cls()
 
     @classmethod
     def from_mapping(cls, data: Mapping, *, where: str = "calibration",
-                     lines: Mapping[str, int] | None = None) -> Calibration:
+                     lines: Mapping[str, int] | None = None) -> SensorCalibration:
         """The defaults overridden by ``{sensor: 4x4 nested list}``.
 
         ``lines`` maps sensor names to their line in the file, for error messages.
@@ -125,7 +125,7 @@ class Calibration:
         return cls(transforms)
 
     @classmethod
-    def from_yaml(cls, path: str | Path) -> Calibration:
+    def from_yaml(cls, path: str | Path) -> SensorCalibration:
         """Read ``{sensor: 4x4}`` (optionally under a top-level ``calibration:`` key) from YAML.
 
         Errors say ``file:line: what is wrong``.
@@ -140,7 +140,7 @@ class Calibration:
             raise CalibrationError(str(exc)) from None
 
     @classmethod
-    def _from_node(cls, node: located_yaml.Node) -> Calibration:
+    def _from_node(cls, node: located_yaml.Node) -> SensorCalibration:
         if node.is_mapping:
             top = node.mapping("calibration")
             if set(top) == {"calibration"}:
@@ -163,14 +163,14 @@ class Calibration:
                 f"no transform for sensor frame {sensor!r} (known: {sorted(self.transforms)})"
             ) from None
 
-    def to_g(self, frame: Frame) -> Frame:
+    def to_g(self, frame: TrackingFrame) -> TrackingFrame:
         """``frame`` re-expressed in G (a new frame); a frame already in G is returned as is."""
         if frame.frame_id == "G":
             return frame
         return transform_frame(frame, self.transform(frame.frame_id), "G")
 
 
-def transform_frame(frame: Frame, matrix: np.ndarray, frame_id: str) -> Frame:
+def transform_frame(frame: TrackingFrame, matrix: np.ndarray, frame_id: str) -> TrackingFrame:
     """A copy of ``frame`` with positions mapped by ``matrix`` and vectors by its rotation.
 
     NaN joints (not tracked) stay NaN.

@@ -2,7 +2,7 @@
 
 The pointing paper (../shared/papers/pointing-gestures-linear-hri.md, §5–6) does all of
 its geometry in one global frame G (right-handed, metres here, +z up, the table is
-the plane z = 0). A :class:`CellCalibration` holds
+the plane z = 0). A :class:`Cell` holds
 
 - ``sensors``: ``T_G_sensor`` per sensor frame id (the paper's eq. 1, ``T_LG`` for
   the Leap): ``p_G = R · p_sensor + t``;
@@ -71,10 +71,10 @@ import numpy as np
 import located_yaml
 from located_yaml import Node
 
-from .calibration import DEFAULT_TRANSFORMS, Calibration, CalibrationError, validate_rigid
+from .calibration import DEFAULT_TRANSFORMS, CalibrationError, SensorCalibration, validate_rigid
 
 __all__ = [
-    "PARALLEL_COS", "CellCalibration", "CellError", "Hit", "Marker", "Surface",
+    "PARALLEL_COS", "Cell", "CellError", "Hit", "Marker", "Surface",
     "axis_rotation", "intersect", "nearest_hit",
 ]
 
@@ -259,7 +259,7 @@ class Hit:
     normal_G: np.ndarray
     """Unit surface normal at the hit, oriented toward the ray origin (toward the person)."""
     point_base: np.ndarray | None = None
-    """The intersection in the robot's base frame, m (filled by :class:`CellCalibration`)."""
+    """The intersection in the robot's base frame, m (filled by :class:`Cell`)."""
     robot: str | None = None
 
 
@@ -311,7 +311,7 @@ class Marker:
 # --- the calibration -------------------------------------------------------------------
 
 @dataclass(frozen=True, eq=False)
-class CellCalibration:
+class Cell:
     """Sensor and robot placements in G, the work surfaces and the markers of one cell."""
 
     name: str
@@ -341,7 +341,7 @@ class CellCalibration:
                             f"among the robots ({', '.join(robots) or 'none'})")
 
     @classmethod
-    def from_yaml(cls, path: str | Path) -> CellCalibration:
+    def from_yaml(cls, path: str | Path) -> Cell:
         """Load a cell file (see the module docstring). Raises CellError (or OSError)."""
         p = Path(path)
         try:
@@ -378,12 +378,13 @@ class CellCalibration:
         """A direction from G to the base frame: Rᵀ v."""
         return self.robot_transform(robot)[:3, :3].T @ np.asarray(v_G, dtype=float)
 
-    def calibration(self) -> Calibration:
-        """The sensor transforms as a :class:`~gesture_bridge.tracking.calibration.Calibration`
-        (the defaults of sensors this cell does not list kept), for sources and the filter."""
+    def calibration(self) -> SensorCalibration:
+        """The sensor transforms as a
+        :class:`~gesture_bridge.tracking.calibration.SensorCalibration` (the defaults of
+        sensors this cell does not list kept), for sources and the filter."""
         merged = {k: v.copy() for k, v in DEFAULT_TRANSFORMS.items()}
         merged.update({k: np.array(v) for k, v in self.sensors.items()})
-        return Calibration(merged)
+        return SensorCalibration(merged)
 
     # -- hits
 
@@ -414,7 +415,7 @@ _SURF_KEYS = ("horizontal", "vertical", "point", "normal", "bounds", "standoff",
 _TWICE = "{key!r} given twice in {what}"
 
 
-def parse_cell(text: str, filename: str = "<cell>") -> CellCalibration:
+def parse_cell(text: str, filename: str = "<cell>") -> Cell:
     """Parse and validate a cell YAML text; ``filename`` names it in messages."""
     try:
         doc = located_yaml.parse(text, filename)
@@ -425,7 +426,7 @@ def parse_cell(text: str, filename: str = "<cell>") -> CellCalibration:
         raise CellError([str(p) for p in e.problems]) from None
 
 
-def _cell(root: Node, filename: str) -> CellCalibration:
+def _cell(root: Node, filename: str) -> Cell:
     doc = root.doc
     top = root.fields("the cell file", optional=_TOP)
     scale = doc.attempt(_units, top["units"]) if "units" in top else None
@@ -457,7 +458,7 @@ def _cell(root: Node, filename: str) -> CellCalibration:
         markers = doc.attempt(_markers, top["markers"], scale, surfaces) or {}
     if doc.problems:
         raise located_yaml.LocatedError(doc.problems)
-    return CellCalibration(
+    return Cell(
         name=name, sensors=sensors, robots=robots, surfaces=surfaces, markers=markers,
         default_robot=default_robot, source=filename, description=description)
 

@@ -33,7 +33,7 @@ from typing import Literal, overload
 
 import numpy as np
 
-from gesture_bridge.frames import BodyFrame, Finger, Frame, Hand, HandFrame
+from gesture_bridge.frames import BodyFrame, Finger, Hand, HandFrame, TrackingFrame
 
 log = logging.getLogger(__name__)
 
@@ -358,12 +358,12 @@ class MonotonicGate:
         self._last: dict[tuple, float] = {}
 
     @staticmethod
-    def stream_key(frame: Frame) -> tuple:
+    def stream_key(frame: TrackingFrame) -> tuple:
         if isinstance(frame, BodyFrame):
             return ("body", frame.body_id)
         return ("hand",)
 
-    def admit(self, frame: Frame) -> bool:
+    def admit(self, frame: TrackingFrame) -> bool:
         """True and remember the timestamp if ``frame`` is in order; else False and count it."""
         key = self.stream_key(frame)
         t = frame.timestamp
@@ -428,7 +428,7 @@ class FrameFilter:
         self._body.clear()
         self._hands.clear()
 
-    def process(self, frame: Frame) -> Frame | None:
+    def process(self, frame: TrackingFrame) -> TrackingFrame | None:
         self.frames_in += 1
         if not self.gate.admit(frame):
             return None
@@ -438,7 +438,7 @@ class FrameFilter:
 
     __call__ = process
 
-    def apply(self, frames: Iterable[Frame]) -> Iterator[Frame]:
+    def apply(self, frames: Iterable[TrackingFrame]) -> Iterator[TrackingFrame]:
         """Filter an iterable of frames, skipping the dropped ones."""
         for frame in frames:
             out = self.process(frame)

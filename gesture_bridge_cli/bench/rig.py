@@ -100,17 +100,17 @@ def tick_slice(rec: Any, count0: int, count1: int | None = None) -> dict[str, An
 
 def _decoder_child(robot: str, conn: Any) -> None:
     """``--drives process``: the decoder as ``gesture-bridge decoder --drives process``
-    builds it (:class:`decoder.daemon.Decoder`, on the daemon's event loop: uvloop where
+    builds it (:class:`decoder.daemon.DecoderDaemon`, on the daemon's event loop: uvloop where
     installed), in this process of its own,
     its drives in a child ``gesture-bridge drives``; a TickRecorder attached (the servo's
     observer hook), read over ``conn`` on request. Ends on EOF or ``close``."""
     sys.stdout = sys.stderr  # the decoder's and the drive process's lines: not the table
 
     async def run() -> None:
-        from decoder.daemon import Decoder, DecoderOptions
+        from decoder.daemon import DecoderDaemon, DecoderOptions
         from decoder.robot import TickRecorder
 
-        d = Decoder(DecoderOptions(robot=robot, port=0, drives="process"))
+        d = DecoderDaemon(DecoderOptions(robot=robot, port=0, drives="process"))
         try:
             await d.start()
         except Exception as e:  # noqa: BLE001 - reported by the parent
@@ -145,7 +145,7 @@ class DecoderRig:
     """The decoder a benchmark measures, from outside as far as the mode allows.
 
     ``process`` (the deployed shape): the decoder in a process of its own (a spawned
-    child building :class:`decoder.daemon.Decoder` as the daemon does), its simulated
+    child building :class:`decoder.daemon.DecoderDaemon` as the daemon does), its simulated
     drives in theirs (``gesture-bridge drives``), python-can-remote on 127.0.0.1 between
     them; this process talks to it over TCP only and watches the bus as one more
     python-can-remote client (:meth:`open_bus`), which the server feeds only the frames
@@ -192,11 +192,11 @@ class DecoderRig:
                       flush=True)
 
     def _start_inproc(self, timeout: float) -> None:
-        from decoder.daemon import Decoder, DecoderOptions
+        from decoder.daemon import DecoderDaemon, DecoderOptions
         from decoder.robot import TickRecorder
 
         async def start() -> Any:
-            d = Decoder(DecoderOptions(robot=self.robot, port=0, drives="inproc",
+            d = DecoderDaemon(DecoderOptions(robot=self.robot, port=0, drives="inproc",
                                        can_channel=f"bench-{uuid.uuid4().hex[:8]}"))
             await d.start()
             return d

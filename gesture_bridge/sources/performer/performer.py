@@ -76,10 +76,10 @@ from gesture_bridge.frames import (
     LAYOUTS,
     BodyFrame,
     Finger,
-    Frame,
     GroundTruth,
     Hand,
     HandFrame,
+    TrackingFrame,
     mirrored_hand,
 )
 
@@ -720,7 +720,7 @@ class Performer:
             th = np.empty(0)
         return tb, th
 
-    def iter_frames(self, *, clean: bool = False) -> Iterator[Frame]:
+    def iter_frames(self, *, clean: bool = False) -> Iterator[TrackingFrame]:
         """Body and hand frames merged in timestamp order (body first on a tie).
 
         ``clean=True`` gives the noise-free truth at the same timestamps: no sensor noise,
