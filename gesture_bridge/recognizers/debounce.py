@@ -52,6 +52,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from .events import GestureEvent
+
+if TYPE_CHECKING:
+    from ..frames import HandFrame
 
 TIME_EPS = 1e-9
 """Tolerance (s) of time comparisons, far below any frame period."""
@@ -251,3 +257,17 @@ class ExclusiveGroup:
             if step > self._reported[i]:
                 self._reported[i] = step
                 out.append((i, PROGRESS))
+
+
+def hand_events(group: ExclusiveGroup, raws: Sequence[bool | None], specs: Sequence,
+                ids: Sequence[int], frame: HandFrame, side: str,
+                confidence: float) -> list[GestureEvent]:
+    """Step one hand's exclusive ``group`` with its matchers' ``raws`` at ``frame``; the
+    phases it decides, as hand events of the specs ``specs[ids[k]]`` (name, stop)."""
+    t = frame.timestamp
+    conf = max(0.0, min(1.0, confidence))
+    return [GestureEvent(gesture=specs[ids[k]].name, phase=phase, t=t,
+                         arrival_ns=frame.arrival_ns, modality="hand", side=side,
+                         confidence=conf, is_stop=specs[ids[k]].stop,
+                         progress=group.fraction(k) if phase == PROGRESS else None)
+            for k, phase in group.step(raws, t)]

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from ..frames import FINGER_NAMES, Hand, HandFrame
-from .debounce import PROGRESS, ExclusiveGroup, Timing
+from .debounce import ExclusiveGroup, Timing, hand_events
 from .events import GestureEvent, stop_first
 
 HandSide = Literal["any", "left", "right"]
@@ -213,11 +213,5 @@ class HandPoseRecognizer:
                         if still is not None and raws[k]:
                             raws[k] = drift is not None and drift <= still
                 conf = hand.confidence
-            for k, phase in group.step(raws, t):
-                spec = self.specs[ids[k]]
-                events.append(GestureEvent(
-                    gesture=spec.name, phase=phase, t=t, arrival_ns=frame.arrival_ns,
-                    modality="hand", side=side, confidence=max(0.0, min(1.0, conf)),
-                    is_stop=spec.stop,
-                    progress=group.fraction(k) if phase == PROGRESS else None))
+            events += hand_events(group, raws, self.specs, ids, frame, side, conf)
         return stop_first(events)

@@ -38,7 +38,7 @@ from typing import Literal
 import numpy as np
 
 from ..frames import FINGER_NAMES, Hand, HandFrame
-from .debounce import PROGRESS, ExclusiveGroup, Timing
+from .debounce import ExclusiveGroup, Timing, hand_events
 from .events import GestureEvent, stop_first
 from .hand_pose import SIDES, HandSide
 
@@ -197,13 +197,7 @@ class PointingRecognizer:
                     self._hand_id[side] = hand.hand_id
                 raws = [self._raw(side, hand, self.specs[i], t) for i in ids]
                 conf = hand.confidence
-            for k, phase in group.step(raws, t):
-                spec = self.specs[ids[k]]
-                events.append(GestureEvent(
-                    gesture=spec.name, phase=phase, t=t, arrival_ns=frame.arrival_ns,
-                    modality="hand", side=side, confidence=max(0.0, min(1.0, conf)),
-                    is_stop=spec.stop,
-                    progress=group.fraction(k) if phase == PROGRESS else None))
+            events += hand_events(group, raws, self.specs, ids, frame, side, conf)
         return stop_first(events)
 
     def _raw(self, side: str, hand: Hand, spec: PointingSpec, t: float) -> bool:
