@@ -476,8 +476,7 @@ class DecoderServer:
         conn = Connection(self, session, writer)
         self.connections[session.session_id] = conn
         conn.worker = asyncio.create_task(self._work(conn))
-        conn.hello_timer = asyncio.get_running_loop().call_later(
-            self.limits.hello_timeout_s, self._hello_expired, conn)
+        self._arm_hello_deadline(conn)
         framer = p.LineFramer()
         per_turn = self.limits.lines_per_turn
         try:
@@ -558,6 +557,15 @@ class DecoderServer:
             conn.enqueue(p.Err(None, p.ErrorCode.RATE, f"{conn.dropped} lines over {rate:g} "
                                "requests/s; closing"))
             conn.quitting = True
+
+    def _arm_hello_deadline(self, conn: Connection) -> None:
+        """(Re)start the HELLO deadline: at connect, and after each HELLO refused with BUSY
+        (a client asking for control while another holds it is waiting, not squatting; one
+        that stops asking is closed ``hello_timeout_s`` after its last try)."""
+        if conn.hello_timer is not None:
+            conn.hello_timer.cancel()
+        conn.hello_timer = asyncio.get_running_loop().call_later(
+            self.limits.hello_timeout_s, self._hello_expired, conn)
 
     def _hello_expired(self, conn: Connection) -> None:
         if conn.closed or conn.session.greeted or conn.session.state is SessionState.CLOSED:
@@ -742,6 +750,8 @@ class DecoderServer:
                     conn.send(p.Err(err.seq, err.code, f"{err.message}; "
                                     f"{session.auth_failures} wrong tokens, closing"))
                     return True
+            elif err.code is p.ErrorCode.BUSY and not session.greeted:
+                self._arm_hello_deadline(conn)
             conn.send(err)
             return False
         if conn.hello_timer is not None:

@@ -192,6 +192,33 @@ async def test_silent_sockets_are_closed_and_a_stop_past_the_limit_is_still_hono
     await busy.close()
 
 
+async def test_a_client_that_keeps_asking_for_control_is_not_closed_as_a_squatter(ur5):
+    # Found by tools/fuzz_decoder.py under load: its owner probe, refused with BUSY while
+    # another session held control, was closed at the HELLO deadline ("no HELLO within")
+    # although it had said HELLO every few lines. Each refused HELLO restarts the deadline.
+    holder = await owner(ur5)
+    waiter = await LineClient.connect(ur5.port)
+    for _ in range(8):  # 1.6 s of asking, past the 1 s deadline
+        assert (await waiter.request("HELLO role=control")).startswith("- ERR BUSY")
+        await asyncio.sleep(0.2)
+    assert not waiter.eof.is_set()
+    await holder.close()  # control is free: the waiter gets it
+    for _ in range(50):
+        if " OK " in await waiter.request("HELLO role=control"):
+            break
+        await asyncio.sleep(0.05)
+    else:
+        raise AssertionError("control never passed on")
+    await waiter.close()
+    silent = await LineClient.connect(ur5.port)  # asks once, then says nothing: closed
+    holder = await owner(ur5)
+    assert (await silent.request("HELLO role=control")).startswith("- ERR BUSY")
+    assert "no HELLO within 1 s; closing" in await silent.reply(timeout=5.0)
+    await asyncio.wait_for(silent.eof.wait(), 2.0)
+    await holder.close()
+    await silent.close()
+
+
 # --- 5. numbers that make sense ----------------------------------------------------------
 
 async def test_absurd_speeds_are_refused_and_the_connection_lives_on(ur5):
