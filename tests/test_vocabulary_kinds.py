@@ -22,15 +22,18 @@ from gesture_bridge.vocabulary import (
 )
 from gesture_bridge.vocabulary.kinds import GestureKind, HandOverlap, HandProfile
 from gesture_bridge.vocabulary.kinds.base import parse_hand
+from gesture_bridge.vocabulary.kinds.teleop import TeleopRecognizer
 
 
-def test_the_four_kinds_are_registered_by_name_in_recognizer_order():
-    assert list(KINDS) == ["posture", "hand_pose", "pointing", "swipe"]
+def test_the_five_kinds_are_registered_by_name_in_recognizer_order():
+    assert list(KINDS) == ["posture", "hand_pose", "pointing", "swipe", "teleop"]
     assert all(kind.name == name for name, kind in KINDS.items())
     assert [k.recognizer for k in KINDS.values()] == [
-        PostureRecognizer, HandPoseRecognizer, PointingRecognizer, SwipeRecognizer]
+        PostureRecognizer, HandPoseRecognizer, PointingRecognizer, SwipeRecognizer,
+        TeleopRecognizer]
     assert {k.name: k.modality for k in KINDS.values()} == {
-        "posture": "body", "hand_pose": "hand", "pointing": "hand", "swipe": "hand"}
+        "posture": "body", "hand_pose": "hand", "pointing": "hand", "swipe": "hand",
+        "teleop": "hand"}
 
 
 # --- a throw-away kind: what a reach, fusion or teleop kind would bring ----------------

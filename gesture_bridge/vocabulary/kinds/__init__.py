@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from . import hand_pose, pointing, posture, swipe
+from . import hand_pose, pointing, posture, swipe, teleop
 from .base import (
     COMMON_KEYS,
     DEFAULT_TIMING,
@@ -42,5 +42,6 @@ KINDS: dict[str, GestureKind[Any]] = {
     "hand_pose": hand_pose.KIND,
     "pointing": pointing.KIND,
     "swipe": swipe.KIND,
+    "teleop": teleop.KIND,
 }
 """Gesture kinds by name, in recognizer order."""
