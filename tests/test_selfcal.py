@@ -1,0 +1,144 @@
+"""Self-calibration of two hand sensors (gesture_bridge.tracking.selfcal): a known ᴬT_B is
+recovered from noisy simulated pairs with outliers; data that cannot determine it is refused
+with the reason."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gesture_bridge.evaluation import two_sensors as sim
+from gesture_bridge.tracking.selfcal import (
+    SelfCalConfig,
+    SelfCalibrationError,
+    calibrate_pair,
+    kabsch,
+    pair_frames,
+    rotation_angle,
+)
+
+
+def _errors(est: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
+    """(translation error mm, rotation error deg)."""
+    dt = float(np.linalg.norm(est[:3, 3] - truth[:3, 3])) * 1000.0
+    return dt, math.degrees(rotation_angle(est[:3, :3] @ truth[:3, :3].T))
+
+
+def _views(seconds=3.0, noise=0.001, outliers=0.0, seed=1, motion=None, offset=0.0,
+           shape=None):
+    """Frames of the paper's bottom (A) and side (B) sensors of one moving hand, and the true
+    ᴬT_B; ``outliers`` of B's frames replaced by a grossly wrong view."""
+    rng = np.random.default_rng(seed)
+    t, states = motion if motion is not None else sim.calibration_motion(seconds)
+    truth = sim.hand_frames(states, t)
+    if shape is not None:
+        for f in truth:
+            shape(f)
+    sensors = sim.paper_sensors()
+    a = [sim.view(f, sensors["bottom"], noise=noise, rng=rng) for f in truth]
+    b = [sim.view(f, sensors["side"], noise=noise, rng=rng, clock_offset=offset)
+         for f in truth]
+    bad = rng.random(len(b)) < outliers
+    for k in np.flatnonzero(bad):
+        wrong = sim.rigid(sim.axis_rotation(rng.normal(size=3), rng.uniform(0.3, 2.5)),
+                          rng.normal(0.0, 0.1, 3))
+        b[k] = sim.view(truth[k], sensors["side"] @ wrong, noise=0.01, rng=rng,
+                        clock_offset=offset)
+    return a, b, sim.PAPER_B_T_S, int(bad.sum())
+
+
+def test_kabsch_recovers_an_exact_rigid_transform():
+    rng = np.random.default_rng(0)
+    truth = sim.rigid(sim.axis_rotation([1.0, 2.0, -0.5], 2.0), np.array([0.1, -0.3, 0.2]))
+    b = rng.normal(size=(20, 3))
+    a = b @ truth[:3, :3].T + truth[:3, 3]
+    assert np.allclose(kabsch(b, a), truth, atol=1e-12)
+
+
+def test_pairing_matches_nearest_timestamps_within_the_tolerance_once_each():
+    a, b, _, _ = _views(seconds=0.2, noise=0.0)
+    shifted = [sim.view(f, np.eye(4), frame_id="leap", clock_offset=0.002) for f in b]
+    pairs = pair_frames(a, shifted, tolerance=0.003)
+    assert len(pairs) == len(a)
+    assert all(abs(fb.timestamp - fa.timestamp - 0.002) < 1e-9 for fa, fb in pairs)
+    assert pair_frames(a, shifted, tolerance=0.001) == []
+    assert len(pair_frames(a, shifted, tolerance=0.001, offset=0.002)) == len(a)
+    # one B frame for two A frames: the nearer A wins it, the other stays unpaired
+    one = pair_frames(a[:2], shifted[:1], tolerance=0.02)
+    assert len(one) == 1 and one[0][0] is a[0]
+
+
+def test_a_known_transform_is_recovered_within_5_mm_and_1_deg_despite_20_percent_outliers():
+    a, b, truth, n_bad = _views(seconds=3.0, noise=0.002, outliers=0.2, seed=3)
+    assert n_bad > 0.15 * len(b)
+    cal = calibrate_pair(a, b)
+    dt, dr = _errors(cal.transform, truth)
+    assert dt <= 5.0 and dr <= 1.0, (dt, dr)
+    assert cal.pairs_total == len(a)
+    assert cal.pairs_used <= len(a) - 0.9 * n_bad  # the outliers were rejected
+    assert cal.residual_mm < 5.0 and cal.residual_deg < 2.0
+
+
+def test_without_outlier_rejection_the_outliers_would_spoil_the_estimate():
+    # the claim above rests on the RANSAC + trimming: one plain Kabsch over every pair is off
+    a, b, truth, _ = _views(seconds=3.0, noise=0.002, outliers=0.2, seed=3)
+    cal = calibrate_pair(a, b, SelfCalConfig(inlier_mm=1e6, trim_factor=1e6))
+    dt, dr = _errors(cal.transform, truth)
+    assert dt > 5.0 or dr > 1.0
+
+
+def test_a_clock_offset_between_the_sensors_is_taken_into_account():
+    a, b, truth, _ = _views(seconds=2.0, offset=0.25)
+    with pytest.raises(SelfCalibrationError) as e:
+        calibrate_pair(a, b)  # each A frame paired with B's of 0.25 s earlier: no fit
+    assert e.value.reason == "no_consensus" and "--offset" in str(e.value)
+    dt, dr = _errors(calibrate_pair(a, b, SelfCalConfig(offset=0.25)).transform, truth)
+    assert dt <= 5.0 and dr <= 1.0
+
+
+def test_too_few_pairs_are_refused_with_the_reason():
+    a, b, _, _ = _views(seconds=0.5)
+    with pytest.raises(SelfCalibrationError) as e:
+        calibrate_pair(a, b, SelfCalConfig(min_pairs=100))
+    assert e.value.reason == "too_few_pairs"
+    assert "need 100" in str(e.value) and f"only {len(a)} usable" in str(e.value)
+
+
+def test_a_hand_that_neither_moves_nor_rotates_is_refused():
+    t = np.arange(0.0, 2.0, 1 / 110)
+    states = np.tile(sim.calibration_motion(1.0)[1][0], (t.size, 1))
+    a, b, _, _ = _views(motion=(t, states))
+    with pytest.raises(SelfCalibrationError) as e:
+        calibrate_pair(a, b)
+    assert e.value.reason == "no_motion"
+    assert "neither moved" in str(e.value)
+    # the same stillness, but turning: accepted
+    states[:, 5] += np.radians(25.0) * np.sin(np.linspace(0.0, 6.0, t.size))
+    a, b, truth, _ = _views(motion=(t, states))
+    dt, dr = _errors(calibrate_pair(a, b).transform, truth)
+    assert dt <= 5.0 and dr <= 1.0
+
+
+def test_sensors_that_see_different_hands_have_no_consensus():
+    a, b, _, _ = _views(seconds=2.0, outliers=0.7, seed=5)
+    with pytest.raises(SelfCalibrationError) as e:
+        calibrate_pair(a, b)
+    assert e.value.reason == "no_consensus"
+
+
+def test_collinear_points_are_refused_as_degenerate():
+    def on_a_line(frame):  # every tracked point of the hand on the x axis of G
+        for h in frame.hands:
+            x0 = float(h.palm_position[0])
+            h.palm_position = np.array([x0, 0.0, 0.2])
+            for i, finger in enumerate(h.fingers):
+                xs = x0 + 0.01 * (1 + 4 * i + np.arange(4))
+                finger.joints = np.stack([xs, np.zeros(4), np.full(4, 0.2)], axis=1)
+
+    a, b, _, _ = _views(seconds=2.0, noise=0.0, shape=on_a_line)
+    with pytest.raises(SelfCalibrationError) as e:
+        calibrate_pair(a, b)
+    assert e.value.reason == "degenerate"
+    assert "undetermined" in str(e.value)
