@@ -179,6 +179,12 @@ def _program(args: argparse.Namespace) -> int:
         return 2
 
 
+def _calibrate(args: argparse.Namespace) -> int:
+    from gesture_bridge_cli import calibrate
+
+    return calibrate.main(args)
+
+
 def _can(args: argparse.Namespace) -> int:
     from decoder.can import scan
 
@@ -290,6 +296,30 @@ def build_parser() -> argparse.ArgumentParser:
     sh = psub.add_parser("show", help="print a program as a table")
     sh.add_argument("file", metavar="FILE")
     sh.set_defaults(func=_program)
+
+    p = sub.add_parser("calibrate", help="two hand sensors' relative pose from the hand, "
+                                         "into a cell file",
+                       description="Pair the hand frames of two sensors by timestamp, estimate "
+                                   "B's pose in A from the hand both see (Kabsch with outlier "
+                                   "rejection), print the residual and the pairs used, and "
+                                   "write both sensors' transforms into the cell YAML.")
+    p.add_argument("--source", action="append", required=True, metavar="NAME=SPEC",
+                   help="twice: the reference sensor A first, then B (e.g. "
+                        "bottom=replay:b.jsonl side=replay:s.jsonl); read in sensor "
+                        "coordinates")
+    p.add_argument("-o", "--output", required=True, metavar="CELL.yaml",
+                   help="cell file to write (an existing one is updated: its other keys "
+                        "kept, its comments not)")
+    p.add_argument("--cell", metavar="FILE.yaml",
+                   help="base cell (A's transform and the rest of the file); default: "
+                        "the output file if it exists")
+    p.add_argument("--tolerance-ms", type=float, default=5.0,
+                   help="largest timestamp gap of a pair, ms (default 5)")
+    p.add_argument("--offset-ms", type=float, default=0.0,
+                   help="B's clock minus A's, ms (default 0)")
+    p.add_argument("--min-pairs", type=int, default=100,
+                   help="fewest usable pairs (default 100)")
+    p.set_defaults(func=_calibrate)
 
     p = sub.add_parser("can", help="CANopen bus tools (scan)")
     csub = p.add_subparsers(dest="can_command", metavar="ACTION")

@@ -5,11 +5,15 @@ with the reason."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from gesture_bridge.evaluation import two_sensors as sim
+from gesture_bridge.sources import Source, record
+from gesture_bridge.tracking.calibration import LEAP_TO_G
+from gesture_bridge.tracking.cell import Cell
 from gesture_bridge.tracking.selfcal import (
     SelfCalConfig,
     SelfCalibrationError,
@@ -18,6 +22,9 @@ from gesture_bridge.tracking.selfcal import (
     pair_frames,
     rotation_angle,
 )
+from gesture_bridge_cli import cli
+
+COCOHRIP = Path(__file__).resolve().parents[1] / "vocabularies" / "cells" / "cocohrip.yaml"
 
 
 def _errors(est: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
@@ -142,3 +149,74 @@ def test_collinear_points_are_refused_as_degenerate():
         calibrate_pair(a, b)
     assert e.value.reason == "degenerate"
     assert "undetermined" in str(e.value)
+
+
+# --- gesture-bridge calibrate ----------------------------------------------------------
+
+class _Frames(Source):
+    def __init__(self, frames):
+        super().__init__("list:frames", frame="sensor")
+        self._frames = frames
+
+    def iter_frames(self):
+        return iter(self._frames)
+
+
+def _recordings(tmp_path, **kw):
+    a, b, truth, _ = _views(**kw)
+    pa, pb = tmp_path / "bottom.jsonl", tmp_path / "side.jsonl"
+    record(_Frames(a), pa)
+    record(_Frames(b), pb)
+    return pa, pb, truth
+
+
+def test_calibrate_writes_a_cell_that_loads_back_with_the_recovered_transform(tmp_path,
+                                                                              capsys):
+    pa, pb, truth = _recordings(tmp_path, seconds=2.0, noise=0.001, outliers=0.1)
+    out = tmp_path / "cell.yaml"
+    rc = cli.main(["calibrate", "--source", f"bottom=replay:{pa}", "--source",
+                   f"side=replay:{pb}", "-o", str(out)])
+    printed = capsys.readouterr().out
+    assert rc == 0, printed
+    assert "residual" in printed and "mm" in printed and "pairs" in printed
+    cell = Cell.from_yaml(out)
+    assert np.allclose(cell.sensors["bottom"], LEAP_TO_G)
+    dt, dr = _errors(np.linalg.inv(cell.sensors["bottom"]) @ cell.sensors["side"], truth)
+    assert dt <= 5.0 and dr <= 1.0
+    assert "table" in cell.surfaces
+
+
+def test_calibrate_updates_an_existing_cell_in_its_units_and_keeps_the_rest(tmp_path,
+                                                                           capsys):
+    pa, pb, truth = _recordings(tmp_path, seconds=2.0)
+    base = tmp_path / "cocohrip.yaml"
+    base.write_text(COCOHRIP.read_text(encoding="utf-8").replace("  leap:", "  bottom:"),
+                    encoding="utf-8")
+    before = Cell.from_yaml(base)
+    out = tmp_path / "out.yaml"
+    rc = cli.main(["calibrate", "--source", f"bottom=replay:{pa}", "--source",
+                   f"side=replay:{pb}", "-o", str(out), "--cell", str(base)])
+    assert rc == 0, capsys.readouterr()
+    cell = Cell.from_yaml(out)
+    assert np.allclose(cell.sensors["bottom"], before.sensors["bottom"])
+    assert set(cell.markers) == set(before.markers) and set(cell.robots) == set(before.robots)
+    dt, dr = _errors(np.linalg.inv(cell.sensors["bottom"]) @ cell.sensors["side"], truth)
+    assert dt <= 5.0 and dr <= 1.0
+
+
+def test_calibrate_refuses_data_that_cannot_determine_the_transform_and_writes_nothing(
+        tmp_path, capsys):
+    pa, pb, _ = _recordings(tmp_path, seconds=0.3)
+    out = tmp_path / "cell.yaml"
+    rc = cli.main(["calibrate", "--source", f"bottom=replay:{pa}", "--source",
+                   f"side=replay:{pb}", "-o", str(out)])
+    assert rc == 1
+    assert "too_few_pairs" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_calibrate_needs_two_named_sources(tmp_path, capsys):
+    pa, _, _ = _recordings(tmp_path, seconds=0.1)
+    rc = cli.main(["calibrate", "--source", f"replay:{pa}", "--source", f"b=replay:{pa}",
+                   "-o", str(tmp_path / "c.yaml")])
+    assert rc == 2 and "NAME=SPEC" in capsys.readouterr().err
