@@ -18,6 +18,7 @@ The robot base frame (m) of the paper's eq. 16-18: ``x = palm_z/150``, ``y = pal
 - :func:`paper_euler`: the paper's joint-space mapping (eq. 6, 11-15: ``R = R_Y(α) R_X(β)
   R_Z(γ)``; the two typos of eq. 7 corrected), with the gimbal lock at β = ±90° handled.
 - :func:`grip_opening`: ``open × (1 − μ)`` with a dead band at both ends.
+- :func:`quat_to_matrix`, :func:`matrix_to_quat`: the protocol's ``(qx, qy, qz, qw)``.
 - :class:`Clutch`: engaging anchors hand and tool, so motion is relative (the user can
   re-grip the air); a hand lost for longer than a grace time halts.
 """
@@ -123,6 +124,41 @@ def grip_opening(mu: float, open_width: float, dead_band: float = 0.05) -> float
     return open_width * (1.0 - mu)
 
 
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """The rotation of a quaternion ``(qx, qy, qz, qw)`` (normalized first), as the
+    protocol writes them (STATE's ``ARM.tcp``, SERVO's ``QX QY QZ QW``)."""
+    x, y, z, w = np.asarray(q, float) / float(np.linalg.norm(q))
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def matrix_to_quat(r: np.ndarray) -> np.ndarray:
+    """``(qx, qy, qz, qw)`` of a rotation matrix, ``qw >= 0`` (Shepperd's method: the
+    largest of the four squares first, so it is exact near every angle)."""
+    m = np.asarray(r, float)
+    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    if tr > 0:
+        s = 2.0 * math.sqrt(1.0 + tr)
+        q = np.array([(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s,
+                      (m[1, 0] - m[0, 1]) / s, 0.25 * s])
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q = np.array([0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s,
+                      (m[2, 1] - m[1, 2]) / s])
+    elif m[1, 1] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        q = np.array([(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s,
+                      (m[0, 2] - m[2, 0]) / s])
+    else:
+        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        q = np.array([(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s,
+                      (m[1, 0] - m[0, 1]) / s])
+    q = q / float(np.linalg.norm(q))
+    return -q if q[3] < 0 else q
+
+
 @dataclass(frozen=True)
 class TeleopTarget:
     """What to stream this frame: the tool pose target (base frame) and gripper opening."""
@@ -190,7 +226,9 @@ __all__ = [
     "fit_map",
     "grip_opening",
     "hand_rotation",
+    "matrix_to_quat",
     "paper_euler",
     "paper_map",
+    "quat_to_matrix",
     "tool_rotation",
 ]
