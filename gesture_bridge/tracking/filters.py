@@ -37,8 +37,8 @@ from gesture_bridge.frames import BodyFrame, Finger, Hand, HandFrame, TrackingFr
 
 log = logging.getLogger(__name__)
 
-SpeedMode = Literal["component", "norm"]
-_SPEED_MODES: tuple[str, ...] = ("component", "norm")
+SpeedMode = Literal["component", "norm", "palm"]
+_SPEED_MODES: tuple[str, ...] = ("component", "norm", "palm")
 
 def smoothing_factor(cutoff: float | np.ndarray, freq: float) -> float | np.ndarray:
     """α = 1 / (1 + τ/Te) with τ = 1/(2π·cutoff) and Te = 1/freq (paper eq. 2–3).
@@ -64,14 +64,17 @@ class OneEuroFilter:
       each call with a timestamp sets ``freq = 1/(t − t_prev)``.
     - ``mincutoff``: cut-off frequency at zero speed, Hz (the paper's f_cmin).
     - ``beta``: speed coefficient, Hz per (signal unit / s): fc = mincutoff + β·|d̂x|.
-    - ``dcutoff``: cut-off frequency of the derivative's low-pass, Hz.
+    - ``dcutoff``: cut-off frequency of the derivative's low-pass, Hz; None: no
+      low-pass (the raw derivative, as the Leap/UR10 paper's eq. 4).
     - ``speed``: how |d̂x| is taken for an array signal.
       ``"component"`` filters every element independently, each with its own
       |d̂x_i| (the CHI'12 filter applied per coordinate). ``"norm"`` treats the
       last axis as a vector (a position, shape (3,) or (N, 3)) and uses the
       Euclidean norm ‖d̂x‖, its speed, for all of its components; this is what
       the Leap/UR10 paper's eq. 4 uses (|V̂_i| is "the velocity of palm", a
-      speed). For a scalar both are the same.
+      speed). For a scalar both are the same. ``"palm"``: one cut-off for the
+      whole (N, 3) signal from the speed of its first row (the palm), as the
+      paper's eq. 1-4 filter its vector X (palm, directions) with one α.
 
     ``filter(value, timestamp)`` returns the filtered value (a float for a
     scalar, a new array otherwise). Timestamps are seconds and must increase
@@ -95,13 +98,13 @@ class OneEuroFilter:
         freq: float,
         mincutoff: float = 1.0,
         beta: float = 0.0,
-        dcutoff: float = 1.0,
+        dcutoff: float | None = 1.0,
         *,
         speed: SpeedMode = "component",
     ) -> None:
         self.freq = _check_positive("freq", freq)
         self.mincutoff = _check_positive("mincutoff", mincutoff)
-        self.dcutoff = _check_positive("dcutoff", dcutoff)
+        self.dcutoff = None if dcutoff is None else _check_positive("dcutoff", dcutoff)
         b = float(beta)
         if not (math.isfinite(b) and b >= 0.0):
             raise ValueError(f"beta must be a finite number >= 0, got {beta!r}")
@@ -139,6 +142,8 @@ class OneEuroFilter:
         if self._shape is None:
             if self.speed == "norm" and x.ndim == 0:
                 raise ValueError("speed='norm' needs a vector signal (last axis = components)")
+            if self.speed == "palm" and x.ndim != 2:
+                raise ValueError("speed='palm' needs an (N, 3) signal (row 0 = the palm)")
             self._shape = x.shape
         elif x.shape != self._shape:
             raise ValueError(f"signal shape changed from {self._shape} to {x.shape}")
@@ -159,10 +164,12 @@ class OneEuroFilter:
         if self._complete and finite.all():
             # Common case: every element has state and a value; same maths, fewer passes.
             x_hat_prev, dx_hat_prev = self._x_hat, self._dx_hat
-            a_d = smoothing_factor(self.dcutoff, self.freq)
+            a_d = 1.0 if self.dcutoff is None else smoothing_factor(self.dcutoff, self.freq)
             dx_hat = a_d * ((x - x_hat_prev) * self.freq) + (1.0 - a_d) * dx_hat_prev
             if self.speed == "norm":
                 rate = np.sqrt(np.sum(dx_hat * dx_hat, axis=-1, keepdims=True))
+            elif self.speed == "palm":
+                rate = np.sqrt(np.sum(dx_hat[:1] * dx_hat[:1], axis=-1, keepdims=True))
             else:
                 rate = np.abs(dx_hat)
             a = smoothing_factor(self.mincutoff + self.beta * rate, self.freq)
@@ -170,7 +177,7 @@ class OneEuroFilter:
             self._x_hat, self._dx_hat = x_hat, dx_hat
             return float(x_hat) if x_hat.ndim == 0 else x_hat.copy()
 
-        if self.speed == "norm":
+        if self.speed in ("norm", "palm"):
             missing = ~np.all(finite, axis=-1, keepdims=True)
             missing = np.broadcast_to(missing, x.shape)
         else:
@@ -185,10 +192,13 @@ class OneEuroFilter:
         fresh = ~np.isfinite(x_hat_prev)
 
         dx = (x - np.where(fresh, x, x_hat_prev)) * self.freq
-        a_d = smoothing_factor(self.dcutoff, self.freq)
+        a_d = 1.0 if self.dcutoff is None else smoothing_factor(self.dcutoff, self.freq)
         dx_hat = np.where(fresh, 0.0, a_d * dx + (1.0 - a_d) * dx_hat_prev)
         if self.speed == "norm":
             rate = np.sqrt(np.sum(dx_hat * dx_hat, axis=-1, keepdims=True))
+        elif self.speed == "palm":  # a palm that drops out counts as still
+            palm = np.nan_to_num(dx_hat[:1])
+            rate = np.sqrt(np.sum(palm * palm, axis=-1, keepdims=True))
         else:
             rate = np.abs(dx_hat)
         cutoff = self.mincutoff + self.beta * rate
@@ -210,21 +220,52 @@ class OneEuroFilter:
 
 @dataclass(frozen=True, slots=True)
 class FilterPreset:
-    """1€ filter parameters: ``mincutoff`` Hz, ``beta`` Hz per (m/s), ``dcutoff`` Hz."""
+    """1€ filter parameters: ``mincutoff`` Hz, ``beta`` Hz per (m/s), ``dcutoff`` Hz (None:
+    no derivative low-pass), and ``speed``: None takes the frame filter's, ``"palm"`` one
+    cut-off from the palm's speed for a whole hand (see :class:`OneEuroFilter`)."""
 
     mincutoff: float = 1.0
     beta: float = 0.0
-    dcutoff: float = 1.0
+    dcutoff: float | None = 1.0
+    speed: SpeedMode | None = None
 
     def __post_init__(self) -> None:
         _check_positive("mincutoff", self.mincutoff)
-        _check_positive("dcutoff", self.dcutoff)
+        if self.dcutoff is not None:
+            _check_positive("dcutoff", self.dcutoff)
+        if self.speed is not None and self.speed not in _SPEED_MODES:
+            raise ValueError(f"speed must be one of {_SPEED_MODES}, got {self.speed!r}")
         if not (math.isfinite(self.beta) and self.beta >= 0.0):
             raise ValueError(f"beta must be a finite number >= 0, got {self.beta!r}")
 
     def make(self, freq: float, *, speed: SpeedMode = "norm") -> OneEuroFilter:
-        """A fresh :class:`OneEuroFilter` with these parameters."""
-        return OneEuroFilter(freq, self.mincutoff, self.beta, self.dcutoff, speed=speed)
+        """A fresh :class:`OneEuroFilter` with these parameters (its own speed mode, if it
+        has one)."""
+        return OneEuroFilter(freq, self.mincutoff, self.beta, self.dcutoff,
+                             speed=self.speed or speed)
+
+    def lag(self, speed: float, freq: float = 110.0) -> float:
+        """The steady lag L (s) behind a ramp at ``speed`` m/s sampled at ``freq`` Hz (Te =
+        1/freq): ``L = Te·(1 − α)/α`` with α at ``fc = mincutoff + β·|d̂x|``, where the
+        filter's speed estimate, taken from the lagging estimate (``(x − x̂_prev)/Te``, the
+        derivative's low-pass settled), is ``speed·(1 + L/Te)``: solved by fixed point."""
+        te, lag = 1.0 / freq, 0.0
+        for _ in range(200):
+            a = smoothing_factor(self.mincutoff + self.beta * speed * (1.0 + lag / te), freq)
+            new = te * (1.0 - a) / a
+            if abs(new - lag) < 1e-12:
+                break
+            lag = new
+        return lag
+
+    def describe(self, freq: float = 110.0) -> str:
+        """One line: the cut-off law and the lag at a few palm speeds."""
+        d = "no derivative cut-off" if self.dcutoff is None else f"dcutoff {self.dcutoff:g} Hz"
+        one = ", one cut-off from the palm speed" if self.speed == "palm" else ""
+        lags = ", ".join(f"{self.lag(v, freq) * 1000:.1f} ms at {v * 1000:.0f} mm/s"
+                         for v in (0.01, 0.05, 0.2, 0.5))
+        return (f"f_c = {self.mincutoff:g} Hz + {self.beta:g} Hz/(m/s)·|v|{one}, {d}; lag at "
+                f"{freq:g} Hz: {lags}")
 
 
 #: The Leap/UR10 paper's eq. 5: f_cmin = 1 Hz, β = 0.5, derivative cut-off 1 Hz
@@ -244,9 +285,19 @@ PAPER_LEAP_UR10 = FilterPreset(mincutoff=1.0, beta=0.5, dcutoff=1.0)
 PAPER_LEAP_UR10_MM = FilterPreset(mincutoff=1.0, beta=500.0, dcutoff=1.0)
 
 #: Named presets a configuration may refer to; ``None`` means no filtering.
+#: The paper's filter exactly, for teleoperation (eq. 1-5): one cut-off for the whole hand
+#: vector (palm, palm velocity, finger joints, palm normal and directions) from the palm's
+#: speed, no derivative low-pass (eq. 4 takes V̂ = dX̂/dt as it is), |V̂| in mm/s as the Leap
+#: SDK gives it (β = 500 Hz per m/s, the reading-notes' plausible one for teleop: at
+#: 1 Hz + 0.5 Hz·s/m a moving hand lags 100 ms and more). Selecting it by name also
+#: filters the directions (the paper's X has them); body frames get the 1€ filter with
+#: the same numbers.
+PAPER_LEAP_UR10_TELEOP = FilterPreset(mincutoff=1.0, beta=500.0, dcutoff=None, speed="palm")
+
 PRESETS: dict[str, FilterPreset | None] = {
     "paper_leap_ur10": PAPER_LEAP_UR10,
     "paper_leap_ur10_mm": PAPER_LEAP_UR10_MM,
+    "paper_leap_ur10_teleop": PAPER_LEAP_UR10_TELEOP,
     "none": None,
 }
 
@@ -319,7 +370,7 @@ class FrameFilterConfig:
             return config
         if isinstance(config, (str, FilterPreset)):
             p = _preset_from(config, where, None)
-            return cls(body=p, hand=p)
+            return cls(body=p, hand=p, directions=p is not None and p.speed == "palm")
         if not isinstance(config, Mapping):
             raise ValueError(f"{where}: expected a preset name or a mapping, got {config!r}")
         unknown = [k for k in config if k not in _CONFIG_KEYS]
@@ -453,6 +504,8 @@ class FrameFilter:
         key = (frame.layout, frame.body_id)
         flt = self._body.get(key)
         if flt is None:
+            if preset.speed == "palm":  # a body has no palm: the same numbers per joint
+                preset = dataclasses.replace(preset, speed=None)
             flt = self._body[key] = preset.make(_NOMINAL_FREQ["body"], speed=self.config.speed)
         joints = np.array(frame.joints, dtype=float)
         joints[~(frame.confidence > 0.0)] = math.nan
