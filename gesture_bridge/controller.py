@@ -6,16 +6,20 @@ The asyncio shell around the pure machines of :mod:`gesture_bridge.control`::
                                                    └─▶ GestureControl ─▶ DecoderLink ══▶ decoder
                                                        PointAndGo         (replies, events
                                                        Teaching ─▶ file    back to them)
+                                                       Teleop (every hand frame: SERVO)
 
 The recognition task filters each frame (1€, optional), feeds the vocabulary's
 recognizers, publishes the events on the gesture topics (lossless) and hands them
 to the machines, which decide everything: :class:`GestureControl` the jogs, STOP,
 modes and arm (``@mode``, ``@arm``), :class:`PointAndGo` the pointed moves,
-:class:`Teaching` the program taught in program mode (``@task``, ``@save``). The
-shell only moves their values: commands to the link, which writes them at once (a
-STOP is never behind a queue); replies and decoder events back; a
-:class:`~gesture_bridge.control.teaching.SaveProgram` request to the file system (it
-writes the program and tells :class:`Teaching` how that went). It decides nothing
+:class:`Teaching` the program taught in program mode (``@task``, ``@save``),
+:class:`~gesture_bridge.control.teleop_machine.Teleop` the streamed SERVOs of a vocabulary
+with a ``teleop`` gesture (it gets every filtered hand frame, and the replies to its own
+commands: at most one SERVO per arm in flight). The shell only moves their values:
+commands to the link, which writes them at once (a STOP is never behind a queue);
+replies and decoder events back; a
+:class:`~gesture_bridge.control.teaching.SaveProgram` request to the file system (it writes
+the program and tells :class:`Teaching` how that went). It decides nothing
 itself, as :mod:`decoder.server` over :mod:`decoder.session`. A watcher reloads the
 vocabulary files when they change; a broken edit keeps the running vocabulary and
 says why. Every decision is a feedback line on ``out`` (stdout by default).
@@ -40,14 +44,16 @@ from gesture_bridge import topics
 from gesture_bridge.control.gesture import Command, GestureControl
 from gesture_bridge.control.point_and_go import PointAndGo
 from gesture_bridge.control.teaching import SaveProgram, Teaching
-from gesture_bridge.frames import BodyFrame, TrackingFrame
+from gesture_bridge.control.teleop_machine import Teleop
+from gesture_bridge.frames import BodyFrame, HandFrame, TrackingFrame
 from gesture_bridge.link import DecoderLink, LinkError
 from gesture_bridge.recognizers.events import GestureEvent
 from gesture_bridge.sources import open_source
 from gesture_bridge.sources.base import Source
 from gesture_bridge.tracking.cell import Cell, CellError
-from gesture_bridge.tracking.filters import FrameFilter, FrameFilterConfig
+from gesture_bridge.tracking.filters import PRESETS, FrameFilter, FrameFilterConfig
 from gesture_bridge.vocabulary import Vocabulary, VocabularyError, load_vocabulary, merge
+from gesture_bridge.vocabulary.kinds.teleop import TeleopSpec
 
 REPORT_KEEP = 20_000
 """Events and commands a :class:`ControllerReport` holds by default: the most recent ones.
@@ -88,6 +94,10 @@ class ControllerOptions:
     """Cell calibration YAML (surfaces, robot placement) for point-and-go vocabularies."""
     report_keep: int = REPORT_KEEP
     """How many recent events and commands the report holds (the counts cover all)."""
+    grip_width: float = 0.041666
+    """Teleop: the grippers' full opening (m), Baxter's electric gripper
+    (decoder/robots/baxter.yaml; the protocol does not report it). An arm whose STATE has
+    no gripper streams no grip."""
 
 
 @dataclass
@@ -101,6 +111,8 @@ class CommandRecord:
     ok: bool | None = None
     pointing: bool = False
     """Sent by point and go (its reply and events go back to it)."""
+    teleop: bool = False
+    """Sent by the teleop machine (its reply goes back to it)."""
 
 
 @dataclass
@@ -184,6 +196,11 @@ class ControllerDaemon:
                                       modes=self.vocabulary.modes, arm=options.arm)
         self.teaching = Teaching(options.program, options.tasks)
         self.pointing = self._make_pointing(self.vocabulary)
+        self.teleop = self._make_teleop(self.vocabulary)
+        if options.filter:
+            preset = PRESETS.get(options.filter)
+            self.out(f"filter {options.filter}: "
+                     + (preset.describe() if preset is not None else "none"))
         self.link = DecoderLink(host, port, token=options.token, on_event=self._decoder_event,
                                 on_status=self._status, on_connect=self._connected,
                                 on_disconnect=self._disconnected)
@@ -232,6 +249,22 @@ class ControllerDaemon:
             raise ValueError("\n".join(e.errors)) from None
         return PointAndGo.from_vocabulary(cell, vocab, arm=self.control.arm)
 
+    def _make_teleop(self, vocab: Vocabulary) -> Teleop | None:
+        """The teleop machine, when the vocabulary has a teleop gesture (its description
+        printed)."""
+        specs = [g.spec for g in vocab.gestures.values() if isinstance(g.spec, TeleopSpec)]
+        if not specs:
+            return None
+        calibration = getattr(self.source, "calibration", None)
+        kw = {}
+        if calibration is not None:
+            with contextlib.suppress(KeyError, ValueError):
+                kw["sensor_rotation"] = calibration.transform("leap")[:3, :3]
+        teleop = Teleop(specs, arm=self.control.arm, **kw)
+        for line in teleop.describe():
+            self.out(line)
+        return teleop
+
     @staticmethod
     def _discrete(vocab: Vocabulary) -> frozenset[str]:
         return frozenset(n for n, g in vocab.gestures.items() if g.kind == "swipe")
@@ -241,6 +274,7 @@ class ControllerDaemon:
     def _flush_feedback(self) -> None:
         for source in (self.control.feedback,
                        self.pointing.feedback if self.pointing is not None else [],
+                       self.teleop.feedback if self.teleop is not None else [],
                        self.teaching.feedback):
             for line in source:
                 self.out(line)
@@ -262,11 +296,15 @@ class ControllerDaemon:
         self.control.on_link_down(self._last_t)
         if self.pointing is not None:
             self.pointing.on_link_down(self._last_t)
+        if self.teleop is not None:
+            self.teleop.on_link_down(self._last_t)
         self.teaching.on_link_down(self._last_t)
         self._flush_feedback()
 
     def _connected(self, generation: int) -> None:
         self.control.arms = tuple(self.link.session_info.get("arms", "left,right").split(","))
+        if self.teleop is not None:
+            self.teleop.open_width = {a: self.options.grip_width for a in self.control.arms}
         self._dispatch(self.control.on_link_up(generation, self._last_t))
         if self._pending_enable:
             self._pending_enable = False
@@ -350,11 +388,16 @@ class ControllerDaemon:
                 if not ev.is_stop:
                     continue
             sent += self._dispatch(self.control.on_event(ev))
+            if self.teleop is not None:  # after GestureControl: its STOP goes first
+                sent += self._dispatch(self.teleop.on_event(ev), teleop=True)
         modality = "body" if isinstance(frame, BodyFrame) else "hand"
         if pointing is not None and modality == "hand":
             for fb in pointing.on_frame(frame):
                 self.pointing_feedback.publish(fb)
         sent += self._dispatch(self.control.on_frame(modality, frame.timestamp, frame.arrival_ns))
+        if self.teleop is not None and isinstance(frame, HandFrame):
+            self.teleop.arm = self.control.arm  # as the last @arm left it
+            sent += self._dispatch(self.teleop.on_frame(frame), teleop=True)
         self._flush_feedback()
         return sent
 
@@ -373,12 +416,13 @@ class ControllerDaemon:
                 self.teaching.saved(request)
         self._flush_feedback()
 
-    def _dispatch(self, commands: list[Command], *, pointing: bool = False) -> list[Command]:
+    def _dispatch(self, commands: list[Command], *, pointing: bool = False,
+                  teleop: bool = False) -> list[Command]:
         for cmd in commands:
             if cmd.kind == "directive":
                 self._save(self.teaching.on_directive(cmd))
                 continue
-            record = CommandRecord(cmd, time.monotonic_ns(), pointing=pointing)
+            record = CommandRecord(cmd, time.monotonic_ns(), pointing=pointing, teleop=teleop)
             self.report.add_command(record)
             try:
                 fut = self.link.send(cmd.line)
@@ -399,6 +443,8 @@ class ControllerDaemon:
             if record.pointing and self.pointing is not None:
                 self.pointing.on_move_lost(cmd.t, str(e))
                 self._flush_feedback()
+            if record.teleop and self.teleop is not None:
+                self._dispatch(self.teleop.on_lost(cmd, str(e)), teleop=True)
             if cmd.kind != "refresh":
                 self.out(f"[{cmd.t:9.3f}] {cmd.gesture}: {cmd.line} → lost ({e})")
             return
@@ -408,6 +454,8 @@ class ControllerDaemon:
         if record.pointing and self.pointing is not None:
             self.pointing.on_decoder_reply(reply)
             self._flush_feedback()
+        if record.teleop and self.teleop is not None:
+            self._dispatch(self.teleop.on_reply(cmd, reply), teleop=True)
         self.teaching.on_reply(cmd, reply, self.control.mode)
         if cmd.kind != "refresh" or not record.ok:
             self.out(f"[{cmd.t:9.3f}] {cmd.gesture}: {cmd.line} → {record.reply} "
@@ -453,6 +501,11 @@ class ControllerDaemon:
         self.vocabulary = vocab
         self.recognizer = vocab.recognizer()
         self.pointing = pointing
+        if self.teleop is not None and self.teleop.arms:
+            self._dispatch([Command("HALT", "halt", "-", self._last_t, time.monotonic_ns())])
+        self.teleop = self._make_teleop(vocab)
+        if self.teleop is not None:
+            self.teleop.open_width = {a: self.options.grip_width for a in self.control.arms}
         self._dispatch(self.control.set_binder(self._binder(vocab), self._discrete(vocab),
                                                self._last_t,
                                                f"vocabulary reloaded ({len(vocab.gestures)} "
