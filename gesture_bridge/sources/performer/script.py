@@ -49,6 +49,7 @@ __all__ = [
     "HAND_GESTURES",
     "POINTING_GESTURES",
     "SPECIAL_GESTURES",
+    "TELEOP_ACTS",
     "PerformerSpec",
     "Script",
     "ScriptError",
@@ -121,8 +122,21 @@ SPECIAL_GESTURES: tuple[str, ...] = ("idle", "random")
 #: sensor's field past its edge and stays out; the next hand step brings it back in).
 HAND_ACTS: tuple[str, ...] = ("wave", "flap", "rest", "away")
 
+#: Continuous teleoperation trajectories (issue 11), all hand steps, with the thumb and the
+#: index held out (the teleop vocabulary's clutch), the other fingers open unless the act
+#: closes them:
+#: ``clutch`` (move into that shape and hold still: engage), ``figure_eight`` (the palm
+#: traces a figure-eight in the vertical plane facing the user, 8 cm wide, 5 cm high,
+#: one cycle per 2 s of the step), ``reach_grasp`` (reach 10 cm away, close the middle,
+#: ring and pinky to a fist, lift 8 cm, hold), ``wrist_roll`` (roll the palm 30° one way, back,
+#: 30° the other way and back, the palm still), ``unclutch`` (tuck the thumb, the hand
+#: still: disengage). The noise-free hand (:meth:`Performer.hand_geometry`) is their
+#: ground truth; labels carry the act's amplitude.
+TELEOP_ACTS: tuple[str, ...] = ("clutch", "figure_eight", "reach_grasp", "wrist_roll",
+                                "unclutch")
+
 ALL_GESTURES: tuple[str, ...] = (*BODY_GESTURES, *HAND_GESTURES, *POINTING_GESTURES,
-                                 *SPECIAL_GESTURES, *HAND_ACTS)
+                                 *SPECIAL_GESTURES, *HAND_ACTS, *TELEOP_ACTS)
 
 Modality = Literal["body", "hand"]
 
@@ -141,7 +155,8 @@ def gesture_modality(gesture: str) -> Modality | None:
     """``"body"`` or ``"hand"`` for a named gesture; None for ``idle``/``random``."""
     if gesture in BODY_GESTURES:
         return "body"
-    if gesture in HAND_GESTURES or gesture in POINTING_GESTURES or gesture in HAND_ACTS:
+    if gesture in HAND_GESTURES or gesture in POINTING_GESTURES or gesture in HAND_ACTS \
+            or gesture in TELEOP_ACTS:
         return "hand"
     if gesture in SPECIAL_GESTURES:
         return None
@@ -216,7 +231,7 @@ class PerformerSpec:
                 raise ScriptError(f"{where}: {name} = {v} is outside [{lo}, {hi}]")
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
             raise ScriptError(f"{where}: seed must be a non-negative integer, got {self.seed!r}")
-        if self.layout not in LAYOUTS:
+        if not isinstance(self.layout, str) or self.layout not in LAYOUTS:
             raise ScriptError(f"{where}: layout must be one of {', '.join(LAYOUTS)}, "
                               f"got {self.layout!r}")
         if self.hand not in ("right", "left"):
