@@ -1,25 +1,28 @@
 # Hand teleoperation (Leap Motion): the Leap/UR10 client-server paper
 # (../shared/papers/leap-client-server-ur10.md, §3; issue 11). One hand drives the tool
-# continuously while its thumb is held out:
+# continuously while its thumb and index are held out (an "L"):
 #
-#   CLUTCH   the thumb extended, held 150 ms: engaged. Engaging anchors the hand and the
+#   CLUTCH   thumb and index extended, held 200 ms: engaged. Engaging anchors the hand and the
 #            tool where they are, so the motion is relative (let go, move the hand back,
-#            clutch again: re-gripping the air). The thumb tucked again (held 150 ms)
+#            clutch again: re-gripping the air). Either tucked again (150 ms)
 #            disengages: the arm halts at once.
 #   TELEOP   while engaged, every hand frame streams one SERVO (pull-style: at most one
 #            outstanding per arm): the palm's displacement through the workspace map, the
-#            hand's rotation since engaging as the tool's, and the grab strength of the four
-#            fingers (the thumb is the clutch) as the gripper's opening, open × (1 − μ),
-#            with a dead band and a rate limit. A hand lost for longer than `grace` halts.
+#            hand's rotation since engaging as the tool's, and the grab strength as the
+#            gripper's opening, open × (1 − μ), with a dead band and a rate limit. A hand lost for longer than `grace` halts.
 #   TUCKED_FIST  a fist with the thumb tucked: the hand STOP (drives off), in every state.
 #
 # Choices where the paper leaves it open:
-# - The paper has no clutch (its palm maps absolutely, eq. 16-18). Ours is the thumb,
-#   not a pinch: a pinch bends the index, so it would move the grab strength that drives
-#   the gripper; the thumb is outside the grab strength (the mean curl of the four
-#   fingers), so grasping and holding the clutch are independent. A full grasp with the
-#   thumb out is no STOP (TUCKED_FIST needs the thumb tucked), so closing the gripper never
-#   stops the robot.
+# - The paper has no clutch (its palm maps absolutely, eq. 16-18). Ours is the "L", not
+#   a pinch or the thumb alone: a relaxed hand over the sensor pinches (thumb tip by a
+#   finger tip) and has its thumb out most of the time (the performer's idle hand: 88 %
+#   and 66 % of frames), its index bent (never extended). The middle, ring and pinky stay
+#   free for the grab strength (the mean curl of index..pinky): with the index out it
+#   reaches about 0.8 at a fist, so the dead band is 0.25 (μ ≥ 0.75 closes the gripper,
+#   μ ≤ 0.25 opens it fully). A grasp with the L held is no STOP (TUCKED_FIST needs the
+#   thumb and index curled), so closing the gripper never stops the robot. A resting hand
+#   whose thumb and index sit on their flags' edges can still clutch (the performer's
+#   `rest`): what then moves is the hand's drift times the map's scale.
 # - Checked with the other vocabularies it warns that CLUTCH and TUCKED_FIST overlap hand_jog's
 #   FIST, OPEN_PALM and PISTOL: a teleop session uses this file alone.
 # - workspace: paper is eq. 16-18's scale (1 mm of palm → 6.67 mm of tool), applied to the
@@ -44,9 +47,10 @@ gestures:
 
   CLUTCH:
     kind: hand_pose
-    description: the thumb held out (the teleop dead-man's switch)
-    extended: [thumb]
-    flicker: 60ms        # a thumb flag dropout of a few frames neither breaks nor counts
+    description: thumb and index held out, an L (the teleop dead-man's switch)
+    extended: [thumb, index]
+    hold: 200ms
+    flicker: 60ms        # a flag dropout of a few frames neither breaks nor counts
 
   TELEOP:
     kind: teleop
@@ -58,7 +62,7 @@ gestures:
     orientation: offset  # the hand's rotation since engaging, applied to the tool
     grace: 300ms         # a hand lost this long halts the arm
     grip: true
-    dead_band: 0.05
+    dead_band: 0.25      # the grab with the index out reaches ~0.8 at a fist
     grip_rate: 100mm/s
     ttl: 100ms
     speed: 1.0

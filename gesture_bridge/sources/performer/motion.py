@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["MINJERK_PEAK", "ArcTrack", "MoveTrack", "Tremor", "Wander", "minjerk"]
+__all__ = ["MINJERK_PEAK", "ArcTrack", "CycleTrack", "MoveTrack", "Tremor", "Wander", "minjerk"]
 
 #: Peak of ds/dτ for the minimum-jerk profile: max speed = MINJERK_PEAK · distance / T.
 MINJERK_PEAK = 1.875
@@ -120,6 +120,37 @@ class ArcTrack:
         ka = k[active]
         s = minjerk((t[active] - tb[ka]) / (te[ka] - tb[ka]))
         out[active] = off[ka] * np.sin(np.pi * s)[:, None]
+        return out
+
+
+@dataclass(slots=True)
+class CycleTrack:
+    """Periodic offsets added to a path during spans: ``a_d · sin(2π n h_d s(τ))`` per
+    dimension d, n cycles, harmonic h_d, s the minimum-jerk progress over the span.
+
+    Zero with zero velocity and acceleration at both ends of a span, so a figure-eight
+    (x: h = 1, z: h = 2) or a roll back and forth starts and ends at rest, without a kink.
+    """
+
+    dim: int
+    _spans: list[tuple[float, float, np.ndarray, np.ndarray, float]] = field(
+        default_factory=list)
+
+    def add(self, t_begin: float, t_end: float, amplitude: np.ndarray, harmonic: np.ndarray,
+            cycles: float = 1.0) -> None:
+        if t_end <= t_begin:
+            raise ValueError("a cycle needs a positive duration")
+        self._spans.append((float(t_begin), float(t_end), np.asarray(amplitude, float),
+                            np.asarray(harmonic, float), float(cycles)))
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        out = np.zeros((t.size, self.dim))
+        for tb, te, amp, harm, n in self._spans:
+            k = (t >= tb) & (t < te)
+            if k.any():
+                s = minjerk((t[k] - tb) / (te - tb))
+                out[k] += amp * np.sin(2.0 * np.pi * n * s[:, None] * harm)
         return out
 
 

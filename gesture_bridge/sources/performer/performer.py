@@ -102,13 +102,14 @@ from .hand import (
     aim_orientation,
     hand_geometry,
 )
-from .motion import MINJERK_PEAK, ArcTrack, MoveTrack, Tremor, Wander
+from .motion import MINJERK_PEAK, ArcTrack, CycleTrack, MoveTrack, Tremor, Wander
 from .script import (
     BODY_GESTURES,
     DEFAULT_HOLD_S,
     DELIBERATE_HOLD_S,
     HAND_GESTURES,
     POINTING_GESTURES,
+    TELEOP_ACTS,
     PerformerSpec,
     Script,
     ScriptError,
@@ -154,6 +155,13 @@ FLICKER_WEIGHT = np.array([1.0, 0.5, 0.4, 0.8, 1.0])
 #: ``rest``: curl offsets from each finger's flag edge (low, high).
 REST_CURL_OFFSET = np.array([[-0.10, 0.10], [-0.08, 0.06], [-0.05, 0.08], [-0.03, 0.12],
                              [-0.03, 0.12]])
+#: Teleop acts: default durations (s), the figure-eight's half width and half height (m),
+#: the wrist roll's amplitude (deg), the reach and the lift of a reach-and-grasp (m).
+TELEOP_HOLD_S = {"clutch": 0.6, "figure_eight": 4.0, "reach_grasp": 3.0, "wrist_roll": 3.0,
+                 "unclutch": 0.6}
+TELEOP_EIGHT_M = (0.04, 0.025)
+TELEOP_ROLL_DEG = 30.0
+TELEOP_REACH_M = (0.10, 0.08)
 #: Id offset of the mirrored second hand of a ``flap``.
 TWIN_ID_OFFSET = 500_000
 #: Curls at which a finger is bent well past its extended limit, drift included.
@@ -179,6 +187,8 @@ class _Timeline:
         self.body = MoveTrack(self._both("idle", "idle"))
         self.hand = MoveTrack(self._hand_rest())
         self.arc = ArcTrack(3)
+        self.cycles = CycleTrack(_HAND_DIM)
+        """Teleop trajectories (figure-eight, wrist roll) on top of the hand track."""
         self.presence: list[list[float]] = []
         self.twins: list[list[float]] = []
         """Spans (s) in which a second hand, the first mirrored, is in view (``flap``)."""
@@ -409,6 +419,9 @@ class _Timeline:
         if g in HAND_GESTURES and HAND_GESTURES[g].direction is not None:
             self._swipe(step, i, t_start)
             return
+        if g in TELEOP_ACTS:
+            self._teleop(step, i, t_start)
+            return
         dur = step.duration if step.duration is not None else \
             DELIBERATE_HOLD_S.get(g, DEFAULT_HOLD_S)
         if g in HAND_GESTURES:  # a held hand pose
@@ -454,6 +467,58 @@ class _Timeline:
                     break
                 t = self.hand_move(tb, target, min_time=tau, speed=v)
         self.label(step, i, t_on, t_end, "hand", t_start)
+        self.t = t_end
+
+    def _teleop(self, step: Step, i: int, t_start: float) -> None:
+        """A teleop act (:data:`~.script.TELEOP_ACTS`): the thumb and index out (the clutch)
+        from the first act on, the trajectory on top of a still hand."""
+        r, g = self.rng, step.gesture
+        dur = step.duration if step.duration is not None else TELEOP_HOLD_S[g]
+        cur = self.hand.current
+        if g == "unclutch":
+            target = cur.copy()
+            target[6] = r.uniform(*CURL_THUMB_TUCKED)
+            t_on = self.hand_move(self.t, target, min_time=self._min_transition())
+            self.label(step, i, t_on, t_on + dur, "hand", t_start)
+            self.t = t_on + dur
+            return
+        t_on = self.t
+        if max(cur[6], cur[7]) > CURL_EXTENDED[1] or g == "clutch":  # into the clutch: the
+            # palm flat, thumb and index out
+            p = cur[0:3] + 0.5 * (self.hand_center - cur[0:3])
+            curls = np.concatenate([r.uniform(*CURL_EXTENDED, 2), self._open_curls()[2:]])
+            target = np.concatenate([p, [_deg(-5, 5, r), _deg(-5, 5, r), _deg(-5, 5, r)],
+                                     curls])
+            t_on = self.hand_move(self.t, target, min_time=self._min_transition())
+        t_end = t_on + dur
+        extra: dict[str, float] = {}
+        if g == "figure_eight":
+            amp = np.zeros(_HAND_DIM)
+            amp[0], amp[2] = TELEOP_EIGHT_M
+            harm = np.ones(_HAND_DIM)
+            harm[2] = 2.0
+            self.cycles.add(t_on, t_end, amp, harm, cycles=max(1.0, round(dur / 2.0)))
+            extra = {"width": 2 * TELEOP_EIGHT_M[0], "height": 2 * TELEOP_EIGHT_M[1]}
+        elif g == "wrist_roll":
+            amp = np.zeros(_HAND_DIM)
+            amp[5] = math.radians(TELEOP_ROLL_DEG)
+            self.cycles.add(t_on, t_end, amp, np.ones(_HAND_DIM))
+            extra = {"roll_deg": TELEOP_ROLL_DEG}
+        elif g == "reach_grasp":
+            reach, lift = TELEOP_REACH_M
+            a = self.hand.current.copy()
+            a[1] += reach
+            t1 = t_on + 0.4 * dur
+            self.hand.move(t_on, t1, a)
+            b = a.copy()
+            b[8:] = r.uniform(*CURL_FIST, 3)  # the index stays out: the clutch
+            t2 = t1 + 0.25 * dur
+            self.hand.move(t1, t2, b)
+            c = b.copy()
+            c[2] += lift
+            self.hand.move(t2, t2 + 0.25 * dur, c)
+            extra = {"reach": reach, "lift": lift}
+        self.label(step, i, t_on, t_end, "hand", t_start, **extra)
         self.t = t_end
 
     def _away(self, step: Step, i: int, t_start: float) -> None:
@@ -665,7 +730,7 @@ class Performer:
 
     def _palm_path(self, t: np.ndarray) -> np.ndarray:
         return (self._timeline.hand(t)[:, 0:3] + self._hand_wander(t)[:, 0:3]
-                + self._timeline.arc(t) + self._tremor_h(t))
+                + self._timeline.arc(t) + self._tremor_h(t) + self._timeline.cycles(t)[:, 0:3])
 
     def hand_in_view(self, times: np.ndarray) -> np.ndarray:
         """(F,) bool: whether the hand is over the sensor at ``times``."""
@@ -681,7 +746,7 @@ class Performer:
         """Noise-free hand at ``times`` (whether in view or not) and its palm velocity
         (F, 3), m/s: the central difference of the palm path over ±0.5 ms."""
         t = np.asarray(times, dtype=float)
-        state = self._timeline.hand(t) + self._hand_wander(t)
+        state = self._timeline.hand(t) + self._hand_wander(t) + self._timeline.cycles(t)
         state[:, 0:3] += self._timeline.arc(t) + self._tremor_h(t)
         self._aim(t, state)
         geom = hand_geometry(state, self.spec.hand, self.spec.hand_size)
