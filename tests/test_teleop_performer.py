@@ -21,7 +21,7 @@ SCRIPT = """performer: {seed: 3, sensors: [hand]}
 steps:
   - gesture: idle, for: 0.5s, modality: hand
   - gesture: clutch
-  - gesture: figure_eight, for: 4s
+  - gesture: figure_eight, for: 6s
   - gesture: wrist_roll
   - gesture: reach_grasp
   - gesture: unclutch
@@ -43,12 +43,12 @@ def test_the_figure_eight_is_a_continuous_eight_in_the_users_vertical_plane(perf
     t = np.linspace(lab.start, lab.end, 801)
     palm = perf.hand_geometry(t)[0].palm
     span = palm.max(axis=0) - palm.min(axis=0)
-    # 8 cm wide (x), 5 cm high (z), nothing away from the user but the wander (±6 mm)
-    assert span[0] == pytest.approx(0.08, abs=0.015) and span[2] == pytest.approx(0.05, abs=0.015)
+    # 6 cm wide (x), 4 cm high (z), nothing away from the user but the wander (±6 mm)
+    assert span[0] == pytest.approx(0.06, abs=0.015) and span[2] == pytest.approx(0.04, abs=0.015)
     assert span[1] < 0.015
     step = np.linalg.norm(np.diff(palm, axis=0), axis=1)
-    assert step.max() < 0.005  # 5 ms apart: no jump anywhere (< 1 m/s)
-    assert lab.extra["width"] == pytest.approx(0.08)
+    assert step.max() < 0.003  # 7.5 ms apart: no jump (the 10 Hz tremor alone: 0.2 m/s)
+    assert lab.extra["width"] == pytest.approx(0.06)
 
 
 def test_the_wrist_roll_rolls_the_palm_30_degrees_each_way(perf):
@@ -64,7 +64,7 @@ def test_reach_and_grasp_reaches_closes_and_lifts_with_the_clutch_held(perf):
     lab = label(perf, "reach_grasp")
     g = perf.hand_geometry(np.array([lab.start, lab.end]))[0]
     d = g.palm[1] - g.palm[0]
-    assert d[1] == pytest.approx(0.10, abs=0.015) and d[2] == pytest.approx(0.08, abs=0.015)
+    assert d[1] == pytest.approx(0.08, abs=0.015) and d[2] == pytest.approx(0.05, abs=0.015)
     assert g.grab[0] < 0.1 and g.grab[1] > 0.75
     assert g.extended[:, :2].all()  # thumb and index out: the clutch
 

@@ -25,9 +25,12 @@
 #   `rest`): what then moves is the hand's drift times the map's scale.
 # - Checked with the other vocabularies it warns that CLUTCH and TUCKED_FIST overlap hand_jog's
 #   FIST, OPEN_PALM and PISTOL: a teleop session uses this file alone.
-# - workspace: paper is eq. 16-18's scale (1 mm of palm → 6.67 mm of tool), applied to the
-#   palm's displacement since engaging; fit scales the Leap interaction box onto the arm's
-#   reach instead (printed when the controller starts).
+# - workspace: fit (the default here) scales the Leap interaction box onto a box in front
+#   of the arm (2.34 mm of tool per mm of palm; printed when the controller starts), so a
+#   hand at up to ~0.1 m/s keeps the tool under the 250 mm/s reduced-speed cap. paper is
+#   eq. 16-18's scale (1 mm of palm → 6.67 mm of tool): a calm 0.1 m/s hand asks 0.67 m/s
+#   of the tool, which the cap then holds back (the tool lags). Either applies to the
+#   palm's displacement since engaging.
 
 vocabulary: teleop
 modality: hand
@@ -58,7 +61,7 @@ gestures:
     hand: any
     arm: "{arm}"
     clutch: CLUTCH
-    workspace: paper     # eq. 16-18's scale on the palm's displacement
+    workspace: fit       # the interaction box onto the arm's box (paper: eq. 16-18's 6.67x)
     orientation: offset  # the hand's rotation since engaging, applied to the tool
     grace: 300ms         # a hand lost this long halts the arm
     grip: true

@@ -157,11 +157,14 @@ REST_CURL_OFFSET = np.array([[-0.10, 0.10], [-0.08, 0.06], [-0.05, 0.08], [-0.03
                              [-0.03, 0.12]])
 #: Teleop acts: default durations (s), the figure-eight's half width and half height (m),
 #: the wrist roll's amplitude (deg), the reach and the lift of a reach-and-grasp (m).
-TELEOP_HOLD_S = {"clutch": 0.6, "figure_eight": 4.0, "reach_grasp": 3.0, "wrist_roll": 3.0,
+#: Slow enough that the ``fit`` map (2.3 mm of tool per mm of palm on Baxter) keeps the
+#: tool under the 250 mm/s reduced-speed cap: palm peaks ≤ 0.1 m/s.
+TELEOP_HOLD_S = {"clutch": 0.6, "figure_eight": 6.0, "reach_grasp": 4.0, "wrist_roll": 3.0,
                  "unclutch": 0.6}
-TELEOP_EIGHT_M = (0.04, 0.025)
+TELEOP_EIGHT_M = (0.03, 0.02)
+TELEOP_EIGHT_PERIOD_S = 6.0
 TELEOP_ROLL_DEG = 30.0
-TELEOP_REACH_M = (0.10, 0.08)
+TELEOP_REACH_M = (0.08, 0.05)
 #: Id offset of the mirrored second hand of a ``flap``.
 TWIN_ID_OFFSET = 500_000
 #: Curls at which a finger is bent well past its extended limit, drift included.
@@ -497,7 +500,7 @@ class _Timeline:
             amp[0], amp[2] = TELEOP_EIGHT_M
             harm = np.ones(_HAND_DIM)
             harm[2] = 2.0
-            self.cycles.add(t_on, t_end, amp, harm, cycles=max(1.0, round(dur / 2.0)))
+            self.cycles.add(t_on, t_end, amp, harm, cycles=max(1.0, round(dur / TELEOP_EIGHT_PERIOD_S)))
             extra = {"width": 2 * TELEOP_EIGHT_M[0], "height": 2 * TELEOP_EIGHT_M[1]}
         elif g == "wrist_roll":
             amp = np.zeros(_HAND_DIM)

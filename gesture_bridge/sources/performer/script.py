@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import located_yaml
+from gesture_bridge.errors import GestureBridgeError
 from gesture_bridge.frames import LAYOUTS
 from located_yaml import Node
 
@@ -126,9 +127,9 @@ HAND_ACTS: tuple[str, ...] = ("wave", "flap", "rest", "away")
 #: index held out (the teleop vocabulary's clutch), the other fingers open unless the act
 #: closes them:
 #: ``clutch`` (move into that shape and hold still: engage), ``figure_eight`` (the palm
-#: traces a figure-eight in the vertical plane facing the user, 8 cm wide, 5 cm high,
-#: one cycle per 2 s of the step), ``reach_grasp`` (reach 10 cm away, close the middle,
-#: ring and pinky to a fist, lift 8 cm, hold), ``wrist_roll`` (roll the palm 30° one way, back,
+#: traces a figure-eight in the vertical plane facing the user, 6 cm wide, 4 cm high,
+#: one cycle per 6 s of the step), ``reach_grasp`` (reach 8 cm away, close the middle,
+#: ring and pinky to a fist, lift 5 cm, hold), ``wrist_roll`` (roll the palm 30° one way, back,
 #: 30° the other way and back, the palm still), ``unclutch`` (tuck the thumb, the hand
 #: still: disengage). The noise-free hand (:meth:`Performer.hand_geometry`) is their
 #: ground truth; labels carry the act's amplitude.
@@ -147,7 +148,7 @@ DEFAULT_HOLD_S = 1.0
 DELIBERATE_HOLD_S: dict[str, float] = {"OPEN_PALM": 1.6}
 
 
-class ScriptError(ValueError):
+class ScriptError(GestureBridgeError, ValueError):
     """A script is malformed; the message says where (``file:line: what``)."""
 
 
