@@ -31,6 +31,7 @@ import yaml
 
 import located_yaml
 from decoder import protocol as p
+from gesture_bridge.errors import GestureBridgeError
 
 DASHBOARD_TASKS: tuple[str, ...] = (
     "Pick up traverse", "Place traverse", "Pick up fuse box", "Place fuse box")
@@ -41,7 +42,7 @@ PROGRAM_VERBS = frozenset(v for v, t in p.REQUEST_TYPES.items() if t.programmabl
 motions and the speed override (no jogs); for messages, the requests themselves say it."""
 
 
-class ProgramError(ValueError):
+class ProgramError(GestureBridgeError, ValueError):
     """A program file that cannot be used; ``str()`` is ``file:line: message``."""
 
 

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 import located_yaml
+from gesture_bridge.errors import GestureBridgeError
 from gesture_bridge.frames import BodyFrame, Finger, Hand, TrackingFrame
 
 #: Leap Motion frame → G: (x, y, z)_leap ↦ (x, −z, y).
@@ -51,7 +52,7 @@ DEFAULT_TRANSFORMS: dict[str, np.ndarray] = {"leap": LEAP_TO_G, "kinect": KINECT
 RIGID_TOLERANCE = 1e-5
 
 
-class CalibrationError(ValueError):
+class CalibrationError(GestureBridgeError, ValueError):
     """A transform that is not a proper rigid transform, or a malformed calibration file."""
 
 

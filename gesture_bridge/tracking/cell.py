@@ -69,6 +69,7 @@ from typing import Any, Literal
 import numpy as np
 
 import located_yaml
+from gesture_bridge.errors import GestureBridgeError
 from located_yaml import Node
 
 from .calibration import DEFAULT_TRANSFORMS, CalibrationError, SensorCalibration, validate_rigid
@@ -84,7 +85,7 @@ PARALLEL_COS = 1e-6
 SurfaceKind = Literal["horizontal", "vertical", "plane"]
 
 
-class CellError(ValueError):
+class CellError(GestureBridgeError, ValueError):
     """A malformed cell file or an impossible cell; ``errors`` holds ``file:line: message``."""
 
     def __init__(self, errors: Iterable[str] | str) -> None:

@@ -10,6 +10,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
+from gesture_bridge.errors import GestureBridgeError
+
 from ..recognizers import GestureRecognizer, HandPoseSpec, Recognizer, SequenceRule
 from .kinds import KINDS, GestureSpec
 from .kinds.hand_pose import changed_fingers
@@ -17,7 +19,7 @@ from .kinds.hand_pose import changed_fingers
 __all__ = ["Binding", "Gesture", "Vocabulary", "VocabularyError", "changed_fingers"]
 
 
-class VocabularyError(Exception):
+class VocabularyError(GestureBridgeError):
     """A vocabulary that cannot be loaded; ``errors`` holds one ``file:line: message`` each."""
 
     def __init__(self, errors: Sequence[str]) -> None:

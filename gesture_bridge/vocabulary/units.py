@@ -12,6 +12,8 @@ import re
 from collections.abc import Iterable
 from typing import Any
 
+from gesture_bridge.errors import GestureBridgeError
+
 __all__ = ["QuantityError", "did_you_mean", "fmt", "parse_quantity"]
 
 _UNITS: dict[str, dict[str, float]] = {
@@ -28,7 +30,7 @@ _NUMBER_RE = re.compile(
     r"^\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*([^\s\d.+-][^\s]*)?\s*$")
 
 
-class QuantityError(ValueError):
+class QuantityError(GestureBridgeError, ValueError):
     """A value that is not a quantity of the asked kind; the message is the loader's."""
 
 
