@@ -96,6 +96,18 @@ def test_without_outlier_rejection_the_outliers_would_spoil_the_estimate():
     assert dt > 5.0 or dr > 1.0
 
 
+def test_pairs_a_little_off_within_the_ransac_bound_are_trimmed():
+    # 30 % of B's frames 12 mm off (a lag, a mistracked palm): RANSAC (15 mm) keeps them,
+    # the trimming drops them; kept, they would pull the translation ~3.6 mm
+    a, b, truth, _ = _views(seconds=3.0, noise=0.001, seed=4)
+    rng = np.random.default_rng(9)
+    for k in np.flatnonzero(rng.random(len(b)) < 0.3):
+        b[k] = sim.view(b[k], sim.rigid(np.eye(3), np.array([0.012, 0.0, 0.0])),
+                        frame_id="leap")
+    dt, dr = _errors(calibrate_pair(a, b).transform, truth)
+    assert dt <= 1.0 and dr <= 0.3, (dt, dr)
+
+
 def test_a_clock_offset_between_the_sensors_is_taken_into_account():
     a, b, truth, _ = _views(seconds=2.0, offset=0.25)
     with pytest.raises(SelfCalibrationError) as e:

@@ -21,8 +21,9 @@ frame fits, so here (issue 12):
 4. **Refinement** (iterative trimming). One Kabsch over *all* points of all inlier pairs
    (one SVD of the pooled cross-covariance, the least-squares rotation of every pair at
    once, which is what a quaternion average approximates); then pairs whose RMS residual
-   exceeds ``max(trim_factor · median, inlier_mm / 4)`` are dropped and the fit repeated until
-   the inlier set no longer changes (at most ``max_iterations``).
+   exceeds ``max(median + trim_factor · 1.4826 · MAD, inlier_mm / 4)`` (median and median
+   absolute deviation of the inliers' pair residuals: a robust 3σ by default) are dropped and
+   the fit repeated until the inlier set no longer changes (at most ``max_iterations``).
 
 Kabsch (Umeyama without scale): with centroids ā, b̄ and H = Σ (b − b̄)(a − ā)ᵀ = U S Vᵀ,
 R = V · diag(1, 1, det(V Uᵀ)) · Uᵀ and t = ā − R b̄ minimize Σ ‖R b + t − a‖², so that
@@ -97,7 +98,7 @@ class SelfCalConfig:
     """Fewest inliers, as a fraction of the usable pairs, for a consensus."""
     ransac_trials: int = 64
     trim_factor: float = 3.0
-    """Refinement drops pairs above this many times the median pair residual."""
+    """Refinement drops pairs above the median pair residual + this many robust σ (MAD)."""
     max_iterations: int = 10
     min_spread_mm: float = 10.0
     """Least RMS extent of the pooled inlier points along their second principal axis, mm."""
@@ -112,7 +113,7 @@ class SelfCalConfig:
                   ("inlier_mm", self.inlier_mm > 0.0),
                   ("min_inlier_fraction", 0.0 < self.min_inlier_fraction <= 1.0),
                   ("ransac_trials", self.ransac_trials >= 1),
-                  ("trim_factor", self.trim_factor > 1.0),
+                  ("trim_factor", self.trim_factor > 0.0),
                   ("max_iterations", self.max_iterations >= 1),
                   ("offset", math.isfinite(self.offset)))
         for name, ok in checks:
@@ -284,7 +285,9 @@ def calibrate_pair(frames_a: Sequence[HandFrame], frames_b: Sequence[HandFrame],
         sel = inliers[index]
         t = kabsch(b[sel], a[sel])
         rms = _pair_rms(t, a, b, index, n)
-        cut = max(config.trim_factor * float(np.median(rms[inliers])), bound / 4.0)
+        med = float(np.median(rms[inliers]))
+        mad = float(np.median(np.abs(rms[inliers] - med)))
+        cut = max(med + config.trim_factor * 1.4826 * mad, bound / 4.0)
         new = rms <= cut
         if np.array_equal(new, inliers) or new.sum() < need:
             break

@@ -1,0 +1,490 @@
+"""Two hand sensors as one: per-finger features, element actions and Algorithm 1 of the
+multi-Leap paper (../shared/papers/multi-leapmotion-fusion.md, §3; reading notes 1.1 e–h).
+
+Pure and incremental: :meth:`HandFusion.push` takes one sensor's frame (in G, its
+calibration applied) and the caller's clock, and returns one fused :class:`HandFrame` in G,
+an ordinary frame that every recognizer reads unchanged. Nothing here sleeps or reads a
+clock; one thread calls it.
+
+Per sensor j and hand side, every frame:
+
+1. **Features** (:func:`finger_features`, from joint positions, never the SDK's flags).
+   The palm frame is d (hand direction), n (palm normal, made ⟂ d) and the thumb-side axis
+   t = ±d × n (+ for a right hand). Bones u₁..u₃ (proximal, middle, distal) are the unit
+   vectors MCP→PIP→DIP→tip; the metacarpal direction is d for every finger (protocol v6
+   has no carpal positions; for the thumb, whose metacarpal the paper takes as 0-length,
+   the anatomical splay then sits in its θ_l: fusion compares a sensor with the other, so a
+   constant offset is harmless). θ_l = atan2(u₁·t, u₁·d), the MCP lateral angle in the palm
+   plane (signed, + toward the thumb). The flexion plane is spanned by w = cos θ_l d +
+   sin θ_l t and n, its axis a = unit(w × n); the joint angles are signed angles about a,
+   MCP = ∠(w, u₁), PIP = ∠(u₁, u₂), DIP = ∠(u₂, u₃), ∠(x, y) = atan2(a·(x × y), x·y), and
+   θ_s = MCP + PIP + DIP (rad, + toward the palm; a fist is ≈ 4.3 rad).
+2. **Palm angle** θ_p = ∠(palm normal, −Y of that sensor), both in G: 0 with the palm flat
+   facing the sensor (§2.1).
+3. **Smoothing and status** over the last ``window`` (5) raw samples of each feature: the
+   average (the paper's recursive average, computed over the window) and the short-time
+   energy, here the *variance* of the raw window in rad² (``energy_threshold`` 0.0008 rad²
+   means σ ≈ 1.6°; the paper does not define its energy). STABLE when the energy is below
+   the threshold, else RISING or DECLINE by the sign of the change across the window
+   (newest − oldest raw sample), with hysteresis: a dynamic status keeps its direction
+   until the change reverses by more than ``direction_hysteresis``. A feature with fewer
+   than ``window`` samples (start, a finger the sensor lost) reports no element action:
+   it counts as STABLE.
+
+Per feature, the two sensors' statuses then give the fused value by **Algorithm 1**
+(:func:`algorithm1`), the first sensor given being the paper's B (it wins ties):
+
+- both STABLE: the last fused value is held. The paper's loop leaves θ unassigned there;
+  *completed*: (i) when an action ends, the value is recorded as the status becomes stable
+  again (§3.2): the rule of the last dynamic statuses applied to the current averages;
+  (ii) while held, the value follows the palm sensor's drift (the change of its average
+  from one frame to the next) and keeps the correction the last action made. A slow drift
+  (under 0.0008 rad² in 5 frames at 110 Hz, i.e. under ~1.6° a frame, e.g. the thumb's
+  lateral angle while it curls) never becomes an element action, and a value frozen at the
+  last action would go stale for good. Before any value exists: the palm sensor's average;
+- both RISING: the larger average; both DECLINE: the smaller;
+- B moving, S STABLE: B's average; B STABLE, S moving: S's average;
+- one RISING, one DECLINE: the average of the sensor with the smaller θ_p, B when
+  ^Bθ_p ≤ ^Sθ_p *and S otherwise*: the printed algorithm has no else branch, and
+  completing it with S is the only reading that takes "the sensor with the smaller angle".
+
+**Element actions** (:class:`ElementAction`): per side and feature, an action starts when
+the first sensor leaves STABLE and ends when the last one returns (Fig. 7b: this absorbs the
+sensors' delay without timestamps); its start and end fused values are recorded.
+
+**The fused hand.** Palm pose (position, normal, direction, velocity, confidence) from the
+*palm sensor*: the one with the smaller θ_p, switching only when the other's is smaller by
+``palm_hysteresis_deg`` (10°). Each finger is rebuilt on the palm sensor's finger from the
+fused angles: its bones are turned about the palm normal by Δθ_l and then about the flexion
+axis by k·Δθ_s/3 for bone k (the difference spread evenly over MCP, PIP and DIP), keeping
+the MCP position and the bone lengths, where Δ = fused − that sensor's raw angle; so two
+identical sensors give back their input. The extended flags, grab and pinch are recomputed
+from the fused geometry: extended when the MCP→tip chord is within ``extended_chord_deg``
+(40°, the performer's rule) of w; grab = clip((mean curl of fingers 2–5 − 0.05) / 0.85),
+curl = θ_s / :data:`FIST_THETA_S`; pinch = clip(1 − (d − 0.02 m) / 0.05 m), d the shortest
+thumb-tip to fingertip distance (both the performer's definitions, hand size 1). The fused
+hand keeps one ``hand_id`` while either sensor sees that side.
+
+**Degrading.** A sensor whose last frame is older than ``stale_after`` s of the caller's
+clock is dropped (its windows reset, an event ``stale`` recorded, ``live`` when it
+returns); with one sensor the fused hand is that sensor's, its fingers unchanged (Δ = 0),
+flags recomputed. A hand side one sensor does not report is fused from the other alone.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from gesture_bridge.frames import FINGER_NAMES, Finger, Hand, HandFrame
+
+__all__ = [
+    "FIST_THETA_S",
+    "ElementAction",
+    "FusionConfig",
+    "FusionEvent",
+    "HandFusion",
+    "Status",
+    "algorithm1",
+    "finger_features",
+    "palm_angle",
+    "rebuild_fingers",
+]
+
+#: θ_s of the performer's full curl (80° + 100° + 65°), rad: curl 1 for grab strength.
+FIST_THETA_S = math.radians(245.0)
+
+FEATURES: tuple[str, ...] = tuple(f"theta_s_{f}" for f in FINGER_NAMES) + tuple(
+    f"theta_l_{f}" for f in FINGER_NAMES)
+"""The 10 fused features, in their array order: θ_s then θ_l, thumb to pinky."""
+
+
+class Status(enum.IntEnum):
+    """A feature's element-action status (Algorithm 1)."""
+
+    DECLINE = -1
+    STABLE = 0
+    RISING = 1
+
+
+@dataclass(frozen=True, slots=True)
+class FusionConfig:
+    """Parameters of :class:`HandFusion` (see the module docstring)."""
+
+    window: int = 5
+    """Samples in the averaging and energy window (the paper's 5 frames)."""
+    energy_threshold: float = 0.0008
+    """STABLE below this variance of the raw window, rad² (the paper's 0.0008)."""
+    direction_hysteresis: float = math.radians(0.5)
+    """A dynamic status flips direction only past this reverse change across the window, rad."""
+    palm_hysteresis_deg: float = 10.0
+    """The palm sensor changes when the other's θ_p is smaller by this much, degrees."""
+    stale_after: float = 0.1
+    """A sensor silent for longer than this (s, caller's clock) is dropped until it returns."""
+    extended_chord_deg: float = 40.0
+
+    def __post_init__(self) -> None:
+        if self.window < 2:
+            raise ValueError(f"FusionConfig.window must be >= 2, got {self.window}")
+        for name in ("energy_threshold", "direction_hysteresis", "palm_hysteresis_deg",
+                     "stale_after", "extended_chord_deg"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"FusionConfig.{name} must be finite and >= 0, got {v!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class ElementAction:
+    """One fused element action of one feature: stable → dynamic → stable."""
+
+    side: str
+    feature: str
+    """One of :data:`FEATURES`, e.g. ``theta_s_index``."""
+    start: float
+    """Caller's clock when the first sensor left STABLE, s."""
+    end: float
+    """When the last sensor returned to STABLE, s."""
+    start_value: float
+    """Fused value before the action, rad."""
+    end_value: float
+    """Fused value at its end, rad."""
+
+
+@dataclass(frozen=True, slots=True)
+class FusionEvent:
+    """A sensor dropped (``stale``) or back (``live``), at the caller's time ``t``."""
+
+    t: float
+    sensor: str
+    kind: str
+
+
+# --- features -----------------------------------------------------------------------------
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.where(n > 0.0, n, 1.0)
+
+
+def _palm_axes(hand: Hand) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(d, n, t): direction, palm normal made ⟂ d, thumb-side axis (see the module doc)."""
+    d = _unit(np.asarray(hand.direction, dtype=float))
+    n = np.asarray(hand.palm_normal, dtype=float)
+    n = _unit(n - float(n @ d) * d)
+    t = np.cross(d, n)
+    return d, n, (t if hand.side == "right" else -t)
+
+
+def _signed(x: np.ndarray, y: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """Signed angles (rad) from rows of x to rows of y about rows of ``axis``."""
+    return np.arctan2(np.sum(axis * np.cross(x, y), axis=-1), np.sum(x * y, axis=-1))
+
+
+def _geometry(hand: Hand) -> dict[str, np.ndarray]:
+    d, n, t = _palm_axes(hand)
+    joints = np.stack([f.joints for f in hand.fingers])          # (5, 4, 3)
+    seg = np.diff(joints, axis=1)                                # (5, 3, 3)
+    length = np.linalg.norm(seg, axis=-1)                        # (5, 3)
+    u = _unit(seg)
+    lat = np.arctan2(u[:, 0] @ t, u[:, 0] @ d)                   # (5,)
+    w = np.cos(lat)[:, None] * d + np.sin(lat)[:, None] * t      # (5, 3)
+    a = _unit(np.cross(w, n))
+    flex = _signed(w, u[:, 0], a) + _signed(u[:, 0], u[:, 1], a) + _signed(u[:, 1], u[:, 2], a)
+    return {"d": d, "n": n, "t": t, "joints": joints, "u": u, "length": length,
+            "theta_l": lat, "theta_s": flex, "w": w, "a": a}
+
+
+def finger_features(hand: Hand) -> tuple[np.ndarray, np.ndarray]:
+    """(θ_s, θ_l), each (5,) rad, thumb to pinky; NaN for a finger the sensor did not track."""
+    g = _geometry(hand)
+    return g["theta_s"], g["theta_l"]
+
+
+def palm_angle(palm_normal: np.ndarray, t_g_sensor: np.ndarray) -> float:
+    """θ_p (rad): the angle between a palm normal in G and the sensor's −Y axis in G."""
+    minus_y = -np.asarray(t_g_sensor, dtype=float)[:3, 1]
+    n = _unit(np.asarray(palm_normal, dtype=float))
+    return math.acos(max(-1.0, min(1.0, float(n @ minus_y) / float(np.linalg.norm(minus_y)))))
+
+
+def _rotate(v: np.ndarray, k: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rodrigues, row-wise: v cos α + (k × v) sin α + k (k·v)(1 − cos α), k unit."""
+    c, s = np.cos(angle)[..., None], np.sin(angle)[..., None]
+    return v * c + np.cross(k, v) * s + k * np.sum(k * v, axis=-1, keepdims=True) * (1.0 - c)
+
+
+def rebuild_fingers(hand: Hand, theta_s: np.ndarray, theta_l: np.ndarray,
+                    extended_chord_deg: float = 40.0) -> tuple[Finger, ...]:
+    """``hand``'s fingers turned to the angles (θ_s, θ_l) (see the module docstring), with
+    their extended flags recomputed from the new geometry. Untracked fingers stay as they are."""
+    g = _geometry(hand)
+    d, t, u, length = g["d"], g["t"], g["u"], g["length"]
+    d_lat = np.nan_to_num(theta_l - g["theta_l"])
+    d_flex = np.nan_to_num(theta_s - g["theta_s"])
+    k_lat = np.broadcast_to(_unit(np.cross(d, t)), (5, 3))
+    u = _rotate(u, k_lat[:, None, :], np.broadcast_to(d_lat[:, None], (5, 3)))
+    w = _rotate(g["w"], k_lat, d_lat)
+    a = _unit(np.cross(w, g["n"]))
+    steps = d_flex[:, None] * (np.arange(1, 4) / 3.0)[None, :]
+    u = _rotate(u, np.broadcast_to(a[:, None, :], (5, 3, 3)), steps)
+    joints = g["joints"].copy()
+    joints[:, 1:] = joints[:, :1] + np.cumsum(u * length[..., None], axis=1)
+    chord = _unit(joints[:, 3] - joints[:, 0])
+    extended = np.sum(chord * w, axis=-1) >= math.cos(math.radians(extended_chord_deg))
+    out = []
+    for i, f in enumerate(hand.fingers):
+        if not np.all(np.isfinite(joints[i])):
+            out.append(f)
+            continue
+        out.append(Finger(name=f.name, extended=bool(extended[i]), joints=joints[i],
+                          direction=u[i, 2].copy()))
+    return tuple(out)
+
+
+# --- Algorithm 1 --------------------------------------------------------------------------
+
+def algorithm1(status_b: np.ndarray | int, status_s: np.ndarray | int,
+               avg_b: np.ndarray | float, avg_s: np.ndarray | float, palm_b: float,
+               palm_s: float, held: np.ndarray | float) -> np.ndarray:
+    """The fused feature values by Algorithm 1 (module docstring), element-wise over arrays
+    of statuses (:class:`Status` values) and averages; ``palm_*`` are θ_p (rad)."""
+    b = np.asarray(status_b)
+    s = np.asarray(status_s)
+    mixed = np.asarray(avg_b) if palm_b <= palm_s else np.asarray(avg_s)
+    return np.select(
+        [(b == Status.STABLE) & (s == Status.STABLE),
+         (b == Status.RISING) & (s == Status.RISING),
+         (b == Status.DECLINE) & (s == Status.DECLINE),
+         s == Status.STABLE,
+         b == Status.STABLE],
+        [held, np.maximum(avg_b, avg_s), np.minimum(avg_b, avg_s), avg_b, avg_s],
+        default=mixed)
+
+
+class _Track:
+    """One sensor's window of the 10 features of one hand side."""
+
+    def __init__(self, window: int) -> None:
+        self.n = window
+        self.buf = np.zeros((window, 10))
+        self.pos = 0
+        self.count = np.zeros(10, dtype=int)
+        self.avg = np.full(10, math.nan)
+        self.status = np.zeros(10, dtype=int)
+
+    def update(self, x: np.ndarray, config: FusionConfig) -> None:
+        ok = np.isfinite(x)
+        fresh = ok & (self.count == 0)
+        self.buf[:, fresh] = x[fresh]
+        self.buf[self.pos, ok] = x[ok]
+        self.pos = (self.pos + 1) % self.n
+        self.count = np.where(ok, np.minimum(self.count + 1, self.n), 0)
+        self.avg = np.where(ok, self.buf.mean(axis=0), math.nan)
+        ready = self.count >= self.n
+        energy = self.buf.var(axis=0)
+        change = self.buf[(self.pos - 1) % self.n] - self.buf[self.pos]  # newest − oldest
+        h = config.direction_hysteresis
+        keep_up = (self.status == Status.RISING) & (change > -h)
+        keep_down = (self.status == Status.DECLINE) & (change < h)
+        direction = np.where(keep_up, Status.RISING,
+                             np.where(keep_down, Status.DECLINE,
+                                      np.where(change >= 0.0, Status.RISING, Status.DECLINE)))
+        dynamic = ready & (energy >= config.energy_threshold)
+        self.status = np.where(dynamic, direction, Status.STABLE)
+
+    @property
+    def ready(self) -> np.ndarray:
+        return self.count >= self.n
+
+
+# --- the fusion ---------------------------------------------------------------------------
+
+class HandFusion:
+    """Frames of two calibrated hand sensors in, one fused :class:`HandFrame` out.
+
+    ``sensors``: ``T_G_sensor`` (4×4) of exactly two sensors by name, the paper's B first
+    (it wins Algorithm 1's ties). Frames must already be in G.
+    """
+
+    def __init__(self, sensors: Mapping[str, np.ndarray],
+                 config: FusionConfig | None = None) -> None:
+        if len(sensors) != 2:
+            raise ValueError(f"fusion needs exactly two sensors, got {list(sensors)}")
+        self.names: tuple[str, str] = tuple(sensors)  # type: ignore[assignment]
+        self.transforms = {k: np.asarray(v, dtype=float) for k, v in sensors.items()}
+        self.config = config if config is not None else FusionConfig()
+        self._latest: dict[str, HandFrame | None] = dict.fromkeys(self.names)
+        self._seen: dict[str, float | None] = dict.fromkeys(self.names)
+        self._tracks: dict[tuple[str, str], _Track] = {}
+        self._held: dict[str, np.ndarray] = {}
+        self._palm_sensor: dict[str, str] = {}
+        self._active: dict[str, np.ndarray] = {}
+        self._start: dict[str, np.ndarray] = {}
+        self._start_value: dict[str, np.ndarray] = {}
+        self._hand_ids: dict[str, int] = {}
+        self._next_id = 1
+        self._dropped: set[str] = set()
+        self._palm_avg: dict[str, tuple[str, np.ndarray]] = {}
+        self._prev_status: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self.actions: list[ElementAction] = []
+        """Finished element actions, oldest first (the caller drains it)."""
+        self.events: list[FusionEvent] = []
+        """Sensors dropped and back, oldest first (the caller drains it)."""
+
+    def live(self, now: float) -> list[str]:
+        """The sensors heard from within ``stale_after`` of ``now``."""
+        return [s for s in self.names
+                if self._seen[s] is not None and now - self._seen[s] <= self.config.stale_after]
+
+    def statuses(self, sensor: str, side: str) -> np.ndarray | None:
+        """The 10 features' :class:`Status` values of ``sensor``'s ``side`` hand (order of
+        :data:`FEATURES`), or None when that sensor has no window of that hand."""
+        track = self._tracks.get((sensor, side))
+        return None if track is None else track.status.copy()
+
+    def palm_sensor(self, side: str) -> str | None:
+        """The sensor the ``side`` hand's palm pose comes from now."""
+        return self._palm_sensor.get(side)
+
+    def push(self, sensor: str, frame: HandFrame, now: float | None = None) -> HandFrame:
+        """Take ``sensor``'s ``frame`` (in G) at the caller's time ``now`` (s; default the
+        frame's timestamp: one clock for both sensors) and return the fused frame."""
+        if sensor not in self.transforms:
+            raise ValueError(f"unknown sensor {sensor!r} (fusing {', '.join(self.names)})")
+        if frame.frame_id != "G":
+            raise ValueError(f"sensor {sensor}: fusion takes frames in G, got frame_id "
+                             f"{frame.frame_id!r}; apply its calibration first")
+        t = frame.timestamp if now is None else float(now)
+        self._seen[sensor] = t
+        self._latest[sensor] = frame
+        live = self.live(t)
+        for s in self.names:
+            if s in live and s in self._dropped:
+                self._dropped.discard(s)
+                self.events.append(FusionEvent(t, s, "live"))
+            elif s not in live and self._seen[s] is not None and s not in self._dropped:
+                self._dropped.add(s)
+                self.events.append(FusionEvent(t, s, "stale"))
+                for side in ("left", "right"):
+                    self._tracks.pop((s, side), None)
+        for side in ("left", "right"):
+            hand = frame.hand(side)
+            if hand is None:
+                self._tracks.pop((sensor, side), None)
+                continue
+            track = self._tracks.setdefault((sensor, side), _Track(self.config.window))
+            ts, tl = finger_features(hand)
+            track.update(np.concatenate([ts, tl]), self.config)
+        hands = []
+        for side in ("left", "right"):
+            seen = {s: h for s in live
+                    if (f := self._latest[s]) is not None and (h := f.hand(side)) is not None}
+            if not seen:
+                self._hand_ids.pop(side, None)
+                self._active.pop(side, None)
+                continue
+            hands.append(self._fuse_side(side, seen, t))
+        return HandFrame(timestamp=t, hands=tuple(hands), arrival_ns=frame.arrival_ns,
+                         frame_id="G")
+
+    # -- one side
+
+    def _palm_choice(self, side: str, seen: Mapping[str, Hand]) -> tuple[str, dict[str, float]]:
+        angles = {s: palm_angle(h.palm_normal, self.transforms[s]) for s, h in seen.items()}
+        if len(seen) == 1:
+            only = next(iter(seen))
+            self._palm_sensor[side] = only
+            return only, angles
+        b, s = self.names
+        current = self._palm_sensor.get(side)
+        if current is None:
+            current = b if angles[b] <= angles[s] else s
+        else:
+            other = s if current == b else b
+            if angles[other] < angles[current] - math.radians(self.config.palm_hysteresis_deg):
+                current = other
+        self._palm_sensor[side] = current
+        return current, angles
+
+    def _fuse_side(self, side: str, seen: Mapping[str, Hand], now: float) -> Hand:
+        palm, angles = self._palm_choice(side, seen)
+        ref = seen[palm]
+        raw = np.concatenate(finger_features(ref))
+        if len(seen) == 1:
+            fused = raw
+            track = self._tracks.get((palm, side))
+            if track is not None:
+                self._held[side] = np.where(track.ready, track.avg, raw)
+            self._active.pop(side, None)
+        else:
+            fused = self._algorithm(side, raw, palm, angles, now)
+        fingers = rebuild_fingers(ref, fused[:5], fused[5:], self.config.extended_chord_deg)
+        if side not in self._hand_ids:
+            self._hand_ids[side] = self._next_id
+            self._next_id += 1
+        return Hand(side=ref.side, palm_position=ref.palm_position.copy(),
+                    palm_normal=ref.palm_normal.copy(), direction=ref.direction.copy(),
+                    palm_velocity=ref.palm_velocity.copy(),
+                    grab_strength=_grab(fingers, fused[:5]), fingers=fingers,
+                    pinch_strength=_pinch(fingers), confidence=ref.confidence,
+                    hand_id=self._hand_ids[side])
+
+    def _algorithm(self, side: str, raw: np.ndarray, palm: str, angles: Mapping[str, float],
+                   now: float) -> np.ndarray:
+        b, s = self.names
+        tb, ts = self._tracks.get((b, side)), self._tracks.get((s, side))
+        stat_b = tb.status if tb is not None else np.zeros(10, dtype=int)
+        stat_s = ts.status if ts is not None else np.zeros(10, dtype=int)
+        avg_b = tb.avg if tb is not None else np.full(10, math.nan)
+        avg_s = ts.avg if ts is not None else np.full(10, math.nan)
+        first = avg_b if palm == b else avg_s
+        second = avg_s if palm == b else avg_b
+        fallback = np.where(np.isfinite(first), first, np.where(np.isfinite(second), second, raw))
+        held = self._held.get(side)
+        held = fallback if held is None else np.where(np.isfinite(held), held, fallback)
+        # the hold follows the palm sensor's drift (its average's change since the last frame)
+        last = self._palm_avg.get(side)
+        drift = (first - last[1]) if last is not None and last[0] == palm else np.zeros(10)
+        self._palm_avg[side] = (palm, first)
+        active = self._active.get(side, np.zeros(10, dtype=bool))
+        both_stable = (stat_b == Status.STABLE) & (stat_s == Status.STABLE)
+        prev_b, prev_s = self._prev_status.get(side, (np.zeros(10, dtype=int),) * 2)
+        # an action ending: the angles recorded as the status becomes stable again, by the
+        # rule of the last dynamic statuses on the current averages
+        ending = algorithm1(prev_b, prev_s, avg_b, avg_s, angles[b], angles[s], held)
+        hold = np.where(active & both_stable, ending, held + np.nan_to_num(drift))
+        hold = np.where(np.isfinite(hold), hold, fallback)
+        self._prev_status[side] = (stat_b, stat_s)
+        fused = algorithm1(stat_b, stat_s, avg_b, avg_s, angles[b], angles[s], hold)
+        fused = np.where(np.isfinite(fused), fused, fallback)
+        moving = ~both_stable
+        starts = moving & ~active
+        if side not in self._start:
+            self._start[side] = np.zeros(10)
+            self._start_value[side] = np.zeros(10)
+        self._start[side][starts] = now
+        self._start_value[side][starts] = held[starts]
+        for k in np.flatnonzero(active & ~moving):
+            self.actions.append(ElementAction(
+                side=side, feature=FEATURES[k], start=float(self._start[side][k]), end=now,
+                start_value=float(self._start_value[side][k]), end_value=float(fused[k])))
+        self._active[side] = moving
+        self._held[side] = fused
+        return fused
+
+
+def _grab(fingers: tuple[Finger, ...], theta_s: np.ndarray) -> float:
+    curl = np.nan_to_num(theta_s[1:] / FIST_THETA_S, nan=0.0)
+    return float(np.clip((float(np.mean(curl)) - 0.05) / 0.85, 0.0, 1.0))
+
+
+def _pinch(fingers: tuple[Finger, ...]) -> float:
+    tips = np.stack([f.tip for f in fingers])
+    dist = np.linalg.norm(tips[1:] - tips[0], axis=1)
+    if not np.any(np.isfinite(dist)):
+        return 0.0
+    return float(np.clip(1.0 - (float(np.nanmin(dist)) - 0.02) / 0.05, 0.0, 1.0))

@@ -1,0 +1,291 @@
+"""Two hand sensors as one (gesture_bridge.tracking.fusion): the features from joint
+positions, Algorithm 1 rule by rule, element actions, the palm sensor's hysteresis, a stalled
+sensor degrading to the other, and two identical sensors giving back their input."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gesture_bridge.evaluation import two_sensors as sim
+from gesture_bridge.frames import HandFrame
+from gesture_bridge.sources.replay import check_frame
+from gesture_bridge.tracking.fusion import (
+    FEATURES,
+    FusionConfig,
+    HandFusion,
+    Status,
+    algorithm1,
+    finger_features,
+    palm_angle,
+    rebuild_fingers,
+)
+
+R, D, S = Status.RISING, Status.DECLINE, Status.STABLE
+RATE = 110.0
+SENSORS = sim.paper_sensors()  # bottom (the paper's B) first, then side
+
+
+def _states(curl: np.ndarray, roll_deg: float | np.ndarray = 0.0) -> np.ndarray:
+    """States (F, 11) of a right hand at (0, 0, 0.2) m with all five fingers at ``curl``."""
+    st = np.zeros((len(curl), 11))
+    st[:, 2] = 0.2
+    st[:, 5] = np.radians(roll_deg)
+    st[:, 6:11] = np.asarray(curl)[:, None]
+    return st
+
+
+def _close_and_open() -> tuple[np.ndarray, np.ndarray]:
+    """0.3 s open, 0.4 s closing to a fist, 0.3 s fist, 0.4 s opening, 0.3 s open."""
+    seg = [np.zeros(33), np.linspace(0.0, 1.0, 44), np.ones(33), np.linspace(1.0, 0.0, 44),
+           np.zeros(33)]
+    curl = np.concatenate(seg)
+    return np.arange(curl.size) / RATE, curl
+
+
+# --- features -------------------------------------------------------------------------
+
+def test_features_are_the_performers_flexion_sum_and_splay():
+    t = np.arange(3) / RATE
+    frames = sim.hand_frames(_states(np.array([0.0, 0.5, 1.0])), t)
+    flex = [finger_features(f.hands[0])[0] for f in frames]
+    lat = finger_features(frames[0].hands[0])[1]
+    # fingers 2-5: the sum of the three joint flexions, 245 deg per unit curl
+    for curl, th in zip((0.0, 0.5, 1.0), flex, strict=True):
+        assert np.allclose(np.degrees(th[1:]), 245.0 * curl, atol=1e-6)
+    # the lateral angle is the splay (+ toward the thumb): 6, 0, -6, -13 deg
+    assert np.allclose(np.degrees(lat[1:]), [6.0, 0.0, -6.0, -13.0], atol=1e-6)
+
+
+def test_features_do_not_depend_on_the_extended_flags():
+    frame = sim.hand_frames(_states(np.array([0.5])), np.zeros(1))[0]
+    before = np.concatenate(finger_features(frame.hands[0]))
+    for f in frame.hands[0].fingers:
+        f.extended = not f.extended
+    assert np.array_equal(np.concatenate(finger_features(frame.hands[0])), before)
+
+
+def test_rebuilt_fingers_have_the_asked_angles_and_keep_mcp_and_bone_lengths():
+    hand = sim.hand_frames(_states(np.array([0.3])), np.zeros(1))[0].hands[0]
+    ts, tl = finger_features(hand)
+    fingers = rebuild_fingers(hand, ts + 0.4, tl - 0.1)
+    moved = sim.hand_frames(_states(np.array([0.3])), np.zeros(1))[0].hands[0]
+    moved.fingers = fingers
+    ts2, tl2 = finger_features(moved)
+    assert np.allclose(ts2[1:], ts[1:] + 0.4, atol=1e-9)
+    assert np.allclose(tl2[1:], tl[1:] - 0.1, atol=1e-9)
+    for a, b in zip(hand.fingers, fingers, strict=True):
+        assert np.allclose(a.joints[0], b.joints[0])
+        assert np.allclose(np.linalg.norm(np.diff(a.joints, axis=0), axis=1),
+                           np.linalg.norm(np.diff(b.joints, axis=0), axis=1))
+
+
+def test_palm_angle_is_zero_facing_the_sensor_and_the_side_sensor_sees_a_rolled_palm():
+    frames = sim.hand_frames(_states(np.zeros(3), np.array([0.0, 120.0, 180.0])), np.zeros(3))
+    normals = [f.hands[0].palm_normal for f in frames]
+    bottom = [math.degrees(palm_angle(n, SENSORS["bottom"])) for n in normals]
+    side = [math.degrees(palm_angle(n, SENSORS["side"])) for n in normals]
+    assert bottom == pytest.approx([0.0, 120.0, 180.0], abs=1e-6)
+    assert side == pytest.approx([120.0, 0.0, 60.0], abs=1e-6)
+
+
+# --- Algorithm 1 ------------------------------------------------------------------------
+
+@pytest.mark.parametrize(("b", "s", "palm_b", "palm_s", "expected"), [
+    (S, S, 0.1, 0.2, "held"),       # both stable: the last fused value is kept
+    (R, R, 0.1, 0.2, "larger"),     # line 15-16
+    (D, D, 0.1, 0.2, "smaller"),    # line 17-18
+    (R, S, 0.9, 0.2, "B"),          # line 19-20: B moving, S stable (whatever the palm)
+    (D, S, 0.9, 0.2, "B"),
+    (S, R, 0.1, 0.9, "S"),          # line 21-22
+    (S, D, 0.1, 0.9, "S"),
+    (R, D, 0.1, 0.2, "B"),          # line 27-28: B's palm angle is the smaller
+    (D, R, 0.1, 0.2, "B"),
+    (R, D, 0.2, 0.2, "B"),          # a tie goes to B (^Bθp <= ^Sθp)
+    (R, D, 0.3, 0.2, "S"),          # the missing else branch: S's is the smaller
+    (D, R, 0.3, 0.2, "S"),
+])
+def test_algorithm_1_rule_by_rule(b, s, palm_b, palm_s, expected):
+    values = {"held": 5.0, "B": 1.0, "S": 2.0, "larger": 2.0, "smaller": 1.0}
+    out = algorithm1(b, s, 1.0, 2.0, palm_b, palm_s, 5.0)
+    assert float(out) == values[expected]
+    # the larger and smaller rules look at the values, not at which sensor
+    if expected in ("larger", "smaller"):
+        assert float(algorithm1(b, s, 2.0, 1.0, palm_b, palm_s, 5.0)) == values[expected]
+
+
+def test_algorithm_1_works_element_wise():
+    out = algorithm1(np.array([S, R, D]), np.array([S, R, D]), np.array([1.0, 1.0, 1.0]),
+                     np.array([2.0, 2.0, 2.0]), 0.0, 1.0, np.array([7.0, 7.0, 7.0]))
+    assert out.tolist() == [7.0, 2.0, 1.0]
+
+
+# --- status and element actions ------------------------------------------------------------
+
+def _feed(fusion, frames_by_sensor, delay_frames=None):
+    """Push frame k of every sensor at time k / RATE (``delay_frames``: a sensor's frames
+    shifted later by that many); return the fused frames and per-sensor index statuses."""
+    delay_frames = delay_frames or {}
+    n = max(len(v) for v in frames_by_sensor.values())
+    out, stat = [], {s: [] for s in frames_by_sensor}
+    for k in range(n):
+        now = k / RATE
+        for sensor, frames in frames_by_sensor.items():
+            j = k - delay_frames.get(sensor, 0)
+            if 0 <= j < len(frames) and frames[j] is not None:
+                f = frames[j]
+                f = HandFrame(timestamp=now, hands=f.hands, frame_id="G")
+                out.append(fusion.push(sensor, f, now))
+                st = fusion.statuses(sensor, "right")
+                stat[sensor].append(None if st is None else int(st[FEATURES.index(
+                    "theta_s_index")]))
+    return out, stat
+
+
+def test_a_closing_hand_is_stable_rising_stable_declining_stable():
+    t, curl = _close_and_open()
+    frames = sim.hand_frames(_states(curl), t)
+    fusion = HandFusion(SENSORS)
+    _, stat = _feed(fusion, {"bottom": frames})
+    seq = [s for k, s in enumerate(stat["bottom"]) if k == 0 or s != stat["bottom"][k - 1]]
+    assert seq == [S, R, S, D, S]
+
+
+def test_an_element_action_starts_with_the_first_sensor_and_ends_with_the_last():
+    t, curl = _close_and_open()
+    frames = sim.hand_frames(_states(curl), t)
+    fusion = HandFusion(SENSORS)
+    _feed(fusion, {"bottom": frames, "side": frames}, delay_frames={"side": 6})
+    index = [a for a in fusion.actions if a.feature == "theta_s_index"]
+    assert len(index) == 2  # the closing and the opening
+    close = index[0]
+    # the bottom sensor leaves STABLE within its window of the start of the closing ...
+    assert 33 / RATE <= close.start <= (33 + 5) / RATE
+    # ... and the delayed side sensor returns last: 6 frames after the bottom one would
+    assert (77 + 6) / RATE <= close.end <= (77 + 6 + 5) / RATE
+    assert close.start_value == pytest.approx(0.0, abs=1e-9)
+    # recorded as the last sensor becomes stable: the fist
+    assert math.degrees(close.end_value) == pytest.approx(245.0, abs=1e-6)
+
+
+def test_one_rising_one_declining_takes_the_sensor_facing_the_palm():
+    # the bottom sensor sees the hand close while the side sensor (facing the palm) sees it
+    # open: the mixed rule takes the side sensor's value
+    t, curl = _close_and_open()
+    n = 70
+    closing = sim.hand_frames(_states(curl[:n], 120.0), t[:n])
+    opening = sim.hand_frames(_states(1.0 - curl[:n], 120.0), t[:n])
+    fusion = HandFusion(SENSORS)
+    out, stat = _feed(fusion, {"bottom": closing, "side": opening})
+    k = next(i for i in range(n) if stat["bottom"][i] == R and stat["side"][i] == D)
+    fused = finger_features(out[2 * k + 1].hands[0])[0][1]
+    side_avg = np.mean([finger_features(f.hands[0])[0][1] for f in opening[k - 4:k + 1]])
+    assert fused == pytest.approx(side_avg, abs=1e-9)
+
+
+# --- the fused hand -------------------------------------------------------------------------
+
+def test_two_identical_sensors_give_back_their_input():
+    t, curl = _close_and_open()
+    frames = sim.hand_frames(_states(curl, 20.0), t)
+    fusion = HandFusion(SENSORS)
+    out, stat = _feed(fusion, {"bottom": frames, "side": frames})
+    for k, frame in enumerate(frames):
+        fused = out[2 * k + 1]
+        check_frame(fused)
+        (h,) = fused.hands
+        src = frame.hands[0]
+        assert np.allclose(h.palm_position, src.palm_position)
+        assert np.allclose(h.palm_normal, src.palm_normal)
+        th = finger_features(h)[0]
+        if stat["bottom"][k] == S and k > 10:
+            # stable: the fingers are the input's, flags included for fingers 2-5 (the
+            # thumb's is the fused rule's: its chord from w, not the performer's tilted base)
+            for a, b in zip(h.fingers, src.fingers, strict=True):
+                assert np.allclose(a.joints, b.joints, atol=1e-9)
+            assert [f.extended for f in h.fingers][1:] == [f.extended for f in src.fingers][1:]
+        else:
+            # moving: the 5-frame average of the input (both rising or both declining)
+            window = frames[max(0, k - 4):k + 1]
+            avg = np.mean([finger_features(f.hands[0])[0] for f in window], axis=0)
+            assert np.allclose(th[1:], avg[1:], atol=1e-9)
+    assert {h.hand_id for f in out for h in f.hands} == {1}
+
+
+def test_palm_pose_comes_from_the_sensor_with_the_smaller_palm_angle_with_hysteresis():
+    # roll 0 -> 120 deg: the bottom sensor's angle grows 0 -> 120, the side's falls 120 -> 0;
+    # equal at 60 deg, the switch comes 10 deg later, at 65 deg roll
+    roll = np.linspace(0.0, 120.0, 121)
+    frames = sim.hand_frames(_states(np.zeros(roll.size), roll), np.arange(roll.size) / RATE)
+    fusion = HandFusion(SENSORS)
+    chosen = []
+    for k, f in enumerate(frames):
+        for sensor in SENSORS:
+            fusion.push(sensor, HandFrame(timestamp=k / RATE, hands=f.hands), k / RATE)
+        chosen.append(fusion.palm_sensor("right"))
+    switch = chosen.index("side")
+    assert roll[switch] == pytest.approx(65.0, abs=1.0)
+    assert set(chosen[switch:]) == {"side"}
+    # back again: it stays on the side sensor until the bottom one is 10 deg better
+    for k, f in enumerate(frames[::-1]):
+        now = (roll.size + k) / RATE
+        for sensor in SENSORS:
+            fusion.push(sensor, HandFrame(timestamp=now, hands=f.hands), now)
+        chosen.append(fusion.palm_sensor("right"))
+    back = chosen.index("bottom", switch)
+    assert roll[::-1][back - roll.size] == pytest.approx(55.0, abs=1.0)
+
+
+def test_a_stalled_sensor_degrades_to_the_other_and_comes_back():
+    n = 110
+    t = np.arange(n) / RATE
+    bottom = sim.hand_frames(_states(np.full(n, 0.2), 120.0), t)
+    side = sim.hand_frames(_states(np.full(n, 0.2), 120.0), t)
+    for f in side:  # the side sensor (facing the palm: the palm sensor) sees it 2 cm off
+        f.hands[0].palm_position = f.hands[0].palm_position + np.array([0.02, 0.0, 0.0])
+    stall = 40
+    feeds = {"bottom": bottom, "side": side[:stall] + [None] * 40 + side[stall + 40:]}
+    fusion = HandFusion(SENSORS, FusionConfig(stale_after=0.1))
+    out, _ = _feed(fusion, feeds)
+    times = np.array([f.timestamp for f in out])
+    palm_x = np.array([f.hands[0].palm_position[0] for f in out])
+    stalled = (times > (stall - 1) / RATE + 0.1 + 1e-9) & (times < (stall + 40) / RATE)
+    assert stalled.sum() > 20
+    assert np.allclose(palm_x[stalled], bottom[0].hands[0].palm_position[0])  # the bottom one
+    before = (times > 0.0) & (times < (stall - 1) / RATE)  # at 0 only bottom has spoken
+    assert np.allclose(palm_x[before], side[0].hands[0].palm_position[0])     # the side one
+    assert np.allclose(palm_x[-5:], side[0].hands[0].palm_position[0])        # back
+    kinds = [(e.sensor, e.kind) for e in fusion.events]
+    assert kinds == [("side", "stale"), ("side", "live")]
+    assert {h.hand_id for f in out for h in f.hands} == {1}
+
+
+def test_frames_not_in_G_and_unknown_sensors_are_refused():
+    fusion = HandFusion(SENSORS)
+    frame = sim.hand_frames(_states(np.zeros(1)), np.zeros(1))[0]
+    with pytest.raises(ValueError, match="frames in G"):
+        fusion.push("bottom", sim.view(frame, SENSORS["bottom"]))
+    with pytest.raises(ValueError, match="unknown sensor"):
+        fusion.push("top", frame)
+    with pytest.raises(ValueError, match="exactly two"):
+        HandFusion({"bottom": SENSORS["bottom"]})
+
+
+def test_the_correction_an_action_made_is_kept_while_both_are_stable():
+    # the bottom sensor (palm flat to it: the palm sensor) under-reports a closing fist, as
+    # an occluded view does; both rise, the larger (the side's) wins, and stays after the
+    # action although the palm sensor still says less
+    t, curl = _close_and_open()
+    n = 105  # up to the end of the fist's pause
+    side = sim.hand_frames(_states(curl[:n], 20.0), t[:n])
+    bottom = sim.hand_frames(_states(0.6 * curl[:n], 20.0), t[:n])
+    fusion = HandFusion(SENSORS)
+    out, stat = _feed(fusion, {"bottom": bottom, "side": side})
+    assert fusion.palm_sensor("right") == "bottom"
+    k = n - 1
+    assert stat["bottom"][k] == S and stat["side"][k] == S
+    fused = math.degrees(finger_features(out[2 * k + 1].hands[0])[0][1])
+    assert fused == pytest.approx(245.0, abs=1e-6)
+    assert math.degrees(finger_features(bottom[k].hands[0])[0][1]) == pytest.approx(147.0)
