@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import os
 import time
 from collections import deque
@@ -188,8 +189,6 @@ class ControllerDaemon:
                              f"{', '.join(self.vocabulary.modes)}")
         self.source = source or open_source(options.source)
         self.recognizer = self.vocabulary.recognizer()
-        self.filter = (FrameFilter(FrameFilterConfig.from_config(options.filter))
-                       if options.filter else None)
         self.control = GestureControl(self._binder(self.vocabulary),
                                       self._discrete(self.vocabulary),
                                       mode=self.mode, refresh=options.refresh,
@@ -197,10 +196,19 @@ class ControllerDaemon:
         self.teaching = Teaching(options.program, options.tasks)
         self.pointing = self._make_pointing(self.vocabulary)
         self.teleop = self._make_teleop(self.vocabulary)
+        self.filter = None
         if options.filter:
+            config = FrameFilterConfig.from_config(options.filter)
+            if self.teleop is not None and not config.directions and any(
+                    s.orientation != "none" for s in self.teleop.specs):
+                # the hand's axes turn the tool: unfiltered, their jitter is the tool's
+                config = dataclasses.replace(config, directions=True)
+            self.filter = FrameFilter(config)
             preset = PRESETS.get(options.filter)
             self.out(f"filter {options.filter}: "
-                     + (preset.describe() if preset is not None else "none"))
+                     + (preset.describe() if preset is not None else "none")
+                     + ("; palm normal and directions filtered too" if config.directions
+                        else ""))
         self.link = DecoderLink(host, port, token=options.token, on_event=self._decoder_event,
                                 on_status=self._status, on_connect=self._connected,
                                 on_disconnect=self._disconnected)

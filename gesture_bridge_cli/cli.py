@@ -252,11 +252,20 @@ def build_parser() -> argparse.ArgumentParser:
                                    "synthetic performer do every gesture of the body and hand "
                                    "vocabularies; print commands, acks, displacements, "
                                    "recognition and latency.")
-    p.add_argument("scenario", nargs="?", default="jog", choices=["jog", "dashboard", "pointing"],
+    p.add_argument("scenario", nargs="?", default="jog",
+                   choices=["jog", "dashboard", "pointing", "teleop"],
                    help="jog (default, what make demo runs): scripted jogs, then every body "
                         "and hand gesture; dashboard: teach Table 1's four tasks by gesture, "
                         "save the program and replay it; pointing: point at the pointing "
-                        "paper's 9 markers and confirm each with the pistol")
+                        "paper's 9 markers and confirm each with the pistol; teleop: the "
+                        "performer teleoperates an arm (figure-eight, wrist roll, reach and "
+                        "grasp, hand lost)")
+    p.add_argument("--robot", choices=["baxter", "ur10"], default=None,
+                   help="teleop: the robot (default baxter; ur10 is the paper's)")
+    p.add_argument("--filter", default=None, metavar="PRESET",
+                   help="teleop: the hand filter (default paper_leap_ur10, the 1€ filter "
+                        "with the paper's numbers; paper_leap_ur10_teleop: the paper's eq. "
+                        "1-5 exactly)")
     p.set_defaults(func=_demo)
 
     p = sub.add_parser("vocab", help="vocabulary tools (check)")

@@ -66,12 +66,12 @@ class StateTrack:
 
 
 @contextlib.asynccontextmanager
-async def _decoder() -> AsyncIterator[int]:
-    """The decoder (Baxter, simulated drives) in a process of its own, as a user starts it
-    (:class:`gesture_bridge_cli.bench.campaign.DecoderProcess`), on a free port: its
-    banner printed, its port yielded, stopped at the end (SIGTERM)."""
+async def _decoder(robot: str = "baxter") -> AsyncIterator[int]:
+    """The decoder (Baxter unless told, simulated drives) in a process of its own, as a user
+    starts it (:class:`gesture_bridge_cli.bench.campaign.DecoderProcess`), on a free port:
+    its banner printed, its port yielded, stopped at the end (SIGTERM)."""
     with tempfile.TemporaryDirectory(prefix="gb-demo-") as work:
-        dec = DecoderProcess(workdir=work)
+        dec = DecoderProcess(robot=robot, workdir=work)
         await asyncio.to_thread(dec.start)
         print(dec.banner)
         try:
@@ -337,9 +337,137 @@ async def run_pointing_demo() -> int:
     return 0 if reached == len(markers) else 1
 
 
-SCENARIOS = {"jog": run_demo, "dashboard": run_dashboard_demo, "pointing": run_pointing_demo}
+class ToolTrack:
+    """One arm's tool position and gripper opening over time (monotonic ns) from a monitor's
+    ``SUBSCRIBE state`` stream, as the drives report them."""
+
+    def __init__(self, arm: str) -> None:
+        self.arm = arm
+        self.t: list[int] = []
+        self.xyz: list[np.ndarray] = []
+        self.grip: list[float] = []
+        self.modes: list[str] = []
+
+    def on_event(self, ev: p.Event) -> None:
+        if ev.name != "STATE" or ev.get(f"{self.arm}.tcp") is None:
+            return
+        self.t.append(time.monotonic_ns())
+        self.xyz.append(np.array([float(v) for v in ev.get(f"{self.arm}.tcp").split(",")[:3]]))
+        g = ev.get(f"{self.arm}.grip")
+        self.grip.append(sum(abs(float(v)) for v in g.split(",")) if g else float("nan"))
+        self.modes.append(ev.get("mode") or "?")
+
+    def at(self, t_ns: np.ndarray) -> np.ndarray:
+        """Tool positions (K, 3) at times ``t_ns``, linearly interpolated."""
+        t = np.asarray(self.t, float)
+        xyz = np.array(self.xyz)
+        return np.column_stack([np.interp(np.asarray(t_ns, float), t, xyz[:, k])
+                                for k in range(3)])
+
+    def grip_at(self, t_ns: float) -> float:
+        return float(np.interp(t_ns, np.asarray(self.t, float), np.asarray(self.grip)))
+
+
+def _best_lag(track: ToolTrack, sent: np.ndarray, targets: np.ndarray
+              ) -> tuple[float, float, float]:
+    """(lag s, RMS error m at that lag, RMS error m at no lag): the shift of the tool path
+    that best matches the targets (least squares over 0-1000 ms in 5 ms steps, the
+    cross-correlation of the two paths as a distance)."""
+    def rms(shift_ns: float) -> float:
+        d = track.at(sent + shift_ns) - targets
+        return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
+    shifts = np.arange(0, 1e9 + 1, 5e6)
+    errs = [rms(s) for s in shifts]
+    k = int(np.argmin(errs))
+    return float(shifts[k] / 1e9), errs[k], errs[0]
+
+
+async def run_teleop_demo(robot: str = "baxter", filter: str = "paper_leap_ur10") -> int:
+    """The performer teleoperates one arm (vocabularies/teleop.yaml, the paper's filter):
+    per phase the mapped target vs the tool the drives report, the tracking lag, the
+    gripper; a hand lost past the grace time halts. ``filter``: the 1€ filter with the
+    paper's numbers read in m/s by default (the smoothest: the performer's 2 mm jitter and
+    3 mm tremor, times the map's 2.34, would otherwise be the tool's);
+    ``paper_leap_ur10_teleop`` is the paper's eq. 1-5 exactly and ``paper_leap_ur10_mm`` its
+    numbers in mm/s (both open up on jitter: see the README)."""
+    from gesture_bridge.sources.performer import Performer
+    from gesture_bridge.sources.performer.script import TELEOP_ACTS, load_script
+
+    vocab = VOCABULARIES / "teleop.yaml"
+    script = VOCABULARIES / "scripts" / "demo_teleop.yaml"
+    arm = "left" if robot == "baxter" else "arm"
+    print(f"== Teleoperation: {script.relative_to(ROOT)} with {vocab.relative_to(ROOT)} "
+          f"on {robot} (arm {arm}) ==")
+    labels = Performer(load_script(script)).labels
+    async with _decoder(robot) as port:
+        setup = DecoderLink("127.0.0.1", port)
+        await setup.start()
+        speed = await setup.request(p.Speed(value=1.0))  # the override: the cap is 250 mm/s
+        await setup.close()
+        print(f"SPEED 1 → {p.format_reply(speed)}")
+        track = ToolTrack(arm)
+        monitor = DecoderLink("127.0.0.1", port, role="monitor", on_event=track.on_event)
+        await monitor.start()
+        await monitor.request("SUBSCRIBE state rate=100")
+        ctl = ControllerDaemon(ControllerOptions(
+            vocabularies=[str(vocab)], source=f"synthetic:{script}",
+            decoder=f"127.0.0.1:{port}", arm=arm, filter=filter,
+            enable=True, linger=0.8), out=print)
+        report = await ctl.run()
+        await asyncio.sleep(0.2)
+        await monitor.close()
+    servos = [(r, p.parse_request(r.command.line)) for r in report.commands
+              if r.teleop and r.command.line.startswith("SERVO")]
+    refused = [r for r, _ in servos if r.ok is False]
+    halts = [r for r in report.commands if r.teleop and r.command.kind == "halt"]
+    print(f"\n{len(servos)} SERVOs streamed ({len(refused)} refused), {len(halts)} teleop "
+          f"HALTs; the tool path from {len(track.t)} STATE events")
+    print(f"{'phase':13} {'SERVOs':>6} {'target path':>11} {'lag ms':>7} {'RMS err':>8} "
+          f"{'no-lag err':>10} {'end err':>8} {'grip cmd':>9} {'grip now':>9}")
+    ok = bool(servos) and not refused and len(track.t) > 0
+    for lab in labels:
+        if lab.gesture not in TELEOP_ACTS or lab.gesture in ("clutch", "unclutch"):
+            continue
+        rows = [(r, s) for r, s in servos if lab.start <= r.command.t <= lab.end]
+        if len(rows) < 2:
+            print(f"{lab.gesture:13} {len(rows):6d}  (not engaged)")
+            ok = False
+            continue
+        sent = np.array([r.sent_ns for r, _ in rows], float)
+        targets = np.array([s.xyz for _, s in rows], float)
+        lag, err, err0 = _best_lag(track, sent, targets)
+        end = float(np.linalg.norm(track.at(np.array([sent[-1] + 0.6e9]))[0] - targets[-1]))
+        length = float(np.sum(np.linalg.norm(np.diff(targets, axis=0), axis=1)))
+        grip = rows[-1][1].grip
+        grip_now = track.grip_at(sent[-1] + 0.6e9)
+        gcmd = f"{grip * 1e3:7.1f}mm" if grip is not None else "        -"
+        gnow = f"{grip_now * 1e3:7.1f}mm" if np.isfinite(grip_now) else "        -"
+        print(f"{lab.gesture:13} {len(rows):6d} {length * 1e3:9.0f}mm {lag * 1e3:7.0f} "
+              f"{err * 1e3:6.1f}mm {err0 * 1e3:8.1f}mm {end * 1e3:6.1f}mm {gcmd} {gnow}")
+    lost = next((lab for lab in labels if lab.gesture == "away"), None)
+    if lost is not None:
+        leaving = float(lost.extra.get("transition_start", lost.start))
+        halt = next((r for r in halts if r.command.t >= leaving), None)
+        if halt is None:
+            print("hand lost: NO HALT")
+            ok = False
+        else:
+            print(f"hand lost (out of view from {lost.start:.2f} s): HALT at "
+                  f"{halt.command.t:.2f} s sensor time, {halt.reply}")
+    print("RMS err: tool vs mapped target over the phase at the best lag (the tool path "
+          "shifted by it); end err: 0.6 s after the last target; grip: the last commanded "
+          "opening and the reported one")
+    return 0 if ok else 1
+
+
+SCENARIOS = {"jog": run_demo, "dashboard": run_dashboard_demo, "pointing": run_pointing_demo,
+             "teleop": run_teleop_demo}
 
 
 def main(args=None) -> int:
     scenario = getattr(args, "scenario", "jog") or "jog"
+    if scenario == "teleop":
+        return asyncio.run(run_teleop_demo(
+            getattr(args, "robot", None) or "baxter",
+            getattr(args, "filter", None) or "paper_leap_ur10"))
     return asyncio.run(SCENARIOS[scenario]())
