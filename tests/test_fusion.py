@@ -289,3 +289,19 @@ def test_the_correction_an_action_made_is_kept_while_both_are_stable():
     fused = math.degrees(finger_features(out[2 * k + 1].hands[0])[0][1])
     assert fused == pytest.approx(245.0, abs=1e-6)
     assert math.degrees(finger_features(bottom[k].hands[0])[0][1]) == pytest.approx(147.0)
+
+
+@pytest.mark.slow
+def test_eval_fusion_prints_calibration_error_and_fusion_cost_as_json(capsys):
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "tools" / "eval_fusion.py"
+    spec = importlib.util.spec_from_file_location("eval_fusion", path)
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    assert tool.main(["--trials", "1", "--seconds", "3", "--pairs", "40", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["calibration"]["met"] is True
+    assert report["fusion_cost_us"]["pairs"] > 0 and report["fusion_cost_us"]["p50"] > 0.0

@@ -35,25 +35,10 @@ def _errors(est: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
 
 def _views(seconds=3.0, noise=0.001, outliers=0.0, seed=1, motion=None, offset=0.0,
            shape=None):
-    """Frames of the paper's bottom (A) and side (B) sensors of one moving hand, and the true
-    ᴬT_B; ``outliers`` of B's frames replaced by a grossly wrong view."""
-    rng = np.random.default_rng(seed)
-    t, states = motion if motion is not None else sim.calibration_motion(seconds)
-    truth = sim.hand_frames(states, t)
-    if shape is not None:
-        for f in truth:
-            shape(f)
-    sensors = sim.paper_sensors()
-    a = [sim.view(f, sensors["bottom"], noise=noise, rng=rng) for f in truth]
-    b = [sim.view(f, sensors["side"], noise=noise, rng=rng, clock_offset=offset)
-         for f in truth]
-    bad = rng.random(len(b)) < outliers
-    for k in np.flatnonzero(bad):
-        wrong = sim.rigid(sim.axis_rotation(rng.normal(size=3), rng.uniform(0.3, 2.5)),
-                          rng.normal(0.0, 0.1, 3))
-        b[k] = sim.view(truth[k], sensors["side"] @ wrong, noise=0.01, rng=rng,
-                        clock_offset=offset)
-    return a, b, sim.PAPER_B_T_S, int(bad.sum())
+    """Frames of the paper's bottom (A) and side (B) sensors of one moving hand, the true
+    ᴬT_B, and how many of B's frames are gross outliers."""
+    return sim.calibration_views(seconds, noise=noise, outliers=outliers, seed=seed,
+                                 offset=offset, motion=motion, shape=shape)
 
 
 def test_kabsch_recovers_an_exact_rigid_transform():

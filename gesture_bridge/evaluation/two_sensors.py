@@ -16,6 +16,7 @@ sits at ᴮP_S = (−173, 300, 0) mm rotated R_z(−120°) in B's Leap coordinat
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -24,8 +25,8 @@ from gesture_bridge.sources.performer.hand import FINGERS, hand_geometry
 from gesture_bridge.tracking.calibration import LEAP_TO_G, transform_frame
 from gesture_bridge.tracking.cell import axis_rotation
 
-__all__ = ["PAPER_B_T_S", "calibration_motion", "hand_frames", "paper_sensors", "rigid",
-           "view"]
+__all__ = ["PAPER_B_T_S", "calibration_motion", "calibration_views", "hand_frames",
+           "paper_sensors", "rigid", "view"]
 
 
 def rigid(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
@@ -99,3 +100,31 @@ def calibration_motion(seconds: float = 5.0, rate: float = 110.0, *, roll_deg: f
     states[:, 5] = math.radians(roll_deg) + a * np.sin(1.9 * w * t)
     states[:, 6:11] = 0.05
     return t, states
+
+
+def calibration_views(seconds: float = 3.0, *, noise: float = 0.001, outliers: float = 0.0,
+                      seed: int = 1, offset: float = 0.0,
+                      motion: tuple[np.ndarray, np.ndarray] | None = None,
+                      shape: Callable[[HandFrame], None] | None = None,
+                      ) -> tuple[list[HandFrame], list[HandFrame], np.ndarray, int]:
+    """(bottom frames, side frames, the true ᴮT_S, number of outliers) of the paper's set-up
+    watching one hand: :func:`calibration_motion` (or ``motion``: (times, states)), each
+    truth frame passed to ``shape`` first if given, both views with ``noise`` (m), the side's
+    clock ``offset`` s ahead, and a fraction ``outliers`` of the side's frames replaced by a
+    grossly wrong view (a random rigid error of 0.3–2.5 rad and σ 0.1 m, 10 mm noise)."""
+    rng = np.random.default_rng(seed)
+    t, states = motion if motion is not None else calibration_motion(seconds)
+    truth = hand_frames(states, t)
+    if shape is not None:
+        for f in truth:
+            shape(f)
+    sensors = paper_sensors()
+    a = [view(f, sensors["bottom"], noise=noise, rng=rng) for f in truth]
+    b = [view(f, sensors["side"], noise=noise, rng=rng, clock_offset=offset) for f in truth]
+    bad = rng.random(len(b)) < outliers
+    for k in np.flatnonzero(bad):
+        wrong = rigid(axis_rotation(rng.normal(size=3), rng.uniform(0.3, 2.5)),
+                      rng.normal(0.0, 0.1, 3))
+        b[k] = view(truth[k], sensors["side"] @ wrong, noise=0.01, rng=rng,
+                    clock_offset=offset)
+    return a, b, PAPER_B_T_S.copy(), int(bad.sum())

@@ -58,7 +58,9 @@ sensors' delay without timestamps); its start and end fused values are recorded.
 fused angles: its bones are turned about the palm normal by Δθ_l and then about the flexion
 axis by k·Δθ_s/3 for bone k (the difference spread evenly over MCP, PIP and DIP), keeping
 the MCP position and the bone lengths, where Δ = fused − that sensor's raw angle; so two
-identical sensors give back their input. The extended flags, grab and pinch are recomputed
+identical sensors give back their input. (Fingers 2–5 bend in the plane of w and n, so the
+rebuilt finger has the fused angles exactly; the thumb curls across the palm, out of that
+plane, and gets them to within a few degrees.) The extended flags, grab and pinch are recomputed
 from the fused geometry: extended when the MCP→tip chord is within ``extended_chord_deg``
 (40°, the performer's rule) of w; grab = clip((mean curl of fingers 2–5 − 0.05) / 0.85),
 curl = θ_s / :data:`FIST_THETA_S`; pinch = clip(1 − (d − 0.02 m) / 0.05 m), d the shortest
@@ -166,8 +168,16 @@ class FusionEvent:
 # --- features -----------------------------------------------------------------------------
 
 def _unit(v: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    n = np.sqrt(np.sum(v * v, axis=-1, keepdims=True))
     return v / np.where(n > 0.0, n, 1.0)
+
+
+_I1, _I2 = [1, 2, 0], [2, 0, 1]
+
+
+def _cross(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """x × y over the last axis, broadcasting (np.cross costs ~10× more on 5×3 arrays)."""
+    return x[..., _I1] * y[..., _I2] - x[..., _I2] * y[..., _I1]
 
 
 def _palm_axes(hand: Hand) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -175,13 +185,13 @@ def _palm_axes(hand: Hand) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     d = _unit(np.asarray(hand.direction, dtype=float))
     n = np.asarray(hand.palm_normal, dtype=float)
     n = _unit(n - float(n @ d) * d)
-    t = np.cross(d, n)
+    t = _cross(d, n)
     return d, n, (t if hand.side == "right" else -t)
 
 
 def _signed(x: np.ndarray, y: np.ndarray, axis: np.ndarray) -> np.ndarray:
     """Signed angles (rad) from rows of x to rows of y about rows of ``axis``."""
-    return np.arctan2(np.sum(axis * np.cross(x, y), axis=-1), np.sum(x * y, axis=-1))
+    return np.arctan2(np.sum(axis * _cross(x, y), axis=-1), np.sum(x * y, axis=-1))
 
 
 def _geometry(hand: Hand) -> dict[str, np.ndarray]:
@@ -192,7 +202,7 @@ def _geometry(hand: Hand) -> dict[str, np.ndarray]:
     u = _unit(seg)
     lat = np.arctan2(u[:, 0] @ t, u[:, 0] @ d)                   # (5,)
     w = np.cos(lat)[:, None] * d + np.sin(lat)[:, None] * t      # (5, 3)
-    a = _unit(np.cross(w, n))
+    a = _unit(_cross(w, n))
     flex = _signed(w, u[:, 0], a) + _signed(u[:, 0], u[:, 1], a) + _signed(u[:, 1], u[:, 2], a)
     return {"d": d, "n": n, "t": t, "joints": joints, "u": u, "length": length,
             "theta_l": lat, "theta_s": flex, "w": w, "a": a}
@@ -214,21 +224,23 @@ def palm_angle(palm_normal: np.ndarray, t_g_sensor: np.ndarray) -> float:
 def _rotate(v: np.ndarray, k: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """Rodrigues, row-wise: v cos α + (k × v) sin α + k (k·v)(1 − cos α), k unit."""
     c, s = np.cos(angle)[..., None], np.sin(angle)[..., None]
-    return v * c + np.cross(k, v) * s + k * np.sum(k * v, axis=-1, keepdims=True) * (1.0 - c)
+    return v * c + _cross(k, v) * s + k * np.sum(k * v, axis=-1, keepdims=True) * (1.0 - c)
 
 
 def rebuild_fingers(hand: Hand, theta_s: np.ndarray, theta_l: np.ndarray,
-                    extended_chord_deg: float = 40.0) -> tuple[Finger, ...]:
+                    extended_chord_deg: float = 40.0,
+                    geometry: dict[str, np.ndarray] | None = None) -> tuple[Finger, ...]:
     """``hand``'s fingers turned to the angles (θ_s, θ_l) (see the module docstring), with
-    their extended flags recomputed from the new geometry. Untracked fingers stay as they are."""
-    g = _geometry(hand)
+    their extended flags recomputed from the new geometry. Untracked fingers stay as they are.
+    ``geometry``: ``hand``'s, if already computed."""
+    g = geometry if geometry is not None else _geometry(hand)
     d, t, u, length = g["d"], g["t"], g["u"], g["length"]
     d_lat = np.nan_to_num(theta_l - g["theta_l"])
     d_flex = np.nan_to_num(theta_s - g["theta_s"])
-    k_lat = np.broadcast_to(_unit(np.cross(d, t)), (5, 3))
+    k_lat = np.broadcast_to(_unit(_cross(d, t)), (5, 3))
     u = _rotate(u, k_lat[:, None, :], np.broadcast_to(d_lat[:, None], (5, 3)))
     w = _rotate(g["w"], k_lat, d_lat)
-    a = _unit(np.cross(w, g["n"]))
+    a = _unit(_cross(w, g["n"]))
     steps = d_flex[:, None] * (np.arange(1, 4) / 3.0)[None, :]
     u = _rotate(u, np.broadcast_to(a[:, None, :], (5, 3, 3)), steps)
     joints = g["joints"].copy()
@@ -254,15 +266,14 @@ def algorithm1(status_b: np.ndarray | int, status_s: np.ndarray | int,
     of statuses (:class:`Status` values) and averages; ``palm_*`` are θ_p (rad)."""
     b = np.asarray(status_b)
     s = np.asarray(status_s)
-    mixed = np.asarray(avg_b) if palm_b <= palm_s else np.asarray(avg_s)
-    return np.select(
-        [(b == Status.STABLE) & (s == Status.STABLE),
-         (b == Status.RISING) & (s == Status.RISING),
-         (b == Status.DECLINE) & (s == Status.DECLINE),
-         s == Status.STABLE,
-         b == Status.STABLE],
-        [held, np.maximum(avg_b, avg_s), np.minimum(avg_b, avg_s), avg_b, avg_s],
-        default=mixed)
+    mixed = avg_b if palm_b <= palm_s else avg_s
+    same = np.where(b == _STABLE, held,
+                    np.where(b == _RISING, np.maximum(avg_b, avg_s), np.minimum(avg_b, avg_s)))
+    differ = np.where(s == _STABLE, avg_b, np.where(b == _STABLE, avg_s, mixed))
+    return np.where(b == s, same, differ)
+
+
+_STABLE, _RISING, _DECLINE = int(Status.STABLE), int(Status.RISING), int(Status.DECLINE)
 
 
 class _Track:
@@ -288,13 +299,13 @@ class _Track:
         energy = self.buf.var(axis=0)
         change = self.buf[(self.pos - 1) % self.n] - self.buf[self.pos]  # newest − oldest
         h = config.direction_hysteresis
-        keep_up = (self.status == Status.RISING) & (change > -h)
-        keep_down = (self.status == Status.DECLINE) & (change < h)
-        direction = np.where(keep_up, Status.RISING,
-                             np.where(keep_down, Status.DECLINE,
-                                      np.where(change >= 0.0, Status.RISING, Status.DECLINE)))
+        keep_up = (self.status == _RISING) & (change > -h)
+        keep_down = (self.status == _DECLINE) & (change < h)
+        direction = np.where(keep_up, _RISING,
+                             np.where(keep_down, _DECLINE,
+                                      np.where(change >= 0.0, _RISING, _DECLINE)))
         dynamic = ready & (energy >= config.energy_threshold)
-        self.status = np.where(dynamic, direction, Status.STABLE)
+        self.status = np.where(dynamic, direction, _STABLE)
 
     @property
     def ready(self) -> np.ndarray:
@@ -328,6 +339,7 @@ class HandFusion:
         self._hand_ids: dict[str, int] = {}
         self._next_id = 1
         self._dropped: set[str] = set()
+        self._geometry: dict[tuple[str, str], tuple[Hand, dict[str, np.ndarray]]] = {}
         self._palm_avg: dict[str, tuple[str, np.ndarray]] = {}
         self._prev_status: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.actions: list[ElementAction] = []
@@ -377,8 +389,9 @@ class HandFusion:
                 self._tracks.pop((sensor, side), None)
                 continue
             track = self._tracks.setdefault((sensor, side), _Track(self.config.window))
-            ts, tl = finger_features(hand)
-            track.update(np.concatenate([ts, tl]), self.config)
+            g = _geometry(hand)
+            self._geometry[(sensor, side)] = (hand, g)
+            track.update(np.concatenate([g["theta_s"], g["theta_l"]]), self.config)
         hands = []
         for side in ("left", "right"):
             seen = {s: h for s in live
@@ -413,7 +426,9 @@ class HandFusion:
     def _fuse_side(self, side: str, seen: Mapping[str, Hand], now: float) -> Hand:
         palm, angles = self._palm_choice(side, seen)
         ref = seen[palm]
-        raw = np.concatenate(finger_features(ref))
+        cached = self._geometry.get((palm, side))
+        geom = cached[1] if cached is not None and cached[0] is ref else _geometry(ref)
+        raw = np.concatenate([geom["theta_s"], geom["theta_l"]])
         if len(seen) == 1:
             fused = raw
             track = self._tracks.get((palm, side))
@@ -422,14 +437,15 @@ class HandFusion:
             self._active.pop(side, None)
         else:
             fused = self._algorithm(side, raw, palm, angles, now)
-        fingers = rebuild_fingers(ref, fused[:5], fused[5:], self.config.extended_chord_deg)
+        fingers = rebuild_fingers(ref, fused[:5], fused[5:], self.config.extended_chord_deg,
+                                  geom)
         if side not in self._hand_ids:
             self._hand_ids[side] = self._next_id
             self._next_id += 1
         return Hand(side=ref.side, palm_position=ref.palm_position.copy(),
                     palm_normal=ref.palm_normal.copy(), direction=ref.direction.copy(),
                     palm_velocity=ref.palm_velocity.copy(),
-                    grab_strength=_grab(fingers, fused[:5]), fingers=fingers,
+                    grab_strength=_grab(fused[:5]), fingers=fingers,
                     pinch_strength=_pinch(fingers), confidence=ref.confidence,
                     hand_id=self._hand_ids[side])
 
@@ -451,7 +467,7 @@ class HandFusion:
         drift = (first - last[1]) if last is not None and last[0] == palm else np.zeros(10)
         self._palm_avg[side] = (palm, first)
         active = self._active.get(side, np.zeros(10, dtype=bool))
-        both_stable = (stat_b == Status.STABLE) & (stat_s == Status.STABLE)
+        both_stable = (stat_b == _STABLE) & (stat_s == _STABLE)
         prev_b, prev_s = self._prev_status.get(side, (np.zeros(10, dtype=int),) * 2)
         # an action ending: the angles recorded as the status becomes stable again, by the
         # rule of the last dynamic statuses on the current averages
@@ -477,7 +493,7 @@ class HandFusion:
         return fused
 
 
-def _grab(fingers: tuple[Finger, ...], theta_s: np.ndarray) -> float:
+def _grab(theta_s: np.ndarray) -> float:
     curl = np.nan_to_num(theta_s[1:] / FIST_THETA_S, nan=0.0)
     return float(np.clip((float(np.mean(curl)) - 0.05) / 0.85, 0.0, 1.0))
 

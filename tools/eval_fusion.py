@@ -1,0 +1,109 @@
+"""Two hand sensors (issue 12): self-calibration error against the simulated truth, and the
+fusion cost per pair of frames. A skeleton: Table 2 (recognition, bottom / side / fused)
+needs the occlusion model of issue 12, step 5, and is not reproduced yet.
+
+    python tools/eval_fusion.py                # 20 calibrations of 5 s, 2000 fused pairs
+    python tools/eval_fusion.py --quick        # 3 calibrations, 300 pairs
+    python tools/eval_fusion.py --json
+
+Calibration (:func:`gesture_bridge.evaluation.fusion_experiment.calibration_trial`): the
+paper's 120° set-up, a flat hand moved and turned slowly for ``--seconds``, σ ``--noise-mm``
+on every joint coordinate of both sensors, ``--outliers`` of the side sensor's frames
+grossly wrong; error of ᴮT_S against the truth (goal: ≤ 5 mm and ≤ 1° from ≤ 10 s).
+Fusion cost (:func:`gesture_bridge.evaluation.fusion_experiment.fusion_cost`): both
+sensors' ``HandFusion.push`` per pair of frames, CPU µs of the thread (goal ≤ 50 µs), and
+the same in units of one small numpy reduction on this machine, which compares across
+machines.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from dataclasses import asdict
+
+import numpy as np
+
+from gesture_bridge.evaluation.fusion_experiment import (
+    CALIBRATION_GOAL,
+    FUSION_COST_GOAL_US,
+    calibration_trial,
+    fusion_cost,
+    numpy_floor_us,
+)
+from gesture_bridge.evaluation.stats import json_plain
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="3 calibrations, 300 fused pairs")
+    ap.add_argument("--trials", type=int, help="calibrations (default 20)")
+    ap.add_argument("--seconds", type=float, default=5.0,
+                    help="hand motion per calibration, s (default 5)")
+    ap.add_argument("--noise-mm", type=float, default=2.0,
+                    help="joint noise per coordinate, mm (default 2)")
+    ap.add_argument("--outliers", type=float, default=0.1,
+                    help="fraction of grossly wrong side frames (default 0.1)")
+    ap.add_argument("--pairs", type=int, help="fused pairs of frames timed (default 2000)")
+    ap.add_argument("--json", action="store_true", help="one JSON document")
+    args = ap.parse_args(argv)
+    trials = args.trials or (3 if args.quick else 20)
+    pairs = args.pairs or (300 if args.quick else 2000)
+
+    cal = [calibration_trial(seed, seconds=args.seconds, noise=args.noise_mm / 1000.0,
+                             outliers=args.outliers) for seed in range(trials)]
+    dt = np.array([c.translation_mm for c in cal])
+    dr = np.array([c.rotation_deg for c in cal])
+    cost = fusion_cost(pairs)
+    floor = numpy_floor_us(2000 if args.quick else 20000)
+    warm = cost[min(20, len(cost) // 10):]
+    goal_mm, goal_deg = CALIBRATION_GOAL
+    report = {
+        "calibration": {
+            "trials": trials, "seconds": args.seconds, "noise_mm": args.noise_mm,
+            "outliers": args.outliers,
+            "translation_mm": {"mean": float(dt.mean()), "max": float(dt.max())},
+            "rotation_deg": {"mean": float(dr.mean()), "max": float(dr.max())},
+            "residual_mm_mean": float(np.mean([c.residual_mm for c in cal])),
+            "pairs_used_mean": float(np.mean([c.pairs_used for c in cal])),
+            "pairs_total_mean": float(np.mean([c.pairs_total for c in cal])),
+            "solve_ms_mean": float(np.mean([c.seconds_cpu for c in cal])) * 1000.0,
+            "goal": {"mm": goal_mm, "deg": goal_deg},
+            "met": bool(dt.max() <= goal_mm and dr.max() <= goal_deg),
+            "runs": [asdict(c) for c in cal],
+        },
+        "fusion_cost_us": {
+            "pairs": int(warm.size), "p50": float(np.percentile(warm, 50)),
+            "p99": float(np.percentile(warm, 99)), "mean": float(warm.mean()),
+            "numpy_floor_us": floor, "in_numpy_floors": float(np.percentile(warm, 50)) / floor,
+            "goal": FUSION_COST_GOAL_US,
+            "met": bool(np.percentile(warm, 50) <= FUSION_COST_GOAL_US),
+        },
+    }
+    if args.json:
+        json.dump(json_plain(report), sys.stdout, indent=2)
+        print()
+        return 0
+    c, f = report["calibration"], report["fusion_cost_us"]
+    print(f"self-calibration, {trials} runs of {args.seconds:g} s, noise {args.noise_mm:g} mm, "
+          f"{args.outliers:.0%} outliers (paper's 120 deg set-up, no occlusion model)")
+    print(f"  error     translation mean {c['translation_mm']['mean']:.2f} max "
+          f"{c['translation_mm']['max']:.2f} mm   rotation mean {c['rotation_deg']['mean']:.3f}"
+          f" max {c['rotation_deg']['max']:.3f} deg   goal <= {goal_mm:g} mm, {goal_deg:g} deg:"
+          f" {'met' if c['met'] else 'NOT met'}")
+    print(f"  residual  {c['residual_mm_mean']:.2f} mm; pairs used {c['pairs_used_mean']:.0f} "
+          f"of {c['pairs_total_mean']:.0f}; solve {c['solve_ms_mean']:.0f} ms")
+    print(f"fusion cost per pair of frames, CPU ({f['pairs']} pairs): p50 {f['p50']:.0f} us, "
+          f"p99 {f['p99']:.0f} us, mean {f['mean']:.0f} us   goal <= {FUSION_COST_GOAL_US:g} us "
+          f"(p50): {'met' if f['met'] else 'NOT met'}")
+    print(f"  = {f['in_numpy_floors']:.0f} x this machine's small-numpy floor "
+          f"({floor:.1f} us for np.sum(a * a) on 5x3)")
+    print("Table 2 (recognition bottom / side / fused): not yet, needs the occlusion model "
+          "(issue 12, step 5)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
