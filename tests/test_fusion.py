@@ -305,3 +305,29 @@ def test_eval_fusion_prints_calibration_error_and_fusion_cost_as_json(capsys):
     report = json.loads(capsys.readouterr().out)
     assert report["calibration"]["met"] is True
     assert report["fusion_cost_us"]["pairs"] > 0 and report["fusion_cost_us"]["p50"] > 0.0
+
+
+def test_a_finger_one_sensor_lost_and_a_hand_only_one_sees_come_from_the_other():
+    t, curl = _close_and_open()
+    n = 60
+    frames = sim.hand_frames(_states(curl[:n], 20.0), t[:n])
+    lost = sim.hand_frames(_states(curl[:n], 20.0), t[:n])
+    for f in lost:  # the bottom sensor has no ring finger (NaN, as the Leap source gives)
+        f.hands[0].fingers[3].joints = np.full((4, 3), np.nan)
+    fusion = HandFusion(SENSORS)
+    out, _ = _feed(fusion, {"bottom": lost, "side": frames})
+    for k in range(10, n):
+        fused = out[2 * k + 1]
+        check_frame(fused)
+        ring = fused.hands[0].fingers[3]
+        assert np.all(np.isfinite(ring.joints))  # the side sensor's ring finger
+        assert finger_features(fused.hands[0])[0][3] == pytest.approx(
+            finger_features(frames[k].hands[0])[0][3], abs=math.radians(15.0))
+    assert fusion.palm_sensor("right") == "bottom"
+    # a left hand seen by the side sensor only: fused from it alone, with a fused id
+    left = sim.hand_frames(_states(np.zeros(1)), np.zeros(1), side="left")[0].hands[0]
+    both = HandFrame(timestamp=1.0, hands=(left, frames[0].hands[0]))
+    fused = fusion.push("side", both, 1.0)
+    assert [h.side for h in fused.hands] == ["left", "right"]
+    assert np.allclose(fused.hand("left").palm_position, left.palm_position)
+    assert fused.hand("left").hand_id != fused.hand("right").hand_id

@@ -11,7 +11,10 @@ Modules:
 - :mod:`.recognition`: recognition runs over recordings or seeded synthetic performers,
   with the cost of every ``feed`` (``tools/eval_recognition.py`` is its command line);
 - :mod:`.pointing_experiment`: the pointing paper's experiment through the pipeline
-  (``tools/eval_pointing.py``).
+  (``tools/eval_pointing.py``);
+- :mod:`.two_sensors`: two simulated hand sensors watching the performer's hand (the
+  multi-Leap paper's set-up, no occlusion model yet), and :mod:`.fusion_experiment`: the
+  self-calibration error and the fusion cost over it (``tools/eval_fusion.py``).
 """
 
 from .scoring import Outcome, RunScore, Tally, moving_gestures, score_run, score_stream

@@ -70,11 +70,13 @@ hand keeps one ``hand_id`` while either sensor sees that side.
 **Degrading.** A sensor whose last frame is older than ``stale_after`` s of the caller's
 clock is dropped (its windows reset, an event ``stale`` recorded, ``live`` when it
 returns); with one sensor the fused hand is that sensor's, its fingers unchanged (Δ = 0),
-flags recomputed. A hand side one sensor does not report is fused from the other alone.
+flags recomputed. A hand side one sensor does not report is fused from the other alone; a
+finger the palm sensor does not track (NaN joints) is rebuilt on the other sensor's.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 from collections.abc import Mapping
@@ -428,6 +430,13 @@ class HandFusion:
         ref = seen[palm]
         cached = self._geometry.get((palm, side))
         geom = cached[1] if cached is not None and cached[0] is ref else _geometry(ref)
+        if len(seen) == 2 and not np.all(np.isfinite(geom["theta_s"])):
+            # a finger the palm sensor lost is taken from the other sensor (both are in G)
+            other = next(h for s, h in seen.items() if s != palm)
+            ref = dataclasses.replace(ref, fingers=tuple(
+                f if np.all(np.isfinite(f.joints)) else g
+                for f, g in zip(ref.fingers, other.fingers, strict=True)))
+            geom = _geometry(ref)
         raw = np.concatenate([geom["theta_s"], geom["theta_l"]])
         if len(seen) == 1:
             fused = raw
