@@ -331,3 +331,32 @@ def test_a_finger_one_sensor_lost_and_a_hand_only_one_sees_come_from_the_other()
     assert [h.side for h in fused.hands] == ["left", "right"]
     assert np.allclose(fused.hand("left").palm_position, left.palm_position)
     assert fused.hand("left").hand_id != fused.hand("right").hand_id
+
+
+@pytest.mark.slow
+def test_fused_frames_drive_the_hand_jog_vocabulary_as_one_sensor_does():
+    from pathlib import Path
+
+    from gesture_bridge.sources.synthetic import SyntheticSource
+    from gesture_bridge.vocabulary import load_vocabulary
+
+    repo = Path(__file__).resolve().parents[1]
+    source = SyntheticSource(repo / "vocabularies" / "scripts" / "demo_hand.yaml")
+    frames = [f for f in source.iter_frames() if isinstance(f, HandFrame)]
+    rng = np.random.default_rng(3)
+    side = [sim.view(f, np.eye(4), noise=0.0015, rng=rng, frame_id="G") for f in frames]
+
+    def starts(stream):
+        rec = load_vocabulary(repo / "vocabularies" / "hand_jog.yaml").recognizer()
+        return [(e.gesture, e.t) for f in stream for e in rec.feed(f) if e.phase == "start"]
+
+    fusion = HandFusion(SENSORS)
+    fused = []
+    for fb, fs in zip(frames, side, strict=True):
+        fusion.push("bottom", fb, fb.timestamp)
+        fused.append(fusion.push("side", fs, fs.timestamp))
+    alone, together = starts(frames), starts(fused)
+    shown = [g.gesture for g in source.labels if g.gesture != "idle"]
+    assert [g for g, _ in alone] == shown
+    assert [g for g, _ in together] == shown
+    assert max(abs(a - b) for (_, a), (_, b) in zip(alone, together, strict=True)) < 0.1
