@@ -360,3 +360,14 @@ def test_fused_frames_drive_the_hand_jog_vocabulary_as_one_sensor_does():
     assert [g for g, _ in alone] == shown
     assert [g for g, _ in together] == shown
     assert max(abs(a - b) for (_, a), (_, b) in zip(alone, together, strict=True)) < 0.1
+
+
+def test_with_both_sensors_silent_the_fused_frame_has_no_hand():
+    fusion = HandFusion(SENSORS)
+    frame = sim.hand_frames(_states(np.zeros(1)), np.zeros(1))[0]
+    assert len(fusion.push("bottom", frame, 0.0).hands) == 1
+    fusion.update("side", frame, 0.05)
+    assert len(fusion.fused(0.12).hands) == 1   # side still live
+    assert fusion.fused(0.2).hands == ()        # both stale: no hand, nothing to recognize
+    assert [(e.sensor, e.kind) for e in fusion.events] == [("bottom", "stale"),
+                                                           ("side", "stale")]

@@ -11,7 +11,8 @@ paper's 120° set-up, a flat hand moved and turned slowly for ``--seconds``, σ 
 on every joint coordinate of both sensors, ``--outliers`` of the side sensor's frames
 grossly wrong; error of ᴮT_S against the truth (goal: ≤ 5 mm and ≤ 1° from ≤ 10 s).
 Fusion cost (:func:`gesture_bridge.evaluation.fusion_experiment.fusion_cost`): both
-sensors' ``HandFusion.push`` per pair of frames, CPU µs of the thread (goal ≤ 50 µs), and
+sensors' ``HandFusion.push`` per pair of frames (and the tick mode: two ``update``, one
+``fused``), CPU µs of the thread (goal ≤ 50 µs), and
 the same in units of one small numpy reduction on this machine, which compares across
 machines.
 """
@@ -57,6 +58,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     dt = np.array([c.translation_mm for c in cal])
     dr = np.array([c.rotation_deg for c in cal])
     cost = fusion_cost(pairs)
+    tick = fusion_cost(pairs, tick=True)[min(20, pairs // 10):]
     floor = numpy_floor_us(2000 if args.quick else 20000)
     warm = cost[min(20, len(cost) // 10):]
     goal_mm, goal_deg = CALIBRATION_GOAL
@@ -80,6 +82,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "numpy_floor_us": floor, "in_numpy_floors": float(np.percentile(warm, 50)) / floor,
             "goal": FUSION_COST_GOAL_US,
             "met": bool(np.percentile(warm, 50) <= FUSION_COST_GOAL_US),
+            "tick_p50": float(np.percentile(tick, 50)),
         },
     }
     if args.json:
@@ -99,7 +102,8 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"p99 {f['p99']:.0f} us, mean {f['mean']:.0f} us   goal <= {FUSION_COST_GOAL_US:g} us "
           f"(p50): {'met' if f['met'] else 'NOT met'}")
     print(f"  = {f['in_numpy_floors']:.0f} x this machine's small-numpy floor "
-          f"({floor:.1f} us for np.sum(a * a) on 5x3)")
+          f"({floor:.1f} us for np.sum(a * a) on 5x3); one fused frame per pair (update, "
+          f"update, fused): p50 {f['tick_p50']:.0f} us")
     print("Table 2 (recognition bottom / side / fused): not yet, needs the occlusion model "
           "(issue 12, step 5)")
     return 0

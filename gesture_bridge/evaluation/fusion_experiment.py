@@ -10,7 +10,8 @@ needs the occlusion model of issue 12, step 5.
   noise, gross outliers in the side sensor's frames, a clock offset);
   :func:`gesture_bridge.tracking.selfcal.calibrate_pair` is timed and its ᴮT_S compared
   with :data:`.two_sensors.PAPER_B_T_S`.
-- :func:`fusion_cost`: :meth:`HandFusion.push` of both sensors, per pair of frames, over a
+- :func:`fusion_cost`: :meth:`HandFusion.push` of both sensors (or both ``update`` and one
+  ``fused``: the tick mode), per pair of frames, over a
   hand that closes and opens while rolling 0 → 120° → 0 (so the palm sensor switches and
   every Algorithm 1 branch is visited), timed in CPU time of the calling thread
   (``time.thread_time_ns``: a loaded machine's preemptions are not the fusion's cost), beside
@@ -70,8 +71,9 @@ def calibration_trial(seed: int, *, seconds: float = 5.0, noise: float = 0.002,
         pairs_total=cal.pairs_total, seconds_cpu=elapsed)
 
 
-def fusion_cost(pairs: int = 2000, rate: float = 110.0) -> np.ndarray:
-    """CPU µs per pair of frames (bottom then side pushed) for ``pairs`` pairs."""
+def fusion_cost(pairs: int = 2000, rate: float = 110.0, *, tick: bool = False) -> np.ndarray:
+    """CPU µs per pair of frames for ``pairs`` pairs: bottom then side pushed (two fused
+    frames), or with ``tick`` both updated and one fused frame made."""
     k = np.arange(pairs)
     phase = 2.0 * math.pi * k / max(pairs, 1)
     states = np.zeros((pairs, 11))
@@ -85,8 +87,13 @@ def fusion_cost(pairs: int = 2000, rate: float = 110.0) -> np.ndarray:
         now = i / rate
         fb = HandFrame(timestamp=now, hands=f.hands)
         t0 = time.thread_time_ns()
-        fusion.push("bottom", fb, now)
-        fusion.push("side", fb, now)
+        if tick:
+            fusion.update("bottom", fb, now)
+            fusion.update("side", fb, now)
+            fusion.fused(now)
+        else:
+            fusion.push("bottom", fb, now)
+            fusion.push("side", fb, now)
         out[i] = (time.thread_time_ns() - t0) / 1000.0
     return out
 

@@ -3,8 +3,10 @@ multi-Leap paper (../shared/papers/multi-leapmotion-fusion.md, §3; reading note
 
 Pure and incremental: :meth:`HandFusion.push` takes one sensor's frame (in G, its
 calibration applied) and the caller's clock, and returns one fused :class:`HandFrame` in G,
-an ordinary frame that every recognizer reads unchanged. Nothing here sleeps or reads a
-clock; one thread calls it.
+an ordinary frame that every recognizer reads unchanged (or :meth:`HandFusion.update` per
+sensor frame and :meth:`HandFusion.fused` on the caller's tick, the reading notes' 100 Hz,
+which costs one fused frame per tick instead of one per sensor frame). Nothing here sleeps
+or reads a clock; one thread calls it.
 
 Per sensor j and hand side, every frame:
 
@@ -365,8 +367,14 @@ class HandFusion:
         return self._palm_sensor.get(side)
 
     def push(self, sensor: str, frame: HandFrame, now: float | None = None) -> HandFrame:
+        """:meth:`update` then :meth:`fused`: one fused frame per sensor frame."""
+        t = self.update(sensor, frame, now)
+        return self.fused(t, arrival_ns=frame.arrival_ns)
+
+    def update(self, sensor: str, frame: HandFrame, now: float | None = None) -> float:
         """Take ``sensor``'s ``frame`` (in G) at the caller's time ``now`` (s; default the
-        frame's timestamp: one clock for both sensors) and return the fused frame."""
+        frame's timestamp: one clock for both sensors): its features and statuses. Returns
+        the time used."""
         if sensor not in self.transforms:
             raise ValueError(f"unknown sensor {sensor!r} (fusing {', '.join(self.names)})")
         if frame.frame_id != "G":
@@ -375,6 +383,36 @@ class HandFusion:
         t = frame.timestamp if now is None else float(now)
         self._seen[sensor] = t
         self._latest[sensor] = frame
+        self._refresh(t)
+        for side in ("left", "right"):
+            hand = frame.hand(side)
+            if hand is None:
+                self._tracks.pop((sensor, side), None)
+                continue
+            track = self._tracks.setdefault((sensor, side), _Track(self.config.window))
+            g = _geometry(hand)
+            self._geometry[(sensor, side)] = (hand, g)
+            track.update(np.concatenate([g["theta_s"], g["theta_l"]]), self.config)
+        return t
+
+    def fused(self, now: float, *, arrival_ns: int = 0) -> HandFrame:
+        """The fused frame at the caller's time ``now`` from each live sensor's latest frame.
+        Algorithm 1 and the element actions advance at each call: call it after every
+        :meth:`update` (as :meth:`push` does) or on a fixed tick. No live sensor: no hands."""
+        live = self._refresh(now)
+        hands = []
+        for side in ("left", "right"):
+            seen = {s: h for s in live
+                    if (f := self._latest[s]) is not None and (h := f.hand(side)) is not None}
+            if not seen:
+                self._hand_ids.pop(side, None)
+                self._active.pop(side, None)
+                continue
+            hands.append(self._fuse_side(side, seen, now))
+        return HandFrame(timestamp=now, hands=tuple(hands), arrival_ns=arrival_ns, frame_id="G")
+
+    def _refresh(self, t: float) -> list[str]:
+        """The live sensors at ``t``; records ``stale``/``live`` events, resets dropped windows."""
         live = self.live(t)
         for s in self.names:
             if s in live and s in self._dropped:
@@ -385,26 +423,7 @@ class HandFusion:
                 self.events.append(FusionEvent(t, s, "stale"))
                 for side in ("left", "right"):
                     self._tracks.pop((s, side), None)
-        for side in ("left", "right"):
-            hand = frame.hand(side)
-            if hand is None:
-                self._tracks.pop((sensor, side), None)
-                continue
-            track = self._tracks.setdefault((sensor, side), _Track(self.config.window))
-            g = _geometry(hand)
-            self._geometry[(sensor, side)] = (hand, g)
-            track.update(np.concatenate([g["theta_s"], g["theta_l"]]), self.config)
-        hands = []
-        for side in ("left", "right"):
-            seen = {s: h for s in live
-                    if (f := self._latest[s]) is not None and (h := f.hand(side)) is not None}
-            if not seen:
-                self._hand_ids.pop(side, None)
-                self._active.pop(side, None)
-                continue
-            hands.append(self._fuse_side(side, seen, t))
-        return HandFrame(timestamp=t, hands=tuple(hands), arrival_ns=frame.arrival_ns,
-                         frame_id="G")
+        return live
 
     # -- one side
 
