@@ -371,3 +371,18 @@ def test_with_both_sensors_silent_the_fused_frame_has_no_hand():
     assert fusion.fused(0.2).hands == ()        # both stale: no hand, nothing to recognize
     assert [(e.sensor, e.kind) for e in fusion.events] == [("bottom", "stale"),
                                                            ("side", "stale")]
+
+
+def test_a_hand_that_leaves_and_comes_back_is_not_given_its_old_fingers():
+    open_hand = sim.hand_frames(_states(np.zeros(20)), np.arange(20) / RATE)
+    fist = sim.hand_frames(_states(np.ones(20)), np.arange(20) / RATE)
+    fusion = HandFusion(SENSORS)
+    _feed(fusion, {"bottom": open_hand, "side": open_hand})
+    gone = [HandFrame(timestamp=0.0, hands=())] * 3
+    _feed(fusion, {"bottom": gone, "side": gone})
+    out, stat = _feed(fusion, {"bottom": fist, "side": fist})
+    assert stat["bottom"][-1] == S
+    th = math.degrees(finger_features(out[-1].hands[0])[0][1])
+    assert th == pytest.approx(245.0, abs=1e-6)
+    ids = {h.hand_id for f in out for h in f.hands}
+    assert len(ids) == 1 and 1 not in ids  # a new hand

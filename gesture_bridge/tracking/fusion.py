@@ -404,9 +404,10 @@ class HandFusion:
         for side in ("left", "right"):
             seen = {s: h for s in live
                     if (f := self._latest[s]) is not None and (h := f.hand(side)) is not None}
-            if not seen:
-                self._hand_ids.pop(side, None)
-                self._active.pop(side, None)
+            if not seen:  # the hand is gone: what is held of it goes too
+                for state in (self._hand_ids, self._active, self._held, self._palm_avg,
+                              self._prev_status, self._palm_sensor):
+                    state.pop(side, None)
                 continue
             hands.append(self._fuse_side(side, seen, now))
         return HandFrame(timestamp=now, hands=tuple(hands), arrival_ns=arrival_ns, frame_id="G")
@@ -462,7 +463,8 @@ class HandFusion:
             track = self._tracks.get((palm, side))
             if track is not None:
                 self._held[side] = np.where(track.ready, track.avg, raw)
-            self._active.pop(side, None)
+            for state in (self._active, self._palm_avg, self._prev_status):
+                state.pop(side, None)
         else:
             fused = self._algorithm(side, raw, palm, angles, now)
         fingers = rebuild_fingers(ref, fused[:5], fused[5:], self.config.extended_chord_deg,
