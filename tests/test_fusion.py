@@ -373,16 +373,31 @@ def test_with_both_sensors_silent_the_fused_frame_has_no_hand():
                                                            ("side", "stale")]
 
 
-def test_a_hand_that_leaves_and_comes_back_is_not_given_its_old_fingers():
-    open_hand = sim.hand_frames(_states(np.zeros(20)), np.arange(20) / RATE)
-    fist = sim.hand_frames(_states(np.ones(20)), np.arange(20) / RATE)
+def test_a_hand_that_leaves_and_comes_back_is_not_given_its_old_correction():
+    # first the correction of the test above (the bottom sensor under-reports a fist by
+    # 98 deg, the side's larger value is held), then the hand leaves both sensors and comes
+    # back open to both, on a tick (both updated, then one fused frame): it comes back in
+    # both at once, and nothing of the old hand may be held or added to it
+    t, curl = _close_and_open()
+    n = 105
+    side = sim.hand_frames(_states(curl[:n], 20.0), t[:n])
+    bottom = sim.hand_frames(_states(0.6 * curl[:n], 20.0), t[:n])
+    gone = sim.hand_frames(_states(np.zeros(3)), np.zeros(3))
+    for f in gone:
+        f.hands = ()
+    back = sim.hand_frames(_states(np.zeros(20), 20.0), np.zeros(20))
     fusion = HandFusion(SENSORS)
-    _feed(fusion, {"bottom": open_hand, "side": open_hand})
-    gone = [HandFrame(timestamp=0.0, hands=())] * 3
-    _feed(fusion, {"bottom": gone, "side": gone})
-    out, stat = _feed(fusion, {"bottom": fist, "side": fist})
-    assert stat["bottom"][-1] == S
-    th = math.degrees(finger_features(out[-1].hands[0])[0][1])
-    assert th == pytest.approx(245.0, abs=1e-6)
-    ids = {h.hand_id for f in out for h in f.hands}
-    assert len(ids) == 1 and 1 not in ids  # a new hand
+    out = []
+    for k, (fb, fs) in enumerate(zip(bottom + gone + back, side + gone + back, strict=True)):
+        now = k / RATE
+        fusion.update("bottom", HandFrame(timestamp=now, hands=fb.hands), now)
+        fusion.update("side", HandFrame(timestamp=now, hands=fs.hands), now)
+        out.append(fusion.fused(now))
+    index = FEATURES.index("theta_s_index")
+    assert math.degrees(finger_features(out[n - 1].hands[0])[0][index]) == pytest.approx(245.0)
+    assert out[n].hands == ()
+    for frame in out[n + 3:]:
+        assert math.degrees(finger_features(frame.hands[0])[0][index]) == pytest.approx(
+            0.0, abs=1e-6)
+    ids = {h.hand_id for f in out[n + 3:] for h in f.hands}
+    assert len(ids) == 1 and ids != {out[0].hands[0].hand_id}  # a new hand
