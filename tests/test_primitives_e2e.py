@@ -174,7 +174,9 @@ async def test_teach_by_gesture_save_and_run_again_reaches_the_same_state(tmp_pa
     script = tmp_path / "teach.yaml"
     script.write_text("performer: {seed: 2}\nsteps:\n  - gesture: idle, for: 0.5s\n"
                       "  - gesture: DOWN, for: 0.8s\n  - gesture: idle, for: 2.0s\n"
-                      "  - gesture: LEFT, for: 0.8s\n  - gesture: idle, for: 3.0s\n")
+                      "  - gesture: LEFT, for: 0.8s\n  - gesture: idle, for: 6.0s\n")
+    # the last idle outlasts the ROTATE (about 2 s at 20 %, planned after LEFT) with room
+    # for a loaded host: a run that ends first halts it, and a halted operation is not taught
     program_path = tmp_path / "taught.yaml"
     states = []
     d = DecoderDaemon(DecoderOptions(port=0, can_channel=unique_channel()))
