@@ -15,6 +15,7 @@ from gesture_bridge.sources.replay import check_frame
 from gesture_bridge.tracking.fusion import (
     FEATURES,
     FusionConfig,
+    FusionError,
     HandFusion,
     Status,
     algorithm1,
@@ -265,11 +266,11 @@ def test_a_stalled_sensor_degrades_to_the_other_and_comes_back():
 def test_frames_not_in_G_and_unknown_sensors_are_refused():
     fusion = HandFusion(SENSORS)
     frame = sim.hand_frames(_states(np.zeros(1)), np.zeros(1))[0]
-    with pytest.raises(ValueError, match="frames in G"):
+    with pytest.raises(FusionError, match="frames in G"):
         fusion.push("bottom", sim.view(frame, SENSORS["bottom"]))
-    with pytest.raises(ValueError, match="unknown sensor"):
+    with pytest.raises(FusionError, match="unknown sensor"):
         fusion.push("top", frame)
-    with pytest.raises(ValueError, match="exactly two"):
+    with pytest.raises(FusionError, match="exactly two"):
         HandFusion({"bottom": SENSORS["bottom"]})
 
 

@@ -86,12 +86,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gesture_bridge.errors import GestureBridgeError
 from gesture_bridge.frames import FINGER_NAMES, Finger, Hand, HandFrame
 
 __all__ = [
     "FIST_THETA_S",
     "ElementAction",
     "FusionConfig",
+    "FusionError",
     "FusionEvent",
     "HandFusion",
     "Status",
@@ -107,6 +109,10 @@ FIST_THETA_S = math.radians(245.0)
 FEATURES: tuple[str, ...] = tuple(f"theta_s_{f}" for f in FINGER_NAMES) + tuple(
     f"theta_l_{f}" for f in FINGER_NAMES)
 """The 10 fused features, in their array order: θ_s then θ_l, thumb to pinky."""
+
+
+class FusionError(GestureBridgeError, ValueError):
+    """A fusion that cannot be set up, or a frame it cannot take (unknown sensor, not in G)."""
 
 
 class Status(enum.IntEnum):
@@ -135,12 +141,12 @@ class FusionConfig:
 
     def __post_init__(self) -> None:
         if self.window < 2:
-            raise ValueError(f"FusionConfig.window must be >= 2, got {self.window}")
+            raise FusionError(f"FusionConfig.window must be >= 2, got {self.window}")
         for name in ("energy_threshold", "direction_hysteresis", "palm_hysteresis_deg",
                      "stale_after", "extended_chord_deg"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
-                raise ValueError(f"FusionConfig.{name} must be finite and >= 0, got {v!r}")
+                raise FusionError(f"FusionConfig.{name} must be finite and >= 0, got {v!r}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -328,7 +334,7 @@ class HandFusion:
     def __init__(self, sensors: Mapping[str, np.ndarray],
                  config: FusionConfig | None = None) -> None:
         if len(sensors) != 2:
-            raise ValueError(f"fusion needs exactly two sensors, got {list(sensors)}")
+            raise FusionError(f"fusion needs exactly two sensors, got {list(sensors)}")
         self.names: tuple[str, str] = tuple(sensors)  # type: ignore[assignment]
         self.transforms = {k: np.asarray(v, dtype=float) for k, v in sensors.items()}
         self.config = config if config is not None else FusionConfig()
@@ -376,9 +382,9 @@ class HandFusion:
         frame's timestamp: one clock for both sensors): its features and statuses. Returns
         the time used."""
         if sensor not in self.transforms:
-            raise ValueError(f"unknown sensor {sensor!r} (fusing {', '.join(self.names)})")
+            raise FusionError(f"unknown sensor {sensor!r} (fusing {', '.join(self.names)})")
         if frame.frame_id != "G":
-            raise ValueError(f"sensor {sensor}: fusion takes frames in G, got frame_id "
+            raise FusionError(f"sensor {sensor}: fusion takes frames in G, got frame_id "
                              f"{frame.frame_id!r}; apply its calibration first")
         t = frame.timestamp if now is None else float(now)
         self._seen[sensor] = t

@@ -118,7 +118,8 @@ class SelfCalConfig:
                   ("offset", math.isfinite(self.offset)))
         for name, ok in checks:
             if not ok:
-                raise ValueError(f"SelfCalConfig.{name} = {getattr(self, name)!r} is out of range")
+                raise CalibrationError(
+                    f"SelfCalConfig.{name} = {getattr(self, name)!r} is out of range")
 
 
 @dataclass(frozen=True, slots=True)
