@@ -47,6 +47,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
 
+from decoder import protocol
 from gesture_bridge.recognizers.events import GestureEvent
 
 CommandKind = Literal["stop", "motion", "refresh", "halt", "other", "directive"]
@@ -272,7 +273,7 @@ class GestureControl:
             return self._directive(line, ev)
         prev = self._active.pop(ev.modality, None)
         replaced = f" (replaces {prev.gesture})" if prev is not None else ""
-        is_jog = line.split(" ", 1)[0].upper() == "JOG"
+        is_jog = protocol.peek_verb(line.encode())[1] == protocol.Jog.VERB
         if not is_jog:
             self.say(ev.t, f"{ev.gesture} → {line}{replaced}")
             return [Command(line, "other", ev.gesture, ev.t, ev.arrival_ns)]
