@@ -101,7 +101,9 @@ bindings:
 def test_every_shipped_vocabulary_checks_together_with_its_bases(capsys):
     from gesture_bridge.vocabulary import run_check
 
-    paths = sorted(VOCAB.glob("*.yaml"))
+    # teleop.yaml is used alone (its L clutch is a shape hand_jog's OPEN_PALM and pointing's
+    # PISTOL also make); test_teleop_kind.py checks it on its own
+    paths = sorted(p for p in VOCAB.glob("*.yaml") if p.name != "teleop.yaml")
     assert VOCAB / "body_jog.yaml" in paths and VOCAB / "dashboard_assembly.yaml" in paths
     errors, warnings = check_vocabularies(paths)
     assert errors == [] and warnings == []

@@ -23,8 +23,9 @@
 #   thumb and index curled), so closing the gripper never stops the robot. A resting hand
 #   whose thumb and index sit on their flags' edges can still clutch (the performer's
 #   `rest`): what then moves is the hand's drift times the map's scale.
-# - Checked with the other vocabularies it warns that CLUTCH and TUCKED_FIST overlap hand_jog's
-#   FIST, OPEN_PALM and PISTOL: a teleop session uses this file alone.
+# - This file is used alone: checked with the others, CLUTCH overlaps hand_jog's OPEN_PALM
+#   and pointing's PISTOL (an open hand and the pistol have thumb and index out) and
+#   TUCKED_FIST hand_jog's FIST (tests/test_vocabulary_extends.py leaves it out).
 # - workspace: fit (the default here) scales the Leap interaction box onto a box in front
 #   of the arm (2.34 mm of tool per mm of palm; printed when the controller starts), so a
 #   hand at up to ~0.1 m/s keeps the tool under the 250 mm/s reduced-speed cap. paper is
