@@ -134,6 +134,9 @@ def test_a_refused_servo_or_a_lost_one_halts():
     [cmd] = m.on_frame(frame(0.02, hand(x=0.01)))
     [halt] = m.on_lost(cmd, "no reply within 0.5 s")
     assert halt.line == "HALT" and m.state("left") == "idle"
+    m = Teleop([TeleopSpec("TELEOP", "CLUTCH")], arm="left")   # the STATE lost: not engaged
+    [ask] = m.on_event(clutch(0.0))
+    assert m.on_lost(ask, "connection lost") == [] and m.state("left") == "idle"
 
 
 def test_a_stop_gesture_ends_teleop_without_a_command_of_its_own():

@@ -263,9 +263,12 @@ class Teleop:
     def on_lost(self, cmd: Command, why: str) -> list[Command]:
         """One of this machine's commands got no reply (timeout, connection lost)."""
         req = p.parse_request(cmd.line)
-        arm = getattr(req, "arm", None)
-        a = self.arms.get(arm) if isinstance(arm, str) else None
-        if a is None or not isinstance(req, (p.Servo, p.State)):
+        if isinstance(req, p.State):  # the anchoring arm of that teleop gesture
+            a = next((a for a in self.arms.values()
+                      if a.state == "anchoring" and a.spec.name == cmd.gesture), None)
+        else:
+            a = self.arms.get(req.arm) if isinstance(req, p.Servo) else None
+        if a is None:
             return []
         return self._end(a, cmd.t, cmd.origin_ns, f"{req.VERB} lost ({why})")
 
