@@ -402,3 +402,15 @@ def test_a_hand_that_leaves_and_comes_back_is_not_given_its_old_correction():
             0.0, abs=1e-6)
     ids = {h.hand_id for f in out[n + 3:] for h in f.hands}
     assert len(ids) == 1 and ids != {out[0].hands[0].hand_id}  # a new hand
+
+
+def test_without_a_time_given_the_arrival_clock_is_used_not_the_sensors_own():
+    # the two sensors' clocks are 100 s apart; their frames arrive 5 ms apart locally
+    frame = sim.hand_frames(_states(np.zeros(1)), np.zeros(1))[0]
+    fusion = HandFusion(SENSORS)
+    a = fusion.push("bottom", HandFrame(timestamp=3.0, hands=frame.hands,
+                                        arrival_ns=1_000_000_000))
+    b = fusion.push("side", HandFrame(timestamp=103.0, hands=frame.hands,
+                                      arrival_ns=1_005_000_000))
+    assert (a.timestamp, b.timestamp) == pytest.approx((1.0, 1.005))
+    assert fusion.live(1.005) == ["bottom", "side"]

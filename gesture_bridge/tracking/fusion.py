@@ -378,15 +378,20 @@ class HandFusion:
         return self.fused(t, arrival_ns=frame.arrival_ns)
 
     def update(self, sensor: str, frame: HandFrame, now: float | None = None) -> float:
-        """Take ``sensor``'s ``frame`` (in G) at the caller's time ``now`` (s; default the
-        frame's timestamp: one clock for both sensors): its features and statuses. Returns
-        the time used."""
+        """Take ``sensor``'s ``frame`` (in G) at the caller's time ``now`` (s): its features
+        and statuses. Returns the time used. ``now`` defaults to the frame's arrival time
+        (``arrival_ns``, the local monotonic clock every source stamps, common to both
+        sensors), or, for a frame without one (0: read with ``iter_frames``), its sensor
+        timestamp, which is right only when both sensors share a clock (one recording)."""
         if sensor not in self.transforms:
             raise FusionError(f"unknown sensor {sensor!r} (fusing {', '.join(self.names)})")
         if frame.frame_id != "G":
             raise FusionError(f"sensor {sensor}: fusion takes frames in G, got frame_id "
                              f"{frame.frame_id!r}; apply its calibration first")
-        t = frame.timestamp if now is None else float(now)
+        if now is not None:
+            t = float(now)
+        else:
+            t = frame.arrival_ns * 1e-9 if frame.arrival_ns > 0 else frame.timestamp
         self._seen[sensor] = t
         self._latest[sensor] = frame
         self._refresh(t)
@@ -402,7 +407,9 @@ class HandFusion:
         return t
 
     def fused(self, now: float, *, arrival_ns: int = 0) -> HandFrame:
-        """The fused frame at the caller's time ``now`` from each live sensor's latest frame.
+        """The fused frame at the caller's time ``now`` from each live sensor's latest frame;
+        its ``timestamp`` is ``now`` (the sensors' own clocks differ, so the fused frame keeps
+        the one clock its caller fuses on).
         Algorithm 1 and the element actions advance at each call: call it after every
         :meth:`update` (as :meth:`push` does) or on a fixed tick. No live sensor: no hands."""
         live = self._refresh(now)
