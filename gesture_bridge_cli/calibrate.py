@@ -9,6 +9,8 @@ the pairs used are printed, and the cell file ``-o`` gets
       A: {matrix: T_G_A}            # kept from the base cell, else A's default
       B: {matrix: T_G_A · ᴬT_B}
 
+``--offset-ms auto`` finds B's clock offset first
+(:func:`gesture_bridge.tracking.selfcal.estimate_clock_offset`, from the palm speed).
 T_G_A is the base cell's entry for A if it has one, else the default transform of the
 coordinate frame A's frames are in (``leap``: LEAP_TO_G; ``G``: identity). The base cell is
 ``--cell`` if given, else ``-o`` if it exists (its other keys are kept; PyYAML rewrites it
@@ -21,6 +23,7 @@ command reports success. Exit 0 on success, 1 when the data cannot determine the
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime as _dt
 import sys
 from pathlib import Path
@@ -88,6 +91,7 @@ def main(args: argparse.Namespace, out: TextIO | None = None, err: TextIO | None
         SelfCalConfig,
         SelfCalibrationError,
         calibrate_pair,
+        estimate_clock_offset,
     )
 
     prog = "gesture-bridge calibrate"
@@ -95,8 +99,13 @@ def main(args: argparse.Namespace, out: TextIO | None = None, err: TextIO | None
         named = [parse_named_source(s) for s in args.source]
         if len(named) != 2 or named[0][0] == named[1][0]:
             raise ValueError("give exactly two --source NAME=SPEC with different names")
-        config = SelfCalConfig(tolerance=args.tolerance_ms / 1000.0,
-                               offset=args.offset_ms / 1000.0, min_pairs=args.min_pairs)
+        auto = str(args.offset_ms).strip().lower() == "auto"
+        try:
+            offset_ms = 0.0 if auto else float(args.offset_ms)
+        except ValueError:
+            raise ValueError(f"--offset-ms {args.offset_ms!r}: a number of ms or auto") from None
+        config = SelfCalConfig(tolerance=args.tolerance_ms / 1000.0, offset=offset_ms / 1000.0,
+                               min_pairs=args.min_pairs)
         output = Path(args.output)
         base = Path(args.cell) if args.cell else (output if output.exists() else None)
         base_cell = Cell.from_yaml(base) if base is not None else None
@@ -110,6 +119,11 @@ def main(args: argparse.Namespace, out: TextIO | None = None, err: TextIO | None
         print(f"{prog}: source {empty} has no hand frames", file=err)
         return 2
     try:
+        if auto:
+            offset = estimate_clock_offset(frames_a, frames_b)
+            config = dataclasses.replace(config, offset=offset)
+            print(f"clock offset {name_b} - {name_a}: {offset * 1000:.1f} ms (from the palm "
+                  "speed)", file=out)
         result = calibrate_pair(frames_a, frames_b, config)
     except SelfCalibrationError as e:
         print(f"{prog}: cannot calibrate {name_b} to {name_a} ({e.reason}): {e}", file=err)

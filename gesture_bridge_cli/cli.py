@@ -324,8 +324,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "the output file if it exists")
     p.add_argument("--tolerance-ms", type=float, default=5.0,
                    help="largest timestamp gap of a pair, ms (default 5)")
-    p.add_argument("--offset-ms", type=float, default=0.0,
-                   help="B's clock minus A's, ms (default 0)")
+    p.add_argument("--offset-ms", default="0", metavar="MS|auto",
+                   help="B's clock minus A's, ms (default 0); auto: found from the palm "
+                        "speed both sensors see")
     p.add_argument("--min-pairs", type=int, default=100,
                    help="fewest usable pairs (default 100)")
     p.set_defaults(func=_calibrate)

@@ -18,6 +18,7 @@ from gesture_bridge.tracking.selfcal import (
     SelfCalConfig,
     SelfCalibrationError,
     calibrate_pair,
+    estimate_clock_offset,
     kabsch,
     pair_frames,
     rotation_angle,
@@ -217,3 +218,37 @@ def test_calibrate_needs_two_named_sources(tmp_path, capsys):
     rc = cli.main(["calibrate", "--source", f"replay:{pa}", "--source", f"b=replay:{pa}",
                    "-o", str(tmp_path / "c.yaml")])
     assert rc == 2 and "NAME=SPEC" in capsys.readouterr().err
+
+
+def test_the_clock_offset_is_found_from_the_palm_speed_and_then_calibrates():
+    a, b, truth, _ = _views(seconds=3.0, noise=0.001, offset=0.2371, outliers=0.1)
+    offset = estimate_clock_offset(a, b)
+    # a slow hand's speed is smooth, so the peak is broad (seeds 1-3 at 0-20 % outliers:
+    # within 18 ms); 25 ms at the hand's 60 mm/s is 1.5 mm, and the pairs still agree
+    assert offset == pytest.approx(0.2371, abs=0.025)
+    dt, dr = _errors(calibrate_pair(a, b, SelfCalConfig(offset=offset)).transform, truth)
+    assert dt <= 5.0 and dr <= 1.0
+
+
+def test_a_still_hand_gives_no_clock_match():
+    t = np.arange(0.0, 2.0, 1 / 110)
+    states = np.tile(sim.calibration_motion(1.0)[1][0], (t.size, 1))
+    a, b, _, _ = _views(motion=(t, states), noise=0.001)
+    with pytest.raises(SelfCalibrationError) as e:
+        estimate_clock_offset(a, b)
+    assert e.value.reason == "no_clock_match"
+
+
+def test_calibrate_finds_the_clock_offset_when_asked(tmp_path, capsys):
+    pa, pb, truth = _recordings(tmp_path, seconds=3.0, offset=0.3)
+    out = tmp_path / "cell.yaml"
+    rc = cli.main(["calibrate", "--source", f"bottom=replay:{pa}", "--source",
+                   f"side=replay:{pb}", "-o", str(out), "--offset-ms", "auto"])
+    printed = capsys.readouterr()
+    assert rc == 0, printed.err
+    assert "clock offset side - bottom" in printed.out
+    cell = Cell.from_yaml(out)
+    dt, dr = _errors(np.linalg.inv(cell.sensors["bottom"]) @ cell.sensors["side"], truth)
+    assert dt <= 5.0 and dr <= 1.0
+    assert cli.main(["calibrate", "--source", f"bottom=replay:{pa}", "--source",
+                     f"side=replay:{pb}", "-o", str(out), "--offset-ms", "soon"]) == 2

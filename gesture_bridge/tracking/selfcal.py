@@ -9,7 +9,8 @@ frame fits, so here (issue 12):
 1. **Pairing** (:func:`pair_frames`). Frames of A and B are matched by timestamp,
    ``t_B − offset`` nearest ``t_A`` within ``tolerance`` (default 5 ms), each frame used at
    most once. ``offset`` is B's clock minus A's when the two clocks differ (recordings of
-   independent sensors).
+   independent sensors); :func:`estimate_clock_offset` finds it from the palm speed, which
+   is the same seen from either sensor.
 2. **Points** (:func:`pair_points`). For every hand side seen by both sensors in a pair:
    the palm position and the MCP, PIP, DIP and tip of the five fingers (21 points a hand),
    those finite in both. The hand need not be rigid over time: within one pair both
@@ -37,6 +38,8 @@ Refusals (:class:`SelfCalibrationError`, with ``reason`` one of :data:`REASONS`)
   (different hands, a wrong clock offset, a side mix-up);
 - ``degenerate``: the inlier points are (nearly) collinear, so a rotation about their line
   is free (``min_spread_mm`` along the second principal axis);
+- ``no_clock_match`` (:func:`estimate_clock_offset` only): the palm speeds seen by the two
+  sensors do not correlate at any lag;
 - ``no_motion``: the hand neither moved (palm travel, the largest extent of the palm
   positions, below ``min_travel``) nor rotated (largest angle of a palm normal from their
   mean below ``min_rotation_deg``): every pair then repeats one pose, and a pose-dependent
@@ -65,13 +68,14 @@ __all__ = [
     "SelfCalibration",
     "SelfCalibrationError",
     "calibrate_pair",
+    "estimate_clock_offset",
     "kabsch",
     "pair_frames",
     "pair_points",
     "rotation_angle",
 ]
 
-REASONS = ("too_few_pairs", "no_consensus", "degenerate", "no_motion")
+REASONS = ("too_few_pairs", "no_consensus", "degenerate", "no_motion", "no_clock_match")
 
 
 class SelfCalibrationError(CalibrationError):
@@ -216,6 +220,80 @@ def pair_points(fa: HandFrame, fb: HandFrame) -> tuple[np.ndarray, np.ndarray]:
     xa, xb = np.concatenate(pa), np.concatenate(pb)
     ok = np.all(np.isfinite(xa), axis=1) & np.all(np.isfinite(xb), axis=1)
     return xa[ok], xb[ok]
+
+
+def _palm_speed(frames: Sequence[HandFrame], step: float = 0.005,
+                baseline: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
+    """(times, palm speeds m/s) on a ``step`` grid: the palm position median-filtered over 9
+    frames, resampled, averaged over ``baseline`` s, and differenced over ``baseline`` s (raw
+    110 Hz differences are all noise for a slowly moving hand)."""
+    t, p = [], []
+    for f in frames:
+        if f.hands and np.all(np.isfinite(f.hands[0].palm_position)):
+            t.append(f.timestamp)
+            p.append(f.hands[0].palm_position)
+    ta = np.array(t)
+    if ta.size < 3 or not np.all(np.diff(ta) > 0.0) or ta[-1] - ta[0] < 4 * baseline:
+        return np.empty(0), np.empty(0)
+    # a running median over 9 frames first: a mistracked frame must not become a speed spike
+    pa = np.median(np.lib.stride_tricks.sliding_window_view(np.array(p), 9, axis=0), axis=-1) \
+        if len(p) >= 9 else np.array(p)
+    ta = ta[4:len(ta) - 4] if len(p) >= 9 else ta
+    grid = np.arange(ta[0], ta[-1], step)
+    n = max(1, int(round(baseline / step)))
+    box = np.ones(n) / n
+    smooth = np.stack([np.convolve(np.interp(grid, ta, pa[:, k]), box, mode="valid")
+                       for k in range(3)], axis=1)
+    centre = grid[(n - 1) // 2:(n - 1) // 2 + len(smooth)]
+    speed = np.linalg.norm(smooth[n:] - smooth[:-n], axis=1) / (n * step)
+    return centre[n // 2:n // 2 + len(speed)], speed
+
+
+def _lag_scores(ta: np.ndarray, va: np.ndarray, tb: np.ndarray, vb: np.ndarray,
+                lags: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    sa = np.interp(grid, ta, va)
+    out = np.full(lags.size, -np.inf)
+    for i, lag in enumerate(lags):
+        g = grid + lag
+        m = (g >= tb[0]) & (g <= tb[-1])
+        if m.sum() < grid.size // 2:
+            continue
+        x, y = sa[m], np.interp(g[m], tb, vb)
+        sx, sy = x.std(), y.std()
+        if sx > 0.0 and sy > 0.0:
+            out[i] = float(np.mean((x - x.mean()) * (y - y.mean())) / (sx * sy))
+    return out
+
+
+def estimate_clock_offset(frames_a: Sequence[HandFrame], frames_b: Sequence[HandFrame], *,
+                          max_offset: float = 1.0, resolution: float = 0.0005,
+                          min_correlation: float = 0.8) -> float:
+    """B's clock minus A's (s), from the hand's palm speed, which a rigid transform between
+    the sensors does not change: the lag within ±``max_offset`` that best correlates the two
+    speed profiles (Pearson, over at least half of A's span), found on a 5 ms grid and refined
+    to ``resolution``. Raises :class:`SelfCalibrationError` (``no_clock_match``) when the
+    best correlation is below ``min_correlation`` (a hand that did not move, or two
+    different motions)."""
+    ta, va = _palm_speed(frames_a)
+    tb, vb = _palm_speed(frames_b)
+    if ta.size < 10 or tb.size < 10:
+        raise SelfCalibrationError("no_clock_match", "too few frames with a hand (or not in "
+                                   "time order) to match the two sensors' clocks")
+    grid = np.arange(ta[0], ta[-1], 0.005)
+    coarse = np.arange(-max_offset, max_offset + 1e-12, 0.005)
+    scores = _lag_scores(ta, va, tb, vb, coarse, grid)
+    best = float(coarse[int(np.argmax(scores))])
+    fine = np.arange(best - 0.005, best + 0.005 + 1e-12, resolution)
+    fine_scores = _lag_scores(ta, va, tb, vb, fine, np.arange(ta[0], ta[-1], resolution))
+    k = int(np.argmax(fine_scores))
+    peak = float(fine_scores[k])
+    if not peak >= min_correlation:
+        raise SelfCalibrationError(
+            "no_clock_match",
+            f"the two sensors' palm speeds correlate at most {max(peak, -1.0):.2f} (need "
+            f"{min_correlation:g}) within ±{max_offset:g} s: move the hand more, or give the "
+            "offset")
+    return float(fine[k])
 
 
 # --- the estimate ------------------------------------------------------------------------
