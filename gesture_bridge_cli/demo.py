@@ -382,6 +382,29 @@ def _best_lag(track: ToolTrack, sent: np.ndarray, targets: np.ndarray
     return float(shifts[k] / 1e9), errs[k], errs[0]
 
 
+def _true_targets(ctl: ControllerDaemon, performer, servos) -> dict[int, np.ndarray]:
+    """Per SERVO record (by id): the target the noise-free hand maps to, through the same
+    workspace map from the same anchor (each engagement's first SERVO: its target and the
+    true palm then)."""
+    teleop = ctl.teleop
+    assert teleop is not None
+    rt = teleop.sensor_rotation.T
+    out: dict[int, np.ndarray] = {}
+    halts = sorted(r.sent_ns for r in ctl.report.commands if r.command.kind == "halt")
+    first: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    t = np.array([r.command.t for r, _ in servos])
+    palms = performer.hand_geometry(t)[0].palm if len(t) else np.zeros((0, 3))
+    for (rec, req), palm in zip(servos, palms, strict=True):
+        k = int(np.searchsorted(halts, rec.sent_ns))  # which engagement
+        spec = next(s for s in teleop.specs if s.name == rec.command.gesture)
+        ws = teleop.maps[spec.workspace]
+        if k not in first:
+            first[k] = (np.array(req.xyz), palm)
+        xyz0, palm0 = first[k]
+        out[id(rec)] = xyz0 + ws.displacement(1000.0 * (rt @ (palm - palm0)))
+    return out
+
+
 async def run_teleop_demo(robot: str = "baxter", filter: str = "paper_leap_ur10") -> int:
     """The performer teleoperates one arm (vocabularies/teleop.yaml, the paper's filter):
     per phase the mapped target vs the tool the drives report, the tracking lag, the
@@ -398,7 +421,8 @@ async def run_teleop_demo(robot: str = "baxter", filter: str = "paper_leap_ur10"
     arm = "left" if robot == "baxter" else "arm"
     print(f"== Teleoperation: {script.relative_to(ROOT)} with {vocab.relative_to(ROOT)} "
           f"on {robot} (arm {arm}) ==")
-    labels = Performer(load_script(script)).labels
+    performer = Performer(load_script(script))  # the source's, frame for frame: the truth
+    labels = performer.labels
     async with _decoder(robot) as port:
         setup = DecoderLink("127.0.0.1", port)
         await setup.start()
@@ -422,13 +446,15 @@ async def run_teleop_demo(robot: str = "baxter", filter: str = "paper_leap_ur10"
     halts = [r for r in report.commands if r.teleop and r.command.kind == "halt"]
     print(f"\n{len(servos)} SERVOs streamed ({len(refused)} refused), {len(halts)} teleop "
           f"HALTs; the tool path from {len(track.t)} STATE events")
-    print(f"{'phase':13} {'SERVOs':>6} {'target path':>11} {'lag ms':>7} {'RMS err':>8} "
-          f"{'no-lag err':>10} {'end err':>8} {'grip cmd':>9} {'grip now':>9}")
+    truth = _true_targets(ctl, performer, servos)
+    print(f"{'phase':13} {'SERVOs':>6} {'target path':>11} {'vs truth':>8} {'lag ms':>7} "
+          f"{'RMS err':>8} {'no-lag err':>10} {'end err':>8} {'grip cmd':>9} {'grip now':>9}")
     ok = bool(servos) and not refused and len(track.t) > 0
     for lab in labels:
         if lab.gesture not in TELEOP_ACTS or lab.gesture in ("clutch", "unclutch"):
             continue
         rows = [(r, s) for r, s in servos if lab.start <= r.command.t <= lab.end]
+        true = np.array([truth[id(r)] for r, _ in rows]).reshape(-1, 3)
         if len(rows) < 2:
             print(f"{lab.gesture:13} {len(rows):6d}  (not engaged)")
             ok = False
@@ -442,7 +468,9 @@ async def run_teleop_demo(robot: str = "baxter", filter: str = "paper_leap_ur10"
         grip_now = track.grip_at(sent[-1] + 0.6e9)
         gcmd = f"{grip * 1e3:7.1f}mm" if grip is not None else "        -"
         gnow = f"{grip_now * 1e3:7.1f}mm" if np.isfinite(grip_now) else "        -"
-        print(f"{lab.gesture:13} {len(rows):6d} {length * 1e3:9.0f}mm {lag * 1e3:7.0f} "
+        vs_truth = float(np.sqrt(np.mean(np.sum((targets - true) ** 2, axis=1))))
+        print(f"{lab.gesture:13} {len(rows):6d} {length * 1e3:9.0f}mm {vs_truth * 1e3:6.1f}mm "
+              f"{lag * 1e3:7.0f} "
               f"{err * 1e3:6.1f}mm {err0 * 1e3:8.1f}mm {end * 1e3:6.1f}mm {gcmd} {gnow}")
     lost = next((lab for lab in labels if lab.gesture == "away"), None)
     if lost is not None:
@@ -454,9 +482,10 @@ async def run_teleop_demo(robot: str = "baxter", filter: str = "paper_leap_ur10"
         else:
             print(f"hand lost (out of view from {lost.start:.2f} s): HALT at "
                   f"{halt.command.t:.2f} s sensor time, {halt.reply}")
-    print("RMS err: tool vs mapped target over the phase at the best lag (the tool path "
-          "shifted by it); end err: 0.6 s after the last target; grip: the last commanded "
-          "opening and the reported one")
+    print("vs truth: the targets streamed vs the noise-free hand mapped the same way (sensor "
+          "noise and filter); RMS err: tool vs target over the phase at the best lag (the "
+          "tool path shifted by it); end err: 0.6 s after the last target; grip: the last "
+          "commanded opening and the reported one")
     return 0 if ok else 1
 
 
