@@ -252,3 +252,13 @@ def test_calibrate_finds_the_clock_offset_when_asked(tmp_path, capsys):
     assert dt <= 5.0 and dr <= 1.0
     assert cli.main(["calibrate", "--source", f"bottom=replay:{pa}", "--source",
                      f"side=replay:{pb}", "-o", str(out), "--offset-ms", "soon"]) == 2
+
+
+def test_a_sensor_that_sees_the_hand_larger_shows_in_the_hand_scale():
+    a, b, _, _ = _views(seconds=2.0, noise=0.0005)
+    assert calibrate_pair(a, b).hand_scale == pytest.approx(1.0, abs=0.005)
+    for f in b:  # B's tracker fits a hand 5 % larger, about its palm
+        for h in f.hands:
+            for finger in h.fingers:
+                finger.joints = h.palm_position + 1.05 * (finger.joints - h.palm_position)
+    assert calibrate_pair(a, b).hand_scale == pytest.approx(1 / 1.05, abs=0.005)

@@ -145,12 +145,17 @@ class SelfCalibration:
     """Palm travel over the inlier pairs, m."""
     rotation_deg: float
     """Palm rotation span over the inlier pairs, degrees."""
+    hand_scale: float = 1.0
+    """A's hand size over B's (least squares over each inlier pair's points about their own
+    centroid, after R): 1 when both sensors measure the hand alike. Kabsch assumes 1; two
+    trackers fitting different hand models show here, not in the transform."""
 
     def summary(self) -> str:
         """One line for a console."""
         return (f"residual {self.residual_mm:.2f} mm / {self.residual_deg:.2f} deg over "
                 f"{self.pairs_used} of {self.pairs_total} pairs ({self.points_used} points; "
-                f"palm travel {self.travel * 1000:.0f} mm, rotation {self.rotation_deg:.0f} deg)")
+                f"palm travel {self.travel * 1000:.0f} mm, rotation {self.rotation_deg:.0f} deg;"
+                f" hand scale A/B {self.hand_scale:.3f})")
 
 
 # --- maths -------------------------------------------------------------------------------
@@ -404,6 +409,13 @@ def calibrate_pair(frames_a: Sequence[HandFrame], frames_b: Sequence[HandFrame],
         np.sum((b[sel] @ t[:3, :3].T + t[:3, 3] - a[sel]) ** 2, axis=1)))) * 1000.0
     angles = [rotation_angle(kabsch(pts_b[i], pts_a[i])[:3, :3] @ t[:3, :3].T) for i in idx]
     residual_deg = math.degrees(math.sqrt(float(np.mean(np.square(angles)))))
+    num = den = 0.0
+    for i in idx:
+        ca, cb = pts_a[i] - pts_a[i].mean(axis=0), pts_b[i] - pts_b[i].mean(axis=0)
+        rb = cb @ t[:3, :3].T
+        num += float(np.sum(ca * rb))
+        den += float(np.sum(rb * rb))
     return SelfCalibration(transform=t, residual_mm=residual_mm, residual_deg=residual_deg,
                            pairs_used=int(inliers.sum()), pairs_total=n,
-                           points_used=int(sel.sum()), travel=travel, rotation_deg=rotation)
+                           points_used=int(sel.sum()), travel=travel, rotation_deg=rotation,
+                           hand_scale=num / den if den > 0.0 else math.nan)
