@@ -213,7 +213,9 @@ def _geometry(hand: Hand) -> dict[str, np.ndarray]:
     lat = np.arctan2(u[:, 0] @ t, u[:, 0] @ d)                   # (5,)
     w = np.cos(lat)[:, None] * d + np.sin(lat)[:, None] * t      # (5, 3)
     a = _unit(_cross(w, n))
-    flex = _signed(w, u[:, 0], a) + _signed(u[:, 0], u[:, 1], a) + _signed(u[:, 1], u[:, 2], a)
+    # MCP, PIP and DIP at once: from (w, u1, u2) to (u1, u2, u3) about a
+    prev = np.concatenate([w[:, None, :], u[:, :2]], axis=1)
+    flex = np.sum(_signed(prev, u, a[:, None, :]), axis=1)
     return {"d": d, "n": n, "t": t, "joints": joints, "u": u, "length": length,
             "theta_l": lat, "theta_s": flex, "w": w, "a": a}
 
@@ -247,12 +249,12 @@ def rebuild_fingers(hand: Hand, theta_s: np.ndarray, theta_l: np.ndarray,
     d, t, u, length = g["d"], g["t"], g["u"], g["length"]
     d_lat = np.nan_to_num(theta_l - g["theta_l"])
     d_flex = np.nan_to_num(theta_s - g["theta_s"])
-    k_lat = np.broadcast_to(_unit(_cross(d, t)), (5, 3))
-    u = _rotate(u, k_lat[:, None, :], np.broadcast_to(d_lat[:, None], (5, 3)))
-    w = _rotate(g["w"], k_lat, d_lat)
+    k_lat = _unit(_cross(d, t))
+    turned = _rotate(np.concatenate([u, g["w"][:, None, :]], axis=1), k_lat, d_lat[:, None])
+    u, w = turned[:, :3], turned[:, 3]
     a = _unit(_cross(w, g["n"]))
     steps = d_flex[:, None] * (np.arange(1, 4) / 3.0)[None, :]
-    u = _rotate(u, np.broadcast_to(a[:, None, :], (5, 3, 3)), steps)
+    u = _rotate(u, a[:, None, :], steps)
     joints = g["joints"].copy()
     joints[:, 1:] = joints[:, :1] + np.cumsum(u * length[..., None], axis=1)
     chord = _unit(joints[:, 3] - joints[:, 0])
@@ -489,7 +491,8 @@ class HandFusion:
                     palm_normal=ref.palm_normal.copy(), direction=ref.direction.copy(),
                     palm_velocity=ref.palm_velocity.copy(),
                     grab_strength=_grab(fused[:5]), fingers=fingers,
-                    pinch_strength=_pinch(fingers), confidence=ref.confidence,
+                    pinch_strength=_pinch(np.stack([f.tip for f in fingers])),
+                    confidence=ref.confidence,
                     hand_id=self._hand_ids[side])
 
     def _algorithm(self, side: str, raw: np.ndarray, palm: str, angles: Mapping[str, float],
@@ -541,8 +544,7 @@ def _grab(theta_s: np.ndarray) -> float:
     return float(np.clip((float(np.mean(curl)) - 0.05) / 0.85, 0.0, 1.0))
 
 
-def _pinch(fingers: tuple[Finger, ...]) -> float:
-    tips = np.stack([f.tip for f in fingers])
+def _pinch(tips: np.ndarray) -> float:
     dist = np.linalg.norm(tips[1:] - tips[0], axis=1)
     if not np.any(np.isfinite(dist)):
         return 0.0
