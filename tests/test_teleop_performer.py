@@ -1,5 +1,5 @@
 """The performer's teleop acts: continuous trajectories with ground truth (the noise-free
-hand), the L clutch held through them and released by unclutch, as the teleop vocabulary's
+hand), the L clutch (thumb and index out, pinky curled) held through them and released by unclutch, as the teleop vocabulary's
 recognizer sees it."""
 
 from __future__ import annotations
@@ -65,8 +65,8 @@ def test_reach_and_grasp_reaches_closes_and_lifts_with_the_clutch_held(perf):
     g = perf.hand_geometry(np.array([lab.start, lab.end]))[0]
     d = g.palm[1] - g.palm[0]
     assert d[1] == pytest.approx(0.08, abs=0.015) and d[2] == pytest.approx(0.05, abs=0.015)
-    assert g.grab[0] < 0.1 and g.grab[1] > 0.75
-    assert g.extended[:, :2].all()  # thumb and index out: the clutch
+    assert g.grab[0] < 0.3 and g.grab[1] > 0.7  # the teleop dead band: open, then closed
+    assert g.extended[:, :2].all() and not g.extended[:, 4].any()  # the L: the clutch
 
 
 def test_the_teleop_vocabulary_sees_one_clutch_from_clutch_to_unclutch(perf):

@@ -1,8 +1,8 @@
 # Hand teleoperation (Leap Motion): the Leap/UR10 client-server paper
 # (../shared/papers/leap-client-server-ur10.md, §3; issue 11). One hand drives the tool
-# continuously while its thumb and index are held out (an "L"):
+# continuously while its thumb and index are held out and its pinky curled (an "L"):
 #
-#   CLUTCH   thumb and index extended, held 200 ms: engaged. Engaging anchors the hand and the
+#   CLUTCH   thumb and index extended, pinky curled, held 200 ms: engaged. Engaging anchors the hand and the
 #            tool where they are, so the motion is relative (let go, move the hand back,
 #            clutch again: re-gripping the air). Either tucked again (150 ms)
 #            disengages: the arm halts at once.
@@ -16,13 +16,15 @@
 # - The paper has no clutch (its palm maps absolutely, eq. 16-18). Ours is the "L", not
 #   a pinch or the thumb alone: a relaxed hand over the sensor pinches (thumb tip by a
 #   finger tip) and has its thumb out most of the time (the performer's idle hand: 88 %
-#   and 66 % of frames), its index bent (never extended). The middle, ring and pinky stay
-#   free for the grab strength (the mean curl of index..pinky): with the index out it
-#   reaches about 0.8 at a fist, so the dead band is 0.25 (μ ≥ 0.75 closes the gripper,
-#   μ ≤ 0.25 opens it fully). A grasp with the L held is no STOP (TUCKED_FIST needs the
-#   thumb and index curled), so closing the gripper never stops the robot. A resting hand
-#   whose thumb and index sit on their flags' edges can still clutch (the performer's
-#   `rest`): what then moves is the hand's drift times the map's scale.
+#   and 66 % of frames), its index bent (never extended). The pinky curled keeps the open
+#   hand out (the Leap recordings' open hands have every finger extended, and would
+#   otherwise clutch). The middle and ring stay free for the grab strength (the mean curl
+#   of index..pinky): with the index out and the pinky in it spans about 0.25-0.78, so
+#   the dead band is 0.3 (μ ≥ 0.7 closes the gripper, μ ≤ 0.3 opens it fully). A grasp
+#   with the L held is no STOP (TUCKED_FIST needs the thumb and index curled), so closing
+#   the gripper never stops the robot. A resting hand whose fingers sit on their flags'
+#   edges can still clutch (the performer's `rest`): what then moves is the hand's drift
+#   times the map's scale.
 # - This file is used alone: checked with the others, CLUTCH overlaps hand_jog's OPEN_PALM
 #   and pointing's PISTOL (an open hand and the pistol have thumb and index out) and
 #   TUCKED_FIST hand_jog's FIST (tests/test_vocabulary_extends.py leaves it out).
@@ -51,8 +53,9 @@ gestures:
 
   CLUTCH:
     kind: hand_pose
-    description: thumb and index held out, an L (the teleop dead-man's switch)
+    description: thumb and index held out, the pinky curled, an L (the teleop dead-man's switch)
     extended: [thumb, index]
+    curled: [pinky]
     hold: 200ms
     flicker: 60ms        # a flag dropout of a few frames neither breaks nor counts
 
@@ -66,7 +69,7 @@ gestures:
     orientation: offset  # the hand's rotation since engaging, applied to the tool
     grace: 300ms         # a hand lost this long halts the arm
     grip: true
-    dead_band: 0.25      # the grab with the index out reaches ~0.8 at a fist
+    dead_band: 0.3       # with the index out and the pinky in, the grab spans ~0.25-0.78
     grip_rate: 100mm/s
     ttl: 100ms
     speed: 1.0

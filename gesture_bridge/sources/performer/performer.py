@@ -473,8 +473,8 @@ class _Timeline:
         self.t = t_end
 
     def _teleop(self, step: Step, i: int, t_start: float) -> None:
-        """A teleop act (:data:`~.script.TELEOP_ACTS`): the thumb and index out (the clutch)
-        from the first act on, the trajectory on top of a still hand."""
+        """A teleop act (:data:`~.script.TELEOP_ACTS`): thumb and index out, the pinky curled
+        (the clutch) from the first act on, the trajectory on top of a still hand."""
         r, g = self.rng, step.gesture
         dur = step.duration if step.duration is not None else TELEOP_HOLD_S[g]
         cur = self.hand.current
@@ -486,10 +486,11 @@ class _Timeline:
             self.t = t_on + dur
             return
         t_on = self.t
-        if max(cur[6], cur[7]) > CURL_EXTENDED[1] or g == "clutch":  # into the clutch: the
-            # palm flat, thumb and index out
+        if max(cur[6], cur[7]) > CURL_EXTENDED[1] or cur[10] < CURL_CURLED[0] \
+                or g == "clutch":  # into the clutch: the palm flat, an L, the pinky curled
             p = cur[0:3] + 0.5 * (self.hand_center - cur[0:3])
-            curls = np.concatenate([r.uniform(*CURL_EXTENDED, 2), self._open_curls()[2:]])
+            curls = np.concatenate([r.uniform(*CURL_EXTENDED, 2), self._open_curls()[2:4],
+                                    [r.uniform(*CURL_CURLED)]])
             target = np.concatenate([p, [_deg(-5, 5, r), _deg(-5, 5, r), _deg(-5, 5, r)],
                                      curls])
             t_on = self.hand_move(self.t, target, min_time=self._min_transition())
@@ -500,7 +501,8 @@ class _Timeline:
             amp[0], amp[2] = TELEOP_EIGHT_M
             harm = np.ones(_HAND_DIM)
             harm[2] = 2.0
-            self.cycles.add(t_on, t_end, amp, harm, cycles=max(1.0, round(dur / TELEOP_EIGHT_PERIOD_S)))
+            n = max(1.0, round(dur / TELEOP_EIGHT_PERIOD_S))
+            self.cycles.add(t_on, t_end, amp, harm, cycles=n)
             extra = {"width": 2 * TELEOP_EIGHT_M[0], "height": 2 * TELEOP_EIGHT_M[1]}
         elif g == "wrist_roll":
             amp = np.zeros(_HAND_DIM)
@@ -514,7 +516,8 @@ class _Timeline:
             t1 = t_on + 0.4 * dur
             self.hand.move(t_on, t1, a)
             b = a.copy()
-            b[8:] = r.uniform(*CURL_FIST, 3)  # the index stays out: the clutch
+            b[8:10] = r.uniform(*CURL_FIST, 2)  # middle, ring: the thumb, index, pinky are
+            # the clutch's
             t2 = t1 + 0.25 * dur
             self.hand.move(t1, t2, b)
             c = b.copy()

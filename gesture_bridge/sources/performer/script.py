@@ -124,12 +124,12 @@ SPECIAL_GESTURES: tuple[str, ...] = ("idle", "random")
 HAND_ACTS: tuple[str, ...] = ("wave", "flap", "rest", "away")
 
 #: Continuous teleoperation trajectories (issue 11), all hand steps, with the thumb and the
-#: index held out (the teleop vocabulary's clutch), the other fingers open unless the act
-#: closes them:
+#: index held out and the pinky curled (the teleop vocabulary's clutch), the middle and ring
+#: fingers open unless the act closes them:
 #: ``clutch`` (move into that shape and hold still: engage), ``figure_eight`` (the palm
 #: traces a figure-eight in the vertical plane facing the user, 6 cm wide, 4 cm high,
-#: one cycle per 6 s of the step), ``reach_grasp`` (reach 8 cm away, close the middle,
-#: ring and pinky to a fist, lift 5 cm, hold), ``wrist_roll`` (roll the palm 30° one way, back,
+#: one cycle per 6 s of the step), ``reach_grasp`` (reach 8 cm away, close the middle
+#: and ring fingers to a fist, lift 5 cm, hold), ``wrist_roll`` (roll the palm 30° one way, back,
 #: 30° the other way and back, the palm still), ``unclutch`` (tuck the thumb, the hand
 #: still: disengage). The noise-free hand (:meth:`Performer.hand_geometry`) is their
 #: ground truth; labels carry the act's amplitude.
