@@ -528,12 +528,14 @@ class Fuzz:
             try:
                 await self.probe_session(conn, gen, rng, sent, owed)
             except MissingReply as e:  # counted as missing below; a new session
-                self.t.example("probe", f"no reply within {e.timeout:g} s to {e.line!r}")
+                self.t.example("probe", f"no reply within {e.timeout:g} s to {e.line!r}; last "
+                                        f"replies: {conn.texts[-3:]}")
             except (ConnectionError, OSError, asyncio.TimeoutError) as e:
                 if not conn.eof.is_set() or not sent or not is_terminal(sent[-1]):
                     self.t.crashes += 1
                     self.t.example("crash", f"owner probe: {type(e).__name__} {e}; last "
-                                            f"lines sent: {short(sent)}")
+                                            f"lines sent: {short(sent)}; last replies: "
+                                            f"{conn.texts[-3:]}")
             finally:
                 if not conn.eof.is_set():
                     await conn.half_close(10.0)
@@ -623,8 +625,10 @@ class Fuzz:
                     self.t.example("motion", f"{line!r} -> {text}: moved {d:.6f}")
                     await send(b"HALT\n")
                     before = await rest()
-            elif code == "OK" and req is not None and (
+            elif control and code == "OK" and req is not None and (
                     req.moves_robot or isinstance(req, (p.Enable, p.Stop))):
+                # (only as the owner: a STOP or HALT OK'd before any HELLO moves nothing, and
+                # the STATEs of a wait for rest would be refused until the HELLO deadline)
                 # it may be moving, or will again: halt and wait for rest before the next check
                 await send(b"HALT\n")
                 before = await rest()
