@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import time
 
 import pytest
 from conftest import LineClient, unique_channel
@@ -310,6 +311,13 @@ async def test_stop_then_quit_in_one_write_answers_the_stop_before_closing():
     # always waits for the confirmation off the loop (as when the drives are slow).
     ur5 = ur5_decoder(stop_inline_s=0.0)
     await ur5.start()
+    confirm = ur5.robot.wait_disabled
+
+    def slow_drives(timeout: float) -> list[str]:  # they confirm 0.2 s late, so a QUIT
+        time.sleep(0.2)  # that did not wait for STOP's reply closes before it, every time
+        return confirm(timeout)
+
+    ur5.robot.wait_disabled = slow_drives
     c = await LineClient.connect(ur5.port)
     c.write("1 HELLO role=monitor\n2 STOP\n3 QUIT\n")
     replies = [await c.reply() for _ in range(3)]
