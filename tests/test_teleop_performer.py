@@ -1,6 +1,6 @@
 """The performer's teleop acts: continuous trajectories with ground truth (the noise-free
-hand), the L clutch (thumb and index out, pinky curled) held through them and released by unclutch, as the teleop vocabulary's
-recognizer sees it."""
+hand), the L clutch (thumb and index out, pinky curled) held through them and released by
+unclutch, as the teleop vocabulary's recognizer sees it."""
 
 from __future__ import annotations
 
