@@ -3,13 +3,29 @@
 from __future__ import annotations
 
 import asyncio
+import importlib
+import inspect
+import pkgutil
 import uuid
 from pathlib import Path
+from types import ModuleType
 
 import pytest
 
 SHARED_DATA = Path(__file__).resolve().parent / "data"
 """Real sensor recordings shipped with the tests (tests/data; provenance in its PROVENANCE.md)."""
+
+
+def exceptions_of(package: ModuleType) -> dict[str, type[BaseException]]:
+    """Every public exception class a package's modules define, by dotted name."""
+    found: dict[str, type[BaseException]] = {}
+    for info in pkgutil.walk_packages(package.__path__, package.__name__ + "."):
+        module = importlib.import_module(info.name)
+        for name, obj in vars(module).items():
+            if (inspect.isclass(obj) and issubclass(obj, BaseException)
+                    and obj.__module__ == info.name and not name.startswith("_")):
+                found[f"{info.name}.{name}"] = obj
+    return found
 
 
 def unique_channel() -> str:

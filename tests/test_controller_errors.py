@@ -3,27 +3,14 @@ GestureBridgeError, and keeps its built-in base so no ``except`` changes meaning
 
 from __future__ import annotations
 
-import importlib
-import inspect
-import pkgutil
+from conftest import exceptions_of
 
 import gesture_bridge
 from gesture_bridge.errors import GestureBridgeError
 
 
-def controller_exceptions() -> dict[str, type[BaseException]]:
-    found: dict[str, type[BaseException]] = {}
-    for info in pkgutil.walk_packages(gesture_bridge.__path__, "gesture_bridge."):
-        module = importlib.import_module(info.name)
-        for name, obj in vars(module).items():
-            if (inspect.isclass(obj) and issubclass(obj, BaseException)
-                    and obj.__module__ == info.name and not name.startswith("_")):
-                found[f"{info.name}.{name}"] = obj
-    return found
-
-
 def test_every_public_controller_exception_derives_from_gesture_bridge_error() -> None:
-    found = controller_exceptions()
+    found = exceptions_of(gesture_bridge)
     assert len(found) >= 10, sorted(found)
     outside = sorted(name for name, cls in found.items()
                      if not issubclass(cls, GestureBridgeError))
@@ -31,7 +18,7 @@ def test_every_public_controller_exception_derives_from_gesture_bridge_error() -
 
 
 def test_each_keeps_its_builtin_base() -> None:
-    found = controller_exceptions()
+    found = exceptions_of(gesture_bridge)
     expected = {
         "gesture_bridge.vocabulary.units.QuantityError": ValueError,
         "gesture_bridge.control.program.ProgramError": ValueError,

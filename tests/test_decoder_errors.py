@@ -2,28 +2,15 @@
 
 from __future__ import annotations
 
-import importlib
-import inspect
-import pkgutil
+from conftest import exceptions_of
 
 import decoder
 from decoder import protocol
 from decoder.errors import DecoderError
 
 
-def decoder_exceptions() -> dict[str, type[BaseException]]:
-    found: dict[str, type[BaseException]] = {}
-    for info in pkgutil.walk_packages(decoder.__path__, "decoder."):
-        module = importlib.import_module(info.name)
-        for name, obj in vars(module).items():
-            if (inspect.isclass(obj) and issubclass(obj, BaseException)
-                    and obj.__module__ == info.name):
-                found[f"{info.name}.{name}"] = obj
-    return found
-
-
 def test_every_decoder_exception_derives_from_decoder_error_but_the_wires() -> None:
-    found = decoder_exceptions()
+    found = exceptions_of(decoder)
     assert len(found) >= 10, sorted(found)
     outside = sorted(name for name, cls in found.items() if not issubclass(cls, DecoderError))
     assert outside == ["decoder.protocol.ProtocolError"]
@@ -31,7 +18,7 @@ def test_every_decoder_exception_derives_from_decoder_error_but_the_wires() -> N
 
 
 def test_each_keeps_its_builtin_base_so_no_except_changes_meaning() -> None:
-    found = decoder_exceptions()
+    found = exceptions_of(decoder)
     expected = {
         "decoder.robot_config.RobotConfigError": ValueError,
         "decoder.kinematics.UrdfNotFoundError": FileNotFoundError,

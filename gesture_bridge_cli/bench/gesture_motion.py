@@ -86,12 +86,15 @@ class Analysis:
 
 
 def command_arm(line: str) -> str:
-    """The ``arm=`` of a JOG line; ValueError naming the line when there is none."""
-    for word in line.split()[1:]:
-        key, sep, value = word.partition("=")
-        if sep and key.lower() == "arm" and value:
-            return value
-    raise ValueError(f"motion command {line!r} has no arm=NAME")
+    """The ``arm=`` of a motion line, as the decoder parses it; ValueError naming the line
+    when it has none (or does not parse)."""
+    try:
+        arm = getattr(p.parse_request(line), "arm", None)
+    except p.ProtocolError:
+        arm = None
+    if not arm:
+        raise ValueError(f"motion command {line!r} has no arm=NAME")
+    return arm
 
 
 def arm_nodes(arm: str, arm_indices: Callable[[str], Sequence[int]],
