@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from . import hand_pose, pointing, posture, swipe, teleop
+from . import hand_pose, point_side, pointing, posture, reach, swipe, teleop
 from .base import (
     COMMON_KEYS,
     DEFAULT_TIMING,
@@ -43,5 +43,7 @@ KINDS: dict[str, GestureKind[Any]] = {
     "pointing": pointing.KIND,
     "swipe": swipe.KIND,
     "teleop": teleop.KIND,
+    "reach": reach.KIND,
+    "point_side": point_side.KIND,
 }
 """Gesture kinds by name, in recognizer order."""
