@@ -26,6 +26,7 @@ from decoder.can.cia402 import (
     Statusword,
     decode_statusword,
     encode_statusword,
+    state_from_statusword,
 )
 from decoder.can.drive_sim import DriveParams, SimulatedDrive, SimulatedDriveRack
 from decoder.can.frames import NmtState
@@ -595,14 +596,27 @@ def test_enable_right_after_a_fault_resets_it_and_enables(master: DriveBus) -> N
 def test_an_unchanged_setpoint_is_sent_again_only_after_rpdo_refresh_ticks(
     channel: str, rack: SimulatedDriveRack, tap: Tap
 ) -> None:
+    def enabled_reported() -> bool:  # the tap has every frame of enable(): its last
+        return all(any(isinstance(f, frames.Tpdo1) and f.node_id == node  # RPDO1s came
+                       and state_from_statusword(f.statusword)  # before these answers
+                       is Cia402State.OPERATION_ENABLED for f in tap.frames())
+                   for node in NODES)
+
+    def syncs_seen(n: int) -> bool:  # the tap has every RPDO1 sent before the n-th SYNC
+        return sum(1 for f in tap.frames() if isinstance(f, frames.Sync)) >= n
+
     with DriveBus(NODES, channel=channel, rpdo_refresh=4) as m:
         m.enable(timeout=WAIT)
         hold = m.actual_positions()
+        # Under load the tap's receiver lags the bus: wait for enable()'s frames to reach
+        # it before clearing, and for the ten ticks' frames before counting.
+        assert eventually(enabled_reported)
         tap.messages.clear()
         for _ in range(10):
             m.write_setpoints(hold)
             m.sync()
             assert m.wait_feedback(WAIT)
+        assert eventually(lambda: syncs_seen(10))
         per_node = [sum(1 for f in tap.frames() if isinstance(f, frames.Rpdo1)
                         and f.node_id == node) for node in NODES]
         assert per_node == [2, 2, 2]  # ticks 5 and 10 (refresh), not all ten
