@@ -21,7 +21,7 @@ def test_each_keeps_its_builtin_base_so_no_except_changes_meaning() -> None:
     found = exceptions_of(decoder)
     expected = {
         "decoder.robot_config.RobotConfigError": ValueError,
-        "decoder.kinematics.UrdfNotFoundError": FileNotFoundError,
+        "decoder.robot_data.UrdfNotFoundError": FileNotFoundError,
         "decoder.servo.JogError": ValueError,
         "decoder.drives.DrivesError": RuntimeError,
         "decoder.can.frames.CanFrameError": ValueError,
