@@ -10,11 +10,12 @@ starting at the robot's home pose) run where ``--drives`` says:
 - ``process``: in their own process, as real drives are separate hardware: a child
   ``gesture-bridge drives`` (:class:`decoder.drives.DriveProcess`) that ends with the
   decoder. The bus between them: with ``--can-interface virtual`` (the default, which
-  cannot cross processes) python-can-remote on a free 127.0.0.1 port, served by the
-  drive process (the transport measured as the cheapest here by
-  ``tools/bench_can_transport.py``); ``remote`` with ``--can-channel ws://127.0.0.1:P/``
-  likewise on that port; any other interface (``socketcan`` on ``vcan0``, the natural
-  choice where the kernel has vcan) is joined by both processes. If the child exits,
+  cannot cross processes) ``gblink`` (:mod:`decoder.can.link`) on a free 127.0.0.1 port,
+  hosted by the drive process (the transport measured as the cheapest here by
+  ``tools/bench_can_transport.py``: a tick's frames in one write); ``gblink`` with
+  ``--can-channel 127.0.0.1:P`` or ``remote`` (python-can-remote) with ``--can-channel
+  ws://127.0.0.1:P/`` on that port; any other interface (``socketcan`` on ``vcan0``, the
+  natural choice where the kernel has vcan) is joined by both processes. If the child exits,
   the decoder says so; the master's heartbeat consumer reports its nodes lost (FAULT)
   and reconnects when it is back, and ENABLE brings the restarted drives up.
 - ``inproc``: in the decoder's own interpreter on python-can's virtual bus (the tests'
@@ -34,6 +35,7 @@ import sys
 import uuid
 from collections.abc import Callable, Coroutine
 
+from decoder.can import link
 from decoder.can.bringup import apply_robot_config
 from decoder.can.drive_sim import DriveParams, SimulatedDriveRack
 from decoder.can.master import DriveBus, DriveError
@@ -42,7 +44,6 @@ from decoder.drives import (
     DrivesError,
     free_loopback_port,
     remote_address,
-    remote_url,
 )
 from decoder.kinematics import RobotModel
 from decoder.options import DRIVES_MODES, DecoderOptions
@@ -87,13 +88,15 @@ def drive_params(model: RobotModel) -> list[DriveParams]:
 
 def drives_transport(interface: str, channel: str | None) -> tuple[str, str]:
     """The (interface, channel) both the decoder and a drive process use in ``process``
-    mode: ``virtual`` becomes python-can-remote on a free loopback port."""
+    mode: ``virtual`` becomes gblink on a free loopback port."""
     if interface == "virtual":
-        return "remote", remote_url("127.0.0.1", free_loopback_port())
+        return link.INTERFACE, link.channel_for(free_loopback_port())
     if channel is None:
         raise ValueError(f"--drives process over {interface} needs --can-channel")
     if interface == "remote":
         remote_address(channel)  # loopback only, or DrivesError
+    if interface == link.INTERFACE:
+        link.parse_channel(channel)  # loopback only, or ValueError
     return interface, channel
 
 

@@ -10,11 +10,15 @@ Transports (any python-can interface that crosses processes):
 
 - ``socketcan`` / ``vcan0`` where the kernel has vcan: the natural default on a
   developer's Linux machine; the rack joins the bus like any node.
-- ``remote`` (python-can-remote, measured as the choice on machines without vcan:
-  ``tools/bench_can_transport.py``): this process hosts the websocket server on a
-  loopback address (``--can-channel ws://127.0.0.1:PORT/``; never any other address),
-  its rack on an in-process virtual bus behind it; the master connects as a client.
-  python-can-remote delivers a frame to every other client, never back to its sender.
+- ``gblink`` (:mod:`decoder.can.link`, the default on machines without vcan, measured by
+  ``tools/bench_can_transport.py``): this process hosts the bus on a loopback port
+  (``--can-channel 127.0.0.1:PORT``; never any other address) as the rack's own bus, no
+  thread of its own; the master connects as a client. A tick's frames cross in one
+  write each way. A frame reaches every other client, never back to its sender.
+- ``remote`` (python-can-remote): this process hosts the websocket server on a
+  loopback address (``--can-channel ws://127.0.0.1:PORT/``), its rack on an in-process
+  virtual bus behind it. It works, at ~150 µs of this process's CPU per frame: too much
+  for Baxter at 500 Hz (see :mod:`decoder.can.link`).
 - ``udp_multicast`` inside a private network namespace shared with the decoder.
 - ``virtual`` is refused: python-can's virtual bus exists only inside one process.
 
@@ -42,6 +46,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 from urllib.parse import urlparse
 
+from decoder.can import link
 from decoder.can.drive_sim import SimulatedDriveRack
 from decoder.errors import DecoderError
 
@@ -124,13 +129,19 @@ class DriveRackHost:
     def __init__(self, robot: str, interface: str, channel: str) -> None:
         if interface == "virtual":
             raise DrivesError("--can-interface virtual is in-process only (python-can's "
-                              "virtual bus); across processes use remote (python-can-remote "
-                              "on 127.0.0.1) or socketcan (vcan0)")
+                              "virtual bus); across processes use gblink (127.0.0.1:PORT), "
+                              "remote (python-can-remote on 127.0.0.1) or socketcan (vcan0)")
         self.interface, self.channel = interface, channel
         self._address = remote_address(channel) if interface == "remote" else None
         self._local = f"drives-{os.getpid()}-{uuid.uuid4().hex[:6]}"
         if self._address is not None:  # the rack sits behind the server, as on an adapter
             self.rack = build_rack(robot, "virtual", self._local)
+        elif interface == link.INTERFACE:  # the rack's bus hosts the link (loopback only)
+            try:
+                link.parse_channel(channel)
+            except ValueError as exc:
+                raise DrivesError(str(exc)) from None
+            self.rack = build_rack(robot, interface, channel, serve=True)
         else:
             self.rack = build_rack(robot, interface, channel)
         self.robot = robot

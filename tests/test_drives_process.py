@@ -1,7 +1,8 @@
 """The simulated drives in their own process (``gesture-bridge drives``, ``--drives process``).
 
-Over python-can-remote on 127.0.0.1 (the transport chosen by tools/bench_can_transport.py
-where there is no vcan): no root, no network namespace, so these run everywhere. UR5
+Over gblink on 127.0.0.1 (decoder.can.link, the transport chosen by
+tools/bench_can_transport.py where there is no vcan) and python-can-remote: no root, no
+network namespace, so these run everywhere. UR5
 (6 drives) keeps the load of a 2-core CI machine low; timeouts are generous and nothing
 is timed.
 """
@@ -89,7 +90,7 @@ async def test_decoder_with_drives_in_their_own_process_jogs_stops_survives_a_ki
 ):
     d = process_decoder
     assert d.drive_process is not None and d.drive_process.alive()
-    assert d.drive_process.pid != os.getpid() and d.interface == "remote"
+    assert d.drive_process.pid != os.getpid() and d.interface == "gblink"
     c = await LineClient.connect(d.port)
     try:
         hello = await c.ok("HELLO role=control")
@@ -166,13 +167,15 @@ async def test_the_drive_process_dies_with_its_decoder_even_on_sigkill():
             os.kill(drives_pid, signal.SIGKILL)
 
 
-async def test_a_drive_process_that_cannot_start_is_a_clear_start_up_error():
+@pytest.mark.parametrize("interface", ["gblink", "remote"])
+async def test_a_drive_process_that_cannot_start_is_a_clear_start_up_error(interface: str):
     with socket.socket() as taken:  # the port the drive process must serve on is in use
         taken.bind(("127.0.0.1", 0))
         taken.listen()
-        url = f"ws://127.0.0.1:{taken.getsockname()[1]}/"
+        port = taken.getsockname()[1]
+        channel = f"ws://127.0.0.1:{port}/" if interface == "remote" else f"127.0.0.1:{port}"
         d = DecoderDaemon(DecoderOptions(robot=ROBOT, port=0, drives="process",
-                                   can_interface="remote", can_channel=url))
+                                   can_interface=interface, can_channel=channel))
         with pytest.raises(DrivesError) as info:
             await d.start()
     message = str(info.value)
@@ -194,22 +197,27 @@ def test_drive_options_are_checked_with_the_reason():
     with pytest.raises(DrivesError, match="loopback only"):
         DecoderDaemon(DecoderOptions(robot=ROBOT, port=0, drives="process", can_interface="remote",
                                can_channel="ws://0.0.0.0:5600/"))
+    with pytest.raises(ValueError, match="loopback only"):
+        DecoderDaemon(DecoderOptions(robot=ROBOT, port=0, drives="process", can_interface="gblink",
+                               can_channel="0.0.0.0:5600"))
     with pytest.raises(ValueError, match="expected one of process, inproc, none"):
         DecoderDaemon(DecoderOptions(robot=ROBOT, port=0, drives="elsewhere"))
 
 
-async def test_drives_subcommand_prints_one_ready_line_and_stops_on_sigterm():
-    url = f"ws://127.0.0.1:{free_port()}/"
+@pytest.mark.parametrize("interface", ["gblink", "remote"])
+async def test_drives_subcommand_prints_one_ready_line_and_stops_on_sigterm(interface: str):
+    port = free_port()
+    url = f"ws://127.0.0.1:{port}/" if interface == "remote" else f"127.0.0.1:{port}"
     proc = await asyncio.create_subprocess_exec(
         sys.executable, "-m", "gesture_bridge_cli", "drives", "--robot", ROBOT,
-        "--can-interface", "remote", "--can-channel", url, stdout=asyncio.subprocess.PIPE,
+        "--can-interface", interface, "--can-channel", url, stdout=asyncio.subprocess.PIPE,
         stderr=asyncio.subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
     try:
         line = (await asyncio.wait_for(proc.stdout.readline(), 120)).decode()
         assert line.startswith("drives: ready: ur5, 6 drives"), line
-        assert f"on remote:{url} (pid {proc.pid})" in line, line
-        bus = DriveBus(list(range(1, 7)), interface="remote", channel=url)
+        assert f"on {interface}:{url} (pid {proc.pid})" in line, line
+        bus = DriveBus(list(range(1, 7)), interface=interface, channel=url)
         # the master sees them: SDO bring-up, NMT start, a TPDO1 each
         await asyncio.to_thread(bus.start, 30.0)
         try:
@@ -235,7 +243,7 @@ async def test_virtual_bus_is_refused_for_a_drive_process():
     )
     out = (await asyncio.wait_for(proc.stdout.read(), 120)).decode()
     assert await proc.wait() == 2
-    assert "in-process only" in out and "remote" in out, out
+    assert "in-process only" in out and "gblink" in out and "remote" in out, out
 
 
 # The master's recovery path, in one process (virtual bus): a rack that goes away and

@@ -12,6 +12,9 @@ network namespace this tool creates):
 
 - ``virtual``: python-can's in-process bus, master and drives in ONE process (today's
   mode, the reference; it cannot cross processes).
+- ``gblink``: :mod:`decoder.can.link`, hosted by the drive process on 127.0.0.1 (the
+  rack's own bus, no server thread); the master connects as a client; a tick's RPDOs
+  cross in one write, the drives' answers to a SYNC in one write back.
 - ``udp_multicast``: the whole measurement re-runs itself inside ``unshare -n`` (lo up,
   multicast on, a route for 239.0.0.0/8 on lo). Every socket on the group, the
   sender's own included, receives every datagram: each process reads all 37 frames of
@@ -91,7 +94,7 @@ import numpy as np
 from decoder.can.master import DriveBus
 from gesture_bridge_cli.bench.rig import cpu_seconds
 
-TRANSPORTS = ("virtual", "udp_multicast", "remote", "remote-hub")
+TRANSPORTS = ("virtual", "gblink", "udp_multicast", "remote", "remote-hub")
 PROBE_ID = 0x1FFFF0A0
 """Extended id of the probe frames (CANopen nodes use 11-bit ids: nobody else reads it)."""
 ECHO_ID = 0x1FFFF0A1
@@ -166,6 +169,8 @@ def child_main(args: argparse.Namespace) -> int:
     if args.child == "rack-serve":
         server = serve_remote(args.virtual_channel)
         rack = build_rack(args.robot, "virtual", args.virtual_channel)
+    elif args.interface == "gblink":  # the rack's own bus hosts the link
+        rack = build_rack(args.robot, args.interface, args.channel, serve=True)
     else:
         rack = build_rack(args.robot, args.interface, args.channel)
     rack.start()
@@ -220,6 +225,15 @@ def measure(transport: str, robot: str, seconds: float) -> dict:
         channel = f"bench-{uuid.uuid4().hex[:8]}"
         rack = build_rack(robot, "virtual", channel).start()
         bus = DriveBus(node_ids, "virtual", channel)
+    elif transport == "gblink":
+        from decoder.can.link import channel_for
+        from decoder.drives import free_loopback_port
+
+        channel = channel_for(free_loopback_port())
+        drives = Child(["--child", "rack", "--robot", robot, "--interface", "gblink",
+                        "--channel", channel])
+        children.append(("drives", drives))
+        bus = DriveBus(node_ids, "gblink", channel)
     elif transport == "udp_multicast":
         drives = Child(["--child", "rack", "--robot", robot, "--interface", "udp_multicast",
                         "--channel", MCAST_GROUP])

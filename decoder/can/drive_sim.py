@@ -37,6 +37,7 @@ from decoder.can.cia402 import (
 )
 from decoder.can.drive_od import DEFAULT_EDS, DriveNode, SendOnlyNetwork, load_eds
 from decoder.can.frames import PDO1_STRUCT, Emcy, NmtCommand, NmtState
+from decoder.can.link import open_bus, send_frames
 
 log = logging.getLogger(__name__)
 
@@ -330,7 +331,7 @@ class SimulatedDriveRack:
         """Open the bus, send every boot-up, start serving frames and heartbeats."""
         if self._bus is not None:
             raise RuntimeError("SimulatedDriveRack already started")
-        self._bus = can.Bus(interface=self.interface, channel=self.channel, **self._bus_kwargs)
+        self._bus = open_bus(self.interface, self.channel, **self._bus_kwargs)
         self._stop.clear()
         for node in self.drives:
             self._boot(node)
@@ -376,16 +377,31 @@ class SimulatedDriveRack:
             except can.CanError as exc:
                 log.warning("drive rack on %s: send failed: %s", self.channel, exc)
 
-    def _send_tpdo(self, drive: SimulatedDrive) -> None:
+    def _send_many(self, messages: list[can.Message]) -> None:
+        """Send in one write where the transport can (gblink: a SYNC's answers at once)."""
+        bus = self._bus
+        if bus is None or not messages:
+            return
+        with self._send_lock:
+            try:
+                send_frames(bus, messages)
+            except (can.CanError, OSError) as exc:
+                log.warning("drive rack on %s: send failed: %s", self.channel, exc)
+
+    def _tpdo(self, drive: SimulatedDrive) -> can.Message | None:
         # Hot path (every SYNC and every state change): no range checks needed, the
         # position stays between the initial position and i32-range targets.
         if drive.node_id in self._tpdo_off:
-            return
+            return None
         statusword = drive.statusword()
         counts = round(drive.position * frames.COUNTS_PER_UNIT)
-        self._send(
-            frames.message(frames.COB_TPDO1 + drive.node_id, PDO1_STRUCT.pack(statusword, counts))
-        )
+        return frames.message(frames.COB_TPDO1 + drive.node_id,
+                              PDO1_STRUCT.pack(statusword, counts))
+
+    def _send_tpdo(self, drive: SimulatedDrive) -> None:
+        msg = self._tpdo(drive)
+        if msg is not None:
+            self._send(msg)
 
     def _send_emcy(self, emcy: Emcy) -> None:
         if self._nmt[emcy.node_id] in (NmtState.OPERATIONAL, NmtState.PRE_OPERATIONAL):
@@ -404,15 +420,17 @@ class SimulatedDriveRack:
             if self._stop.wait(min(max(soonest - time.monotonic(), 0.0), 0.05)):
                 return
             now = time.monotonic()
+            beats = []
             for node, sdo in self._sdo.items():
                 period = sdo.heartbeat_ms / 1000.0
                 if period <= 0.0:
                     due[node] = now + 0.05  # silent; look again soon
                 elif now >= due[node]:
-                    self._send(frames.encode_heartbeat(node, self._nmt[node]))
+                    beats.append(frames.encode_heartbeat(node, self._nmt[node]))
                     due[node] = max(due[node] + period, now)
                 else:
                     due[node] = min(due[node], now + period)  # a shorter period acts now
+            self._send_many(beats)
 
     def _on_message(self, message: can.Message) -> None:
         if message.is_extended_id or message.is_error_frame or message.is_remote_frame:
@@ -448,13 +466,19 @@ class SimulatedDriveRack:
         now = self._clock()
         previous, self._last_sync = self._last_sync, now
         dt = 0.0 if previous is None else min(max(now - previous, 0.0), self.max_sync_step)
+        answers = []
         for node, drive in self.drives.items():
             if self._nmt[node] is not NmtState.OPERATIONAL:
                 continue
             emcy = drive.step(dt)
             if emcy is not None:
+                self._send_many(answers)  # in bus order: the TPDOs before, then the EMCY
+                answers = []
                 self._send_emcy(emcy)
-            self._send_tpdo(drive)
+            msg = self._tpdo(drive)
+            if msg is not None:
+                answers.append(msg)
+        self._send_many(answers)
 
     def _on_nmt(self, message: can.Message) -> None:
         try:

@@ -49,6 +49,7 @@ from decoder.can.cia402 import (
     state_from_statusword,
 )
 from decoder.can.frames import DBC_PATH, PDO1_STRUCT, NmtCommand, NmtState
+from decoder.can.link import open_bus, send_frames
 from decoder.errors import DecoderError
 
 log = logging.getLogger(__name__)
@@ -225,7 +226,7 @@ class DriveBus:
         if self.log_path is not None:
             kwargs.setdefault("receive_own_messages", True)
         try:
-            self._bus = can.Bus(interface=self.interface, channel=self.channel, **kwargs)
+            self._bus = open_bus(self.interface, self.channel, **kwargs)
         except (can.CanError, OSError, ValueError, ImportError) as exc:
             raise DriveError(f"cannot open CAN bus {self._where()}: {exc}") from exc
         listeners: list[can.Listener | Callable[[can.Message], None]] = [self._on_message]
@@ -421,14 +422,20 @@ class DriveBus:
             bus = self._bus
             assert bus is not None
             frame = frames.message
+            batch = []
             for i in range(len(ids)):
                 controlwords[i] = CW_DISABLE_VOLTAGE
-                try:
-                    bus.send(frame(ids[i], PDO1_STRUCT.pack(CW_DISABLE_VOLTAGE, targets[i])))
-                    self._last_rpdo[i] = (CW_DISABLE_VOLTAGE, targets[i])
-                    self._rpdo_age[i] = 0
-                except _SEND_ERRORS as exc:
-                    failed.append(f"node {self.node_ids[i]}: {exc}")
+                batch.append(frame(ids[i], PDO1_STRUCT.pack(CW_DISABLE_VOLTAGE, targets[i])))
+                self._last_rpdo[i] = (CW_DISABLE_VOLTAGE, targets[i])
+                self._rpdo_age[i] = 0
+            try:  # one write where the transport can (gblink): every drive at once
+                send_frames(bus, batch)
+            except _SEND_ERRORS:  # then each node on its own, to name the ones that fail
+                for i, msg in enumerate(batch):
+                    try:
+                        bus.send(msg)
+                    except _SEND_ERRORS as exc:
+                        failed.append(f"node {self.node_ids[i]}: {exc}")
         with self._rx:
             self._rx.notify_all()  # wake a waiting enable() so it sees the new epoch
         if failed:
@@ -473,17 +480,24 @@ class DriveBus:
             controlwords = self._controlwords
             ids = self._rpdo_ids
             last, age, refresh = self._last_rpdo, self._rpdo_age, self._rpdo_refresh
-            try:
-                for i in range(n):
-                    word = (controlwords[i], counts[i])
-                    if word == last[i] and age[i] < refresh:
-                        age[i] += 1
-                        continue
-                    bus.send(frame(ids[i], pack(*word)))
-                    last[i] = word
-                    age[i] = 0
+            batch = []
+            for i in range(n):
+                word = (controlwords[i], counts[i])
+                if word == last[i] and age[i] < refresh:
+                    age[i] += 1
+                    continue
+                batch.append(frame(ids[i], pack(*word)))
+                last[i] = word
+                age[i] = 0
+            if not batch:
+                return
+            try:  # one write where the transport can (gblink)
+                send_frames(bus, batch)
             except _SEND_ERRORS as exc:
-                raise DriveError(f"RPDO1 to node {self.node_ids[i]} not sent: {exc}") from exc
+                for i in range(n):  # unknown which went out: every node gets one next tick
+                    last[i] = None
+                nodes = [m.arbitration_id - frames.COB_RPDO1 for m in batch]
+                raise DriveError(f"RPDO1 to nodes {nodes} not sent: {exc}") from exc
 
     def sync(self) -> None:
         """Send SYNC: the drives take their latched targets, step, and answer with TPDO1."""
@@ -841,7 +855,7 @@ class DriveBus:
         if self.log_path is not None:
             kwargs.setdefault("receive_own_messages", True)
         try:
-            bus = can.Bus(interface=self.interface, channel=self.channel, **kwargs)
+            bus = open_bus(self.interface, self.channel, **kwargs)
         except Exception as exc:  # any failure to connect: retry on the next round
             log.debug("CAN bus %s not reopened yet: %s", self._where(), exc)
             return

@@ -270,12 +270,12 @@ class DecoderRig:
         """One more client on the decoder's bus, seeing only ``arbitration_ids`` (None:
         every frame). Over python-can-remote the filter runs in the drive process, so
         the frames left out never cross the websocket."""
-        import can
+        from decoder.can.link import open_bus
 
         filters = (None if arbitration_ids is None else
                    [{"can_id": int(a), "can_mask": 0x7FF, "extended": False}
                     for a in arbitration_ids])
-        return can.Bus(interface=self.interface, channel=self.channel, can_filters=filters)
+        return open_bus(self.interface, self.channel, can_filters=filters)
 
     def close(self) -> None:
         if self._thread is not None:
