@@ -20,9 +20,13 @@ One arm reaches on a frame when:
   (neck → mid-hip) is at least ``min_raise`` (default 45°): an extended arm hanging at
   the side is not reaching, whatever the line through it meets;
 - the half-line meets the sphere of ``radius`` (default 1 m) around ``sensor``;
-- its hand is still: speed ≤ ``max_speed`` (default 0.3 m/s) over the posture
-  recognizer's stillness window (:data:`~.posture.STILL_WINDOW`); unknown until the
-  hand has that much history.
+- its hand is still: speed ≤ ``max_speed`` (default 0.3 m/s), the least-squares slope
+  of the hand's tracked positions over the last :data:`STILL_WINDOW` (0.3 s, at least
+  :data:`STILL_MIN_SAMPLES` of them spanning half of it; unknown otherwise). Not the
+  posture recognizer's two-point estimate over 0.15 s: with a Kinect's hand joint noise
+  (σ ≈ 15-20 mm per axis, more than the 10 mm the posture gate was sized for) two points
+  0.15 s apart give ~0.3 m/s of speed from noise alone, where the slope of 9 samples over
+  0.3 s gives ~0.1 m/s (σ_v = σ·√(12 / (N·T²)) per axis).
 
 Either arm (``arm: any``, the default) or one. The gesture's raw match is True when an
 allowed arm reaches, False when no arm does and every allowed arm's inputs are known,
@@ -52,10 +56,15 @@ from ..frames import LAYOUTS, BodyFrame
 from .debounce import PROGRESS, START, ExclusiveGroup, Timing
 from .events import GestureEvent, stop_first
 from .hand_pose import HandSide
-from .posture import Points, _JointMemory, _JointSpeeds
+from .posture import JOINT_MEMORY, Points, _JointMemory
 
-__all__ = ["ARM_JOINTS", "DEFAULT_REACH_TIMING", "ArmJoints", "ReachRecognizer", "ReachSpec",
-           "arm_joints"]
+__all__ = ["ARM_JOINTS", "DEFAULT_REACH_TIMING", "STILL_MIN_SAMPLES", "STILL_WINDOW",
+           "ArmJoints", "HandSpeeds", "ReachRecognizer", "ReachSpec", "arm_joints"]
+
+STILL_WINDOW = 0.3
+"""Window (s) of the hands' least-squares speed estimate."""
+STILL_MIN_SAMPLES = 5
+"""Fewest tracked samples (spanning half the window) the speed is estimated from."""
 
 DEFAULT_REACH_TIMING = Timing(hold=0.5, release=0.2, grace=0.3, hold_period=0.1)
 """A reach is held still for 0.5 s (issue 13); released after 0.2 s off."""
@@ -148,6 +157,42 @@ def extended_and_raised(P: Points, joints: ArmJoints, side: str, extension: floa
     return math.acos(max(-1.0, min(1.0, c))) >= min_raise
 
 
+class HandSpeeds:
+    """Least-squares speed (m/s) of some slots over the last :data:`STILL_WINDOW`.
+
+    ``speed[k]`` is ``|v|`` of the straight-line fit ``p(t) ≈ p₀ + v t`` to the slot's
+    tracked samples of the window; None with too few samples. A slot lost for at most
+    :data:`~.posture.JOINT_MEMORY` keeps its last speed.
+    """
+
+    __slots__ = ("hist", "slots", "speed")
+
+    def __init__(self, slots: Sequence[int]) -> None:
+        self.slots = list(slots)
+        self.hist: dict[int, deque[tuple[float, float, float, float]]] = {
+            k: deque() for k in self.slots}
+        self.speed: dict[int, float | None] = dict.fromkeys(self.slots)
+
+    def update(self, P: Points, t: float) -> None:
+        for k in self.slots:
+            h = self.hist[k]
+            while h and h[0][0] < t - STILL_WINDOW - 1e-9:
+                h.popleft()
+            p = P[k]
+            if p is None:
+                if not h or t - h[-1][0] > JOINT_MEMORY + 1e-9:
+                    self.speed[k] = None
+                continue
+            h.append((t, p[0], p[1], p[2]))
+            if len(h) < STILL_MIN_SAMPLES or h[-1][0] - h[0][0] < STILL_WINDOW / 2:
+                self.speed[k] = None
+                continue
+            a = np.asarray(h)
+            tc = a[:, 0] - a[:, 0].mean()
+            v = (tc @ (a[:, 1:] - a[:, 1:].mean(axis=0))) / float(tc @ tc)
+            self.speed[k] = float(np.linalg.norm(v))
+
+
 class _Layout:
     """Per-layout joints, the stillness estimator over the hands and the dropout memory."""
 
@@ -158,7 +203,7 @@ class _Layout:
         self.slots = sorted({self.joints.head, self.joints.neck, *self.joints.hips,
                              *(i for arm in self.joints.arms.values() for i in arm)})
         self.memory = _JointMemory(len(LAYOUTS[layout]))
-        self.speeds = _JointSpeeds([arm[2] for arm in self.joints.arms.values()])
+        self.speeds = HandSpeeds([arm[2] for arm in self.joints.arms.values()])
 
 
 def frame_points(frame: BodyFrame, slots: Sequence[int]) -> tuple[Points, np.ndarray]:
@@ -199,8 +244,19 @@ class ReachRecognizer:
         its last ``hold`` seconds of reaching frames. None before its first start."""
         return self._scores[self.gestures.index(gesture)]
 
+    def current_score(self, gesture: str) -> float | None:
+        """The score (m) of the last frame fed: the median distance over the current run of
+        reaching frames (at most ``hold`` seconds of it), None when that frame did not
+        reach (or its inputs were unknown). What an agent reports for every frame it sees
+        (:meth:`gesture_bridge.cell.election.CellAgent.on_skeleton`)."""
+        i = self.gestures.index(gesture)
+        h = self._history[i]
+        if not h or h[-1][0] != self._last_t:
+            return None
+        return float(np.median([d for _, d in h]))
+
     def arm_score(self, spec: ReachSpec, sensor: np.ndarray, P: Points, joints: ArmJoints,
-                  side: str, speeds: _JointSpeeds) -> float | None | bool:
+                  side: str, speeds: HandSpeeds) -> float | None | bool:
         """``side``'s score on this frame (a float), False if it does not reach, None: unknown."""
         ok = extended_and_raised(P, joints, side, spec.extension, spec.min_raise)
         if ok is not True:
