@@ -176,116 +176,196 @@ class FusionEvent:
 
 
 # --- features -----------------------------------------------------------------------------
+#
+# Every array of a hand holds its five fingers at once ((5, ...) arrays, thumb to pinky) and
+# every ufunc is called directly (``np.add.reduce``, not ``np.sum``: the same reduction without
+# its Python wrapper), because on arrays this small the cost is the number of numpy calls, not
+# the arithmetic. The operations, their operands' shapes and their order are those of the
+# version they replace (commit 5e9a3e2), so the fused values are the same to the bit
+# (tests/test_fusion_reference.py); what that leaves is ~2.2× cheaper, not the 50 µs of
+# issue 12 (``python tools/eval_fusion.py --bench``).
+
+_add, _mul, _sub, _div = np.add.reduce, np.multiply, np.subtract, np.true_divide
+_sqrt, _where, _atan2 = np.sqrt, np.where, np.arctan2
+
 
 def _unit(v: np.ndarray) -> np.ndarray:
-    n = np.sqrt(np.sum(v * v, axis=-1, keepdims=True))
-    return v / np.where(n > 0.0, n, 1.0)
+    n = _sqrt(_add(v * v, axis=-1, keepdims=True))
+    return v / _where(n > 0.0, n, 1.0)
 
 
-_I1, _I2 = [1, 2, 0], [2, 0, 1]
+_I1, _I2 = np.array([1, 2, 0]), np.array([2, 0, 1])
 
 
 def _cross(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """x × y over the last axis, broadcasting (np.cross costs ~10× more on 5×3 arrays)."""
-    return x[..., _I1] * y[..., _I2] - x[..., _I2] * y[..., _I1]
+    """x × y over the last axis, broadcasting (np.cross costs ~10× more on 5×3 arrays;
+    ``take`` costs a third of the fancy index ``x[..., [1, 2, 0]]``)."""
+    return (x.take(_I1, axis=-1) * y.take(_I2, axis=-1)
+            - x.take(_I2, axis=-1) * y.take(_I1, axis=-1))
+
+
+# 3-vectors as Python floats: +, −, ×, ÷ and √ round as numpy's do, and numpy sums three
+# elements left to right, so these give :func:`_unit` and :func:`_cross`'s values at a
+# tenth of their cost (numpy's dot and its arctan2/arccos do not: they stay numpy's).
+
+def _unit3(x: float, y: float, z: float) -> np.ndarray:
+    n = math.sqrt(x * x + y * y + z * z)
+    n = n if n > 0.0 else 1.0
+    return np.array((x / n, y / n, z / n))
+
+
+def _cross3(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
+    x0, x1, x2 = x.tolist()
+    y0, y1, y2 = y.tolist()
+    return x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
 
 
 def _palm_axes(hand: Hand) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(d, n, t): direction, palm normal made ⟂ d, thumb-side axis (see the module doc)."""
-    d = _unit(np.asarray(hand.direction, dtype=float))
+    d = _unit3(*np.asarray(hand.direction, dtype=float).tolist())
     n = np.asarray(hand.palm_normal, dtype=float)
-    n = _unit(n - float(n @ d) * d)
-    t = _cross(d, n)
+    n = _unit3(*(n - float(n @ d) * d).tolist())
+    t = np.array(_cross3(d, n))
     return d, n, (t if hand.side == "right" else -t)
 
 
 def _signed(x: np.ndarray, y: np.ndarray, axis: np.ndarray) -> np.ndarray:
     """Signed angles (rad) from rows of x to rows of y about rows of ``axis``."""
-    return np.arctan2(np.sum(axis * _cross(x, y), axis=-1), np.sum(x * y, axis=-1))
+    return _atan2(_add(axis * _cross(x, y), axis=-1), _add(x * y, axis=-1))
 
 
-def _geometry(hand: Hand) -> dict[str, np.ndarray]:
-    d, n, t = _palm_axes(hand)
-    joints = np.stack([f.joints for f in hand.fingers])          # (5, 4, 3)
-    seg = np.diff(joints, axis=1)                                # (5, 3, 3)
-    length = np.linalg.norm(seg, axis=-1)                        # (5, 3)
-    u = _unit(seg)
-    lat = np.arctan2(u[:, 0] @ t, u[:, 0] @ d)                   # (5,)
-    w = np.cos(lat)[:, None] * d + np.sin(lat)[:, None] * t      # (5, 3)
-    a = _unit(_cross(w, n))
-    # MCP, PIP and DIP at once: from (w, u1, u2) to (u1, u2, u3) about a
-    prev = np.concatenate([w[:, None, :], u[:, :2]], axis=1)
-    flex = np.sum(_signed(prev, u, a[:, None, :]), axis=1)
-    return {"d": d, "n": n, "t": t, "joints": joints, "u": u, "length": length,
-            "theta_l": lat, "theta_s": flex, "w": w, "a": a}
+class _Geometry:
+    """A hand's palm axes and its five fingers as arrays (module docstring, step 1)."""
+
+    __slots__ = ("a", "d", "joints", "length", "n", "t", "theta_l", "theta_s", "u", "w")
+
+    def __init__(self, hand: Hand) -> None:
+        d, n, t = _palm_axes(hand)
+        f0, f1, f2, f3, f4 = hand.fingers
+        joints = np.array((f0.joints, f1.joints, f2.joints, f3.joints, f4.joints),
+                          dtype=float)                              # (5, 4, 3)
+        seg = joints[:, 1:] - joints[:, :-1]                        # (5, 3, 3)
+        length = _sqrt(_add(seg * seg, axis=-1))                    # (5, 3)
+        u = seg / _where(length > 0.0, length, 1.0)[..., None]
+        u0 = u[:, 0]
+        lat = _atan2(u0 @ t, u0 @ d)                                # (5,)
+        w = np.cos(lat)[:, None] * d + np.sin(lat)[:, None] * t     # (5, 3)
+        a = _unit(_cross(w, n))
+        # MCP, PIP and DIP at once: from (w, u1, u2) to (u1, u2, u3) about a
+        prev = np.concatenate((w[:, None, :], u[:, :2]), axis=1)
+        self.d, self.n, self.t, self.joints, self.u, self.length = d, n, t, joints, u, length
+        self.theta_l, self.w, self.a = lat, w, a
+        self.theta_s = _add(_signed(prev, u, a[:, None, :]), axis=1)
 
 
 def finger_features(hand: Hand) -> tuple[np.ndarray, np.ndarray]:
     """(θ_s, θ_l), each (5,) rad, thumb to pinky; NaN for a finger the sensor did not track."""
-    g = _geometry(hand)
-    return g["theta_s"], g["theta_l"]
+    g = _Geometry(hand)
+    return g.theta_s, g.theta_l
+
+
+class _SensorAxis:
+    """A sensor's −Y axis in G and its length, for :func:`palm_angle`."""
+
+    __slots__ = ("minus_y", "norm")
+
+    def __init__(self, t_g_sensor: np.ndarray) -> None:
+        self.minus_y = -np.asarray(t_g_sensor, dtype=float)[:3, 1]
+        self.norm = float(np.linalg.norm(self.minus_y))
+
+    def angle(self, palm_normal: np.ndarray) -> float:
+        n = _unit3(*np.asarray(palm_normal, dtype=float).tolist())
+        return math.acos(max(-1.0, min(1.0, float(n @ self.minus_y) / self.norm)))
 
 
 def palm_angle(palm_normal: np.ndarray, t_g_sensor: np.ndarray) -> float:
     """θ_p (rad): the angle between a palm normal in G and the sensor's −Y axis in G."""
-    minus_y = -np.asarray(t_g_sensor, dtype=float)[:3, 1]
-    n = _unit(np.asarray(palm_normal, dtype=float))
-    return math.acos(max(-1.0, min(1.0, float(n @ minus_y) / float(np.linalg.norm(minus_y)))))
+    return _SensorAxis(t_g_sensor).angle(palm_normal)
 
 
 def _rotate(v: np.ndarray, k: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """Rodrigues, row-wise: v cos α + (k × v) sin α + k (k·v)(1 − cos α), k unit."""
     c, s = np.cos(angle)[..., None], np.sin(angle)[..., None]
-    return v * c + _cross(k, v) * s + k * np.sum(k * v, axis=-1, keepdims=True) * (1.0 - c)
+    return v * c + _cross(k, v) * s + k * _add(k * v, axis=-1, keepdims=True) * (1.0 - c)
+
+
+def _zero_nan(x: np.ndarray) -> np.ndarray:
+    """``x`` with NaN as 0 (``np.nan_to_num`` for finite-or-NaN angles, at a tenth the cost)."""
+    return _where(x != x, 0.0, x)
+
+
+_STEPS = (np.arange(1, 4) / 3.0)[None, :]
+
+
+def _rebuilt(g: _Geometry, delta: np.ndarray,
+             extended_chord_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(joints (5, 4, 3), distal directions (5, 3), extended (5,)) of the fingers of ``g``
+    turned by ``delta`` (10,): the fused (θ_s, θ_l) minus ``g``'s (module docstring)."""
+    delta = _zero_nan(delta)
+    d_flex, d_lat = delta[:5], delta[5:]
+    k_lat = _unit3(*_cross3(g.d, g.t))
+    turned = _rotate(np.concatenate((g.u, g.w[:, None, :]), axis=1), k_lat, d_lat[:, None])
+    u, w = turned[:, :3], turned[:, 3]
+    a = _unit(_cross(w, g.n))
+    u = _rotate(u, a[:, None, :], d_flex[:, None] * _STEPS)
+    joints = g.joints.copy()
+    joints[:, 1:] = joints[:, :1] + np.cumsum(u * g.length[..., None], axis=1)
+    chord = _unit(joints[:, 3] - joints[:, 0])
+    extended = _add(chord * w, axis=-1) >= math.cos(math.radians(extended_chord_deg))
+    return joints, u[:, 2], extended
+
+
+def _fingers(hand: Hand, joints: np.ndarray, direction: np.ndarray,
+             extended: np.ndarray) -> tuple[Finger, ...]:
+    tracked = np.isfinite(joints).all(axis=(1, 2)).tolist()
+    flags = extended.tolist()
+    direction = direction.copy()
+    return tuple(Finger(name=f.name, extended=flags[i], joints=joints[i], direction=direction[i])
+                 if tracked[i] else f for i, f in enumerate(hand.fingers))
 
 
 def rebuild_fingers(hand: Hand, theta_s: np.ndarray, theta_l: np.ndarray,
                     extended_chord_deg: float = 40.0,
-                    geometry: dict[str, np.ndarray] | None = None) -> tuple[Finger, ...]:
+                    geometry: _Geometry | None = None) -> tuple[Finger, ...]:
     """``hand``'s fingers turned to the angles (θ_s, θ_l) (see the module docstring), with
     their extended flags recomputed from the new geometry. Untracked fingers stay as they are.
     ``geometry``: ``hand``'s, if already computed."""
-    g = geometry if geometry is not None else _geometry(hand)
-    d, t, u, length = g["d"], g["t"], g["u"], g["length"]
-    d_lat = np.nan_to_num(theta_l - g["theta_l"])
-    d_flex = np.nan_to_num(theta_s - g["theta_s"])
-    k_lat = _unit(_cross(d, t))
-    turned = _rotate(np.concatenate([u, g["w"][:, None, :]], axis=1), k_lat, d_lat[:, None])
-    u, w = turned[:, :3], turned[:, 3]
-    a = _unit(_cross(w, g["n"]))
-    steps = d_flex[:, None] * (np.arange(1, 4) / 3.0)[None, :]
-    u = _rotate(u, a[:, None, :], steps)
-    joints = g["joints"].copy()
-    joints[:, 1:] = joints[:, :1] + np.cumsum(u * length[..., None], axis=1)
-    chord = _unit(joints[:, 3] - joints[:, 0])
-    extended = np.sum(chord * w, axis=-1) >= math.cos(math.radians(extended_chord_deg))
-    out = []
-    for i, f in enumerate(hand.fingers):
-        if not np.all(np.isfinite(joints[i])):
-            out.append(f)
-            continue
-        out.append(Finger(name=f.name, extended=bool(extended[i]), joints=joints[i],
-                          direction=u[i, 2].copy()))
-    return tuple(out)
+    g = geometry if geometry is not None else _Geometry(hand)
+    delta = np.concatenate((theta_s - g.theta_s, theta_l - g.theta_l))
+    return _fingers(hand, *_rebuilt(g, delta, extended_chord_deg))
 
 
 # --- Algorithm 1 --------------------------------------------------------------------------
+
+_STABLE, _RISING, _DECLINE = int(Status.STABLE), int(Status.RISING), int(Status.DECLINE)
+
+# Algorithm 1 as a table: the candidate each (B, S) status pair takes, indexed by
+# 3·(B + 1) + (S + 1); candidates 0 held, 1 the larger, 2 the smaller, 3 B's, 4 S's average.
+# The two tables differ in the mixed rule only (one rising, one declining): B's when
+# ^Bθ_p <= ^Sθ_p, else S's.
+#                      B: DECLINE    STABLE     RISING   (S: D, S, R within each)
+_RULE_B = np.array([2, 3, 3,   4, 0, 4,   3, 3, 1])
+_RULE_S = np.array([2, 3, 4,   4, 0, 4,   4, 3, 1])
+
 
 def algorithm1(status_b: np.ndarray | int, status_s: np.ndarray | int,
                avg_b: np.ndarray | float, avg_s: np.ndarray | float, palm_b: float,
                palm_s: float, held: np.ndarray | float) -> np.ndarray:
     """The fused feature values by Algorithm 1 (module docstring), element-wise over arrays
     of statuses (:class:`Status` values) and averages; ``palm_*`` are θ_p (rad)."""
-    b = np.asarray(status_b)
-    s = np.asarray(status_s)
-    mixed = avg_b if palm_b <= palm_s else avg_s
-    same = np.where(b == _STABLE, held,
-                    np.where(b == _RISING, np.maximum(avg_b, avg_s), np.minimum(avg_b, avg_s)))
-    differ = np.where(s == _STABLE, avg_b, np.where(b == _STABLE, avg_s, mixed))
-    return np.where(b == s, same, differ)
+    rule = (_RULE_B if palm_b <= palm_s else _RULE_S)[
+        (np.asarray(status_b) + 1) * 3 + (np.asarray(status_s) + 1)]
+    cand = (held, np.maximum(avg_b, avg_s), np.minimum(avg_b, avg_s), avg_b, avg_s)
+    shape = np.shape(rule)
+    if any(np.shape(c) != shape for c in cand):
+        rule, *cand = np.broadcast_arrays(rule, *cand)
+        shape = rule.shape
+    table = np.array(cand, dtype=float).reshape(5, -1)
+    return table[rule.reshape(-1), _ARANGE[:table.shape[1]] if table.shape[1] <= 10
+                 else np.arange(table.shape[1])].reshape(shape)
 
 
-_STABLE, _RISING, _DECLINE = int(Status.STABLE), int(Status.RISING), int(Status.DECLINE)
+_ARANGE = np.arange(10)
 
 
 class _Track:
@@ -296,32 +376,41 @@ class _Track:
         self.buf = np.zeros((window, 10))
         self.pos = 0
         self.count = np.zeros(10, dtype=int)
+        self.full = False
+        """Every feature has ``window`` samples (the steady state: no masks needed)."""
         self.avg = np.full(10, math.nan)
         self.status = np.zeros(10, dtype=int)
+        self.ready = np.zeros(10, dtype=bool)
 
     def update(self, x: np.ndarray, config: FusionConfig) -> None:
         ok = np.isfinite(x)
-        fresh = ok & (self.count == 0)
-        self.buf[:, fresh] = x[fresh]
-        self.buf[self.pos, ok] = x[ok]
-        self.pos = (self.pos + 1) % self.n
-        self.count = np.where(ok, np.minimum(self.count + 1, self.n), 0)
-        self.avg = np.where(ok, self.buf.mean(axis=0), math.nan)
-        ready = self.count >= self.n
-        energy = self.buf.var(axis=0)
-        change = self.buf[(self.pos - 1) % self.n] - self.buf[self.pos]  # newest − oldest
+        n = self.n
+        if self.full and ok.all():
+            self.buf[self.pos] = x
+            self.pos = (self.pos + 1) % n
+            mean = _add(self.buf, axis=0) / n
+            self.avg = mean
+        else:
+            fresh = ok & (self.count == 0)
+            self.buf[:, fresh] = x[fresh]
+            self.buf[self.pos, ok] = x[ok]
+            self.pos = (self.pos + 1) % n
+            self.count = _where(ok, np.minimum(self.count + 1, n), 0)
+            mean = _add(self.buf, axis=0) / n
+            self.avg = _where(ok, mean, math.nan)
+            self.ready = self.count >= n
+            self.full = bool(self.ready.all())
+        dev = self.buf - mean
+        energy = _add(dev * dev, axis=0) / n                       # the window's variance
+        change = self.buf[(self.pos - 1) % n] - self.buf[self.pos]  # newest − oldest
         h = config.direction_hysteresis
-        keep_up = (self.status == _RISING) & (change > -h)
-        keep_down = (self.status == _DECLINE) & (change < h)
-        direction = np.where(keep_up, _RISING,
-                             np.where(keep_down, _DECLINE,
-                                      np.where(change >= 0.0, _RISING, _DECLINE)))
-        dynamic = ready & (energy >= config.energy_threshold)
-        self.status = np.where(dynamic, direction, _STABLE)
-
-    @property
-    def ready(self) -> np.ndarray:
-        return self.count >= self.n
+        # a dynamic status keeps its direction until the change reverses by more than h
+        rising = _where(self.status == _RISING, (change > -h) | (change >= 0.0),
+                        _where(self.status == _DECLINE, change >= h, change >= 0.0))
+        dynamic = energy >= config.energy_threshold
+        if not self.full:
+            dynamic &= self.ready
+        self.status = _where(dynamic, _where(rising, _RISING, _DECLINE), _STABLE)
 
 
 # --- the fusion ---------------------------------------------------------------------------
@@ -339,6 +428,7 @@ class HandFusion:
             raise FusionError(f"fusion needs exactly two sensors, got {list(sensors)}")
         self.names: tuple[str, str] = tuple(sensors)  # type: ignore[assignment]
         self.transforms = {k: np.asarray(v, dtype=float) for k, v in sensors.items()}
+        self._axes = {k: _SensorAxis(v) for k, v in self.transforms.items()}
         self.config = config if config is not None else FusionConfig()
         self._latest: dict[str, HandFrame | None] = dict.fromkeys(self.names)
         self._seen: dict[str, float | None] = dict.fromkeys(self.names)
@@ -351,7 +441,7 @@ class HandFusion:
         self._hand_ids: dict[str, int] = {}
         self._next_id = 1
         self._dropped: set[str] = set()
-        self._geometry: dict[tuple[str, str], tuple[Hand, dict[str, np.ndarray]]] = {}
+        self._geometry: dict[tuple[str, str], tuple[Hand, _Geometry, np.ndarray]] = {}
         self._palm_avg: dict[str, tuple[str, np.ndarray]] = {}
         self._prev_status: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.actions: list[ElementAction] = []
@@ -403,9 +493,10 @@ class HandFusion:
                 self._tracks.pop((sensor, side), None)
                 continue
             track = self._tracks.setdefault((sensor, side), _Track(self.config.window))
-            g = _geometry(hand)
-            self._geometry[(sensor, side)] = (hand, g)
-            track.update(np.concatenate([g["theta_s"], g["theta_l"]]), self.config)
+            g = _Geometry(hand)
+            raw = np.concatenate((g.theta_s, g.theta_l))
+            self._geometry[(sensor, side)] = (hand, g, raw)
+            track.update(raw, self.config)
         return t
 
     def fused(self, now: float, *, arrival_ns: int = 0) -> HandFrame:
@@ -444,7 +535,7 @@ class HandFusion:
     # -- one side
 
     def _palm_choice(self, side: str, seen: Mapping[str, Hand]) -> tuple[str, dict[str, float]]:
-        angles = {s: palm_angle(h.palm_normal, self.transforms[s]) for s, h in seen.items()}
+        angles = {s: self._axes[s].angle(h.palm_normal) for s, h in seen.items()}
         if len(seen) == 1:
             only = next(iter(seen))
             self._palm_sensor[side] = only
@@ -464,15 +555,19 @@ class HandFusion:
         palm, angles = self._palm_choice(side, seen)
         ref = seen[palm]
         cached = self._geometry.get((palm, side))
-        geom = cached[1] if cached is not None and cached[0] is ref else _geometry(ref)
-        if len(seen) == 2 and not np.all(np.isfinite(geom["theta_s"])):
+        if cached is not None and cached[0] is ref:
+            geom, raw = cached[1], cached[2]
+        else:
+            geom = _Geometry(ref)
+            raw = np.concatenate((geom.theta_s, geom.theta_l))
+        if len(seen) == 2 and not np.isfinite(geom.theta_s).all():
             # a finger the palm sensor lost is taken from the other sensor (both are in G)
             other = next(h for s, h in seen.items() if s != palm)
             ref = dataclasses.replace(ref, fingers=tuple(
                 f if np.all(np.isfinite(f.joints)) else g
                 for f, g in zip(ref.fingers, other.fingers, strict=True)))
-            geom = _geometry(ref)
-        raw = np.concatenate([geom["theta_s"], geom["theta_l"]])
+            geom = _Geometry(ref)
+            raw = np.concatenate((geom.theta_s, geom.theta_l))
         if len(seen) == 1:
             fused = raw
             track = self._tracks.get((palm, side))
@@ -482,8 +577,7 @@ class HandFusion:
                 state.pop(side, None)
         else:
             fused = self._algorithm(side, raw, palm, angles, now)
-        fingers = rebuild_fingers(ref, fused[:5], fused[5:], self.config.extended_chord_deg,
-                                  geom)
+        fingers = _fingers(ref, *_rebuilt(geom, fused - raw, self.config.extended_chord_deg))
         if side not in self._hand_ids:
             self._hand_ids[side] = self._next_id
             self._next_id += 1
@@ -491,7 +585,7 @@ class HandFusion:
                     palm_normal=ref.palm_normal.copy(), direction=ref.direction.copy(),
                     palm_velocity=ref.palm_velocity.copy(),
                     grab_strength=_grab(fused[:5]), fingers=fingers,
-                    pinch_strength=_pinch(np.stack([f.tip for f in fingers])),
+                    pinch_strength=_pinch(np.array([f.joints[3] for f in fingers])),
                     confidence=ref.confidence,
                     hand_id=self._hand_ids[side])
 
@@ -499,53 +593,75 @@ class HandFusion:
                    now: float) -> np.ndarray:
         b, s = self.names
         tb, ts = self._tracks.get((b, side)), self._tracks.get((s, side))
-        stat_b = tb.status if tb is not None else np.zeros(10, dtype=int)
-        stat_s = ts.status if ts is not None else np.zeros(10, dtype=int)
-        avg_b = tb.avg if tb is not None else np.full(10, math.nan)
-        avg_s = ts.avg if ts is not None else np.full(10, math.nan)
+        stat_b = tb.status if tb is not None else _NO_STATUS
+        stat_s = ts.status if ts is not None else _NO_STATUS
+        avg_b = tb.avg if tb is not None else _NO_VALUE
+        avg_s = ts.avg if ts is not None else _NO_VALUE
         first = avg_b if palm == b else avg_s
         second = avg_s if palm == b else avg_b
-        fallback = np.where(np.isfinite(first), first, np.where(np.isfinite(second), second, raw))
+        fallback = _finite_or(first, _finite_or(second, raw))
         held = self._held.get(side)
-        held = fallback if held is None else np.where(np.isfinite(held), held, fallback)
+        held = fallback if held is None else _finite_or(held, fallback)
         # the hold follows the palm sensor's drift (its average's change since the last frame)
         last = self._palm_avg.get(side)
-        drift = (first - last[1]) if last is not None and last[0] == palm else np.zeros(10)
+        drift = _zero_nan(first - last[1]) if last is not None and last[0] == palm else _ZERO
         self._palm_avg[side] = (palm, first)
-        active = self._active.get(side, np.zeros(10, dtype=bool))
+        active = self._active.get(side, _NOT_ACTIVE)
         both_stable = (stat_b == _STABLE) & (stat_s == _STABLE)
-        prev_b, prev_s = self._prev_status.get(side, (np.zeros(10, dtype=int),) * 2)
-        # an action ending: the angles recorded as the status becomes stable again, by the
-        # rule of the last dynamic statuses on the current averages
-        ending = algorithm1(prev_b, prev_s, avg_b, avg_s, angles[b], angles[s], held)
-        hold = np.where(active & both_stable, ending, held + np.nan_to_num(drift))
-        hold = np.where(np.isfinite(hold), hold, fallback)
+        hold = held + drift
+        ending = active & both_stable
+        if ending.any():
+            # an action ending: the angles recorded as the status becomes stable again, by
+            # the rule of the last dynamic statuses on the current averages
+            prev_b, prev_s = self._prev_status.get(side, (_NO_STATUS, _NO_STATUS))
+            hold = _where(ending, algorithm1(prev_b, prev_s, avg_b, avg_s, angles[b],
+                                             angles[s], held), hold)
+        hold = _finite_or(hold, fallback)
         self._prev_status[side] = (stat_b, stat_s)
-        fused = algorithm1(stat_b, stat_s, avg_b, avg_s, angles[b], angles[s], hold)
-        fused = np.where(np.isfinite(fused), fused, fallback)
+        fused = _finite_or(algorithm1(stat_b, stat_s, avg_b, avg_s, angles[b], angles[s], hold),
+                           fallback)
         moving = ~both_stable
         starts = moving & ~active
         if side not in self._start:
             self._start[side] = np.zeros(10)
             self._start_value[side] = np.zeros(10)
-        self._start[side][starts] = now
-        self._start_value[side][starts] = held[starts]
-        for k in np.flatnonzero(active & ~moving):
-            self.actions.append(ElementAction(
-                side=side, feature=FEATURES[k], start=float(self._start[side][k]), end=now,
-                start_value=float(self._start_value[side][k]), end_value=float(fused[k])))
+        if starts.any():
+            self._start[side][starts] = now
+            self._start_value[side][starts] = held[starts]
+        if ending.any():
+            for k in np.flatnonzero(ending).tolist():
+                self.actions.append(ElementAction(
+                    side=side, feature=FEATURES[k], start=float(self._start[side][k]),
+                    end=now, start_value=float(self._start_value[side][k]),
+                    end_value=float(fused[k])))
         self._active[side] = moving
         self._held[side] = fused
         return fused
 
 
+_NO_STATUS = np.zeros(10, dtype=int)
+_NO_VALUE = np.full(10, math.nan)
+_ZERO = np.zeros(10)
+_NOT_ACTIVE = np.zeros(10, dtype=bool)
+for _a in (_NO_STATUS, _NO_VALUE, _ZERO, _NOT_ACTIVE):
+    _a.flags.writeable = False
+
+
+def _finite_or(x: np.ndarray, other: np.ndarray) -> np.ndarray:
+    """``x`` where finite, else ``other`` (``x`` itself when it is finite throughout)."""
+    ok = np.isfinite(x)
+    return x if ok.all() else _where(ok, x, other)
+
+
 def _grab(theta_s: np.ndarray) -> float:
-    curl = np.nan_to_num(theta_s[1:] / FIST_THETA_S, nan=0.0)
-    return float(np.clip((float(np.mean(curl)) - 0.05) / 0.85, 0.0, 1.0))
+    curl = _zero_nan(theta_s[1:] / FIST_THETA_S)
+    # clip's order (max with 0, then min with 1) keeps its result for a signed zero
+    return min(1.0, max(0.0, (float(_add(curl) / curl.size) - 0.05) / 0.85))
 
 
 def _pinch(tips: np.ndarray) -> float:
-    dist = np.linalg.norm(tips[1:] - tips[0], axis=1)
-    if not np.any(np.isfinite(dist)):
+    v = tips[1:] - tips[0]
+    nearest = float(np.fmin.reduce(_sqrt(_add(v * v, axis=1))))   # NaN: no finger tracked
+    if nearest != nearest:
         return 0.0
-    return float(np.clip(1.0 - (float(np.nanmin(dist)) - 0.02) / 0.05, 0.0, 1.0))
+    return min(1.0, max(0.0, 1.0 - (nearest - 0.02) / 0.05))
