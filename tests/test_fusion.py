@@ -414,3 +414,19 @@ def test_without_a_time_given_the_arrival_clock_is_used_not_the_sensors_own():
                                       arrival_ns=1_005_000_000))
     assert (a.timestamp, b.timestamp) == pytest.approx((1.0, 1.005))
     assert fusion.live(1.005) == ["bottom", "side"]
+
+
+def test_eval_fusion_bench_prints_the_cost_per_pair_with_its_command(capsys):
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "tools" / "eval_fusion.py"
+    spec = importlib.util.spec_from_file_location("eval_fusion", path)
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    assert tool.main(["--bench", "--pairs", "40", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["command"] == "python tools/eval_fusion.py --bench --pairs 40 --json"
+    assert report["cpu_us_per_pair"]["push"]["p50"] > 0.0
+    assert report["cpu_us_per_pair"]["tick"]["p50"] > 0.0

@@ -5,6 +5,7 @@ needs the occlusion model of issue 12, step 5, and is not reproduced yet.
     python tools/eval_fusion.py                # 20 calibrations of 5 s, 2000 fused pairs
     python tools/eval_fusion.py --quick        # 3 calibrations, 300 pairs
     python tools/eval_fusion.py --json
+    python tools/eval_fusion.py --bench        # the fusion cost alone, µs of CPU per pair
 
 Calibration (:func:`gesture_bridge.evaluation.fusion_experiment.calibration_trial`): the
 paper's 120° set-up, a flat hand moved and turned slowly for ``--seconds``, σ ``--noise-mm``
@@ -49,7 +50,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="fraction of grossly wrong side frames (default 0.1)")
     ap.add_argument("--pairs", type=int, help="fused pairs of frames timed (default 2000)")
     ap.add_argument("--json", action="store_true", help="one JSON document")
+    ap.add_argument("--bench", action="store_true",
+                    help="the fusion cost alone (default 5000 pairs), CPU us per pair")
     args = ap.parse_args(argv)
+    if args.bench:
+        return _bench(args.pairs or 5000, args.json, argv)
     trials = args.trials or (3 if args.quick else 20)
     pairs = args.pairs or (300 if args.quick else 2000)
 
@@ -106,6 +111,36 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"update, fused): p50 {f['tick_p50']:.0f} us")
     print("Table 2 (recognition bottom / side / fused): not yet, needs the occlusion model "
           "(issue 12, step 5)")
+    return 0
+
+
+def _bench(pairs: int, as_json: bool, argv: Sequence[str] | None) -> int:
+    """The fusion cost per pair of frames: push (two fused frames) and tick (one)."""
+    skip = min(50, pairs // 10)
+    push = fusion_cost(pairs)[skip:]
+    tick = fusion_cost(pairs, tick=True)[skip:]
+    floor = numpy_floor_us(20000)
+    rows = {name: {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99)),
+                   "mean": float(v.mean())} for name, v in (("push", push), ("tick", tick))}
+    report = {"command": " ".join(["python tools/eval_fusion.py",
+                                   *(sys.argv[1:] if argv is None else argv)]),
+              "pairs": int(push.size), "cpu_us_per_pair": rows, "numpy_floor_us": floor,
+              "goal_us": FUSION_COST_GOAL_US,
+              "met": bool(rows["push"]["p50"] <= FUSION_COST_GOAL_US)}
+    if as_json:
+        json.dump(json_plain(report), sys.stdout, indent=2)
+        print()
+        return 0
+    print(f"$ {report['command']}")
+    print(f"fusion cost, CPU us per pair of frames (thread time, {push.size} pairs, the paper's "
+          f"two sensors, a hand closing and rolling 0 -> 120 -> 0 deg)")
+    for name, what in (("push", "push both (two fused frames)"),
+                       ("tick", "update both, one fused frame")):
+        r = rows[name]
+        print(f"  {what:32s} p50 {r['p50']:7.0f}  p99 {r['p99']:7.0f}  mean {r['mean']:7.0f}"
+              f"   = {r['p50'] / floor:5.0f} numpy floors")
+    print(f"  numpy floor (np.sum(a * a, axis=-1) on 5x3) {floor:.1f} us; goal <= "
+          f"{FUSION_COST_GOAL_US:g} us (push p50): {'met' if report['met'] else 'NOT met'}")
     return 0
 
 
