@@ -123,17 +123,21 @@ def _vocab_check(args: argparse.Namespace) -> int:
 def _record(args: argparse.Namespace) -> int:
     import asyncio
 
+    from gesture_bridge.controller import parse_endpoint
+    from gesture_bridge.errors import GestureBridgeError
     from gesture_bridge.sources import open_source
-    from gesture_bridge.sources.base import SourceError
     from gesture_bridge.sources.replay import record, record_stream
 
     try:
+        decoder = parse_endpoint(args.decoder) if args.decoder else None
         source = open_source(args.source)
-        if args.live:
-            n = asyncio.run(record_stream(source, args.output, limit=args.limit))
+        if args.live or decoder is not None:
+            n = asyncio.run(record_stream(source, args.output, limit=args.limit,
+                                          decoder=decoder, token=args.token,
+                                          state_rate=args.state_rate))
         else:
             n = record(source, args.output, limit=args.limit)
-    except (SourceError, ValueError, OSError) as e:
+    except (GestureBridgeError, ValueError, OSError) as e:
         print(f"gesture-bridge record: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
@@ -278,16 +282,28 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("files", nargs="+", metavar="FILE")
     c.set_defaults(func=_vocab_check)
 
-    p = sub.add_parser("record", help="write any source to JSON Lines (replay:FILE.jsonl)",
-                       description="Record the frames (and ground-truth labels) of a source to "
-                                   "JSON Lines, so the run can be replayed exactly.")
+    p = sub.add_parser("record", help="write any source to MCAP (.mcap) or JSON Lines",
+                       description="Record the frames (and ground-truth labels) of a source, "
+                                   "so the run can be replayed exactly (replay:FILE). FILE.mcap "
+                                   "is MCAP that Foxglove and Lichtblick open (the skeleton and "
+                                   "hands as scene entities, and with --decoder the robot's "
+                                   "state); any other name is JSON Lines.",
+                       epilog="example: gesture-bridge record --source "
+                              "synthetic:vocabularies/scripts/demo_all.yaml -o run.mcap")
     p.add_argument("--source", required=True, metavar="SPEC",
                    help="synthetic:SCRIPT.yaml | leap:FILE.json | leap-ws://HOST:6437 | "
-                        "kinect-csv:FILE | replay:FILE.jsonl")
-    p.add_argument("-o", "--output", required=True, metavar="FILE.jsonl")
+                        "kinect-csv:FILE | replay:FILE.jsonl | replay:FILE.mcap")
+    p.add_argument("-o", "--output", required=True, metavar="FILE.mcap|FILE.jsonl")
     p.add_argument("--limit", type=int, help="stop after this many frames")
     p.add_argument("--live", action="store_true",
                    help="read the source at its own pace (needed for leap-ws://)")
+    p.add_argument("--decoder", metavar="HOST:PORT",
+                   help="also record the decoder's state (joint positions, tool poses, "
+                        "drives) and events as a monitor session, never a control owner; "
+                        "MCAP only; reads the source at its pace")
+    p.add_argument("--state-rate", type=float, default=None, metavar="HZ",
+                   help="STATE events a second asked of the decoder (default 30)")
+    _token_arguments(p, "the decoder's shared token, if it needs one")
     p.set_defaults(func=_record)
 
     p = sub.add_parser("program", help="task programs taught by gesture (run, show)")

@@ -1,6 +1,9 @@
-"""JSON Lines recordings: ``record`` any source to a file, replay it exactly with ``replay:FILE``.
+"""Recordings: ``record`` any source to a file, replay it exactly with ``replay:FILE``.
 
-File layout, one JSON object a line, UTF-8:
+``FILE.mcap`` is an MCAP recording (:mod:`gesture_bridge.recording`: Foxglove-compatible
+channels beside the raw frames); any other file is JSON Lines, laid out as follows.
+
+JSON Lines layout, one JSON object a line, UTF-8:
 
 1. a header: ``{"kind": "header", "format": "gesture-bridge/frames", "version": 1,
    "source": SPEC, "frame": "G"|"sensor", "metadata": {...}}``;
@@ -112,11 +115,19 @@ def check_frame(frame: TrackingFrame) -> TrackingFrame:
     return frame
 
 
+def _kept_labels(labels: list[GroundTruth], truncated: bool, last_t: float | None
+                 ) -> list[GroundTruth]:
+    """The labels a recording keeps: all, or when ``limit`` cut the source short, those
+    that start by the last written frame."""
+    return [label for label in labels
+            if not truncated or (last_t is not None and label.start <= last_t)]
+
+
 class _Writer:
     """Writes header, frames and labels; flushes every line so a killed recording is readable."""
 
-    def __init__(self, fh: IO[str], source: Source, metadata: Mapping | None) -> None:
-        self.fh = fh
+    def __init__(self, path: str | Path, source: Source, metadata: Mapping | None) -> None:
+        self.fh: IO[str] = open(path, "w", encoding="utf-8")  # noqa: SIM115 - close()
         self.count = 0
         self.last_t: float | None = None
         self._line(header_dict(source, metadata))
@@ -132,15 +143,50 @@ class _Writer:
         self.last_t = frame.timestamp
 
     def labels(self, labels: list[GroundTruth], truncated: bool) -> None:
-        for label in labels:
-            if truncated and (self.last_t is None or label.start > self.last_t):
-                continue
+        for label in _kept_labels(labels, truncated, self.last_t):
             self._line(label_to_dict(label))
+
+    def close(self) -> None:
+        self.fh.close()
+
+
+class _McapWriter:
+    """The same for ``FILE.mcap`` (:class:`gesture_bridge.recording.McapRecorder`, blocking:
+    nothing dropped); ``recorder`` also takes the decoder monitor's state."""
+
+    def __init__(self, path: str | Path, source: Source, metadata: Mapping | None) -> None:
+        from gesture_bridge.recording import McapRecorder, sensor_transforms
+
+        self.recorder = McapRecorder(path, source=source.spec, frame=source.frame,
+                                     metadata=metadata, block=True,
+                                     sensor_transforms=sensor_transforms(source))
+        self.count = 0
+        self.last_t: float | None = None
+
+    def frame(self, frame: TrackingFrame) -> None:
+        self.recorder.frame(frame)
+        self.count += 1
+        self.last_t = frame.timestamp
+
+    def labels(self, labels: list[GroundTruth], truncated: bool) -> None:
+        self.recorder.labels(_kept_labels(labels, truncated, self.last_t))
+
+    def close(self) -> None:
+        self.recorder.close()
+
+
+def _open_writer(path: str | Path, source: Source, metadata: Mapping | None
+                 ) -> _Writer | _McapWriter:
+    """MCAP for ``*.mcap``, JSON Lines otherwise."""
+    if Path(path).suffix.lower() == ".mcap":
+        return _McapWriter(path, source, metadata)
+    return _Writer(path, source, metadata)
 
 
 def record(source: Source, path: str | Path, *, limit: int | None = None,
            metadata: Mapping | None = None) -> int:
-    """Write ``source`` (all of it, or its first ``limit`` frames) to ``path`` as JSON Lines.
+    """Write ``source`` (all of it, or its first ``limit`` frames) to ``path``: MCAP when it
+    ends in ``.mcap`` (:mod:`gesture_bridge.recording`), JSON Lines otherwise.
 
     Frames come from ``source.iter_frames()`` (no pacing). The source's labels
     follow the frames; when ``limit`` cut the source short, labels that start
@@ -148,8 +194,8 @@ def record(source: Source, path: str | Path, *, limit: int | None = None,
     """
     if limit is not None and limit < 0:
         raise ValueError(f"limit must be >= 0, got {limit}")
-    with open(path, "w", encoding="utf-8") as fh:
-        w = _Writer(fh, source, metadata)
+    w = _open_writer(path, source, metadata)
+    try:
         truncated = False
         if limit != 0:
             for frame in source.iter_frames():
@@ -160,16 +206,35 @@ def record(source: Source, path: str | Path, *, limit: int | None = None,
         else:
             truncated = True
         w.labels(list(source.labels), truncated)
+    finally:
+        w.close()
     return w.count
 
 
 async def record_stream(source: Source, path: str | Path, *, limit: int | None = None,
-                        fast: bool = False, metadata: Mapping | None = None) -> int:
-    """As :func:`record`, reading ``source.stream(fast=fast)``: for live sources."""
+                        fast: bool = False, metadata: Mapping | None = None,
+                        decoder: tuple[str, int] | None = None, token: str | None = None,
+                        state_rate: float | None = None) -> int:
+    """As :func:`record`, reading ``source.stream(fast=fast)``: for live sources.
+
+    With ``decoder`` (HOST, PORT; MCAP only) a monitor session records the decoder's
+    state and events for as long as the source runs (``token`` if it needs one).
+    """
     if limit is not None and limit < 0:
         raise ValueError(f"limit must be >= 0, got {limit}")
-    with open(path, "w", encoding="utf-8") as fh:
-        w = _Writer(fh, source, metadata)
+    if decoder is not None and Path(path).suffix.lower() != ".mcap":
+        raise ValueError(f"{path}: the decoder's state is recorded to MCAP only "
+                         "(give an output FILE.mcap)")
+    w = _open_writer(path, source, metadata)
+    monitor = None
+    try:
+        if decoder is not None:
+            from gesture_bridge.recording import STATE_RATE, DecoderMonitor
+
+            assert isinstance(w, _McapWriter)
+            monitor = DecoderMonitor(w.recorder, *decoder, token=token,
+                                     rate=state_rate or STATE_RATE)
+            await monitor.start()
         truncated = limit == 0
         if not truncated:
             frames = source.stream(fast=fast)
@@ -182,6 +247,10 @@ async def record_stream(source: Source, path: str | Path, *, limit: int | None =
             finally:
                 await frames.aclose()
         w.labels(list(source.labels), truncated)
+    finally:
+        if monitor is not None:
+            await monitor.close()
+        w.close()
     return w.count
 
 
@@ -275,6 +344,14 @@ class ReplaySource(Source):
                 yield self.to_output(self._frame(lineno, d))
 
 
-def open_replay(spec: str, **options: object) -> ReplaySource:
-    """Factory for ``replay:FILE.jsonl``."""
-    return ReplaySource(spec.partition(":")[2], spec=spec, **options)  # type: ignore[arg-type]
+def open_replay(spec: str, **options: object) -> Source:
+    """Factory for ``replay:FILE.jsonl`` and ``replay:FILE.mcap`` (by suffix or MCAP magic:
+    :class:`gesture_bridge.recording.McapReplaySource`, the same frames)."""
+    target = spec.partition(":")[2]
+    from gesture_bridge.recording.reader import is_mcap
+
+    if is_mcap(target):
+        from gesture_bridge.recording.reader import McapReplaySource
+
+        return McapReplaySource(target, spec=spec, **options)  # type: ignore[arg-type]
+    return ReplaySource(target, spec=spec, **options)  # type: ignore[arg-type]
