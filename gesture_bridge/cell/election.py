@@ -714,3 +714,13 @@ class CellAgent:
             self.cues.append(Cue(now, self.name, cue, key, why))
         elif cue == "unsure":
             self.cues.append(Cue(now, self.name, cue, None, why))
+
+
+def __getattr__(name: str):
+    """``simulate`` and ``SimulationResult`` live in :mod:`.simulation` (which imports this
+    module); they are reachable from here too."""
+    if name in ("simulate", "SimulationResult"):
+        from . import simulation
+
+        return getattr(simulation, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
