@@ -51,6 +51,7 @@ from gesture_bridge.link import DecoderLink, LinkError
 from gesture_bridge.recognizers.events import GestureEvent
 from gesture_bridge.sources import open_source
 from gesture_bridge.sources.base import Source
+from gesture_bridge.sources.multi import open_sources, parse_named_source
 from gesture_bridge.tracking.cell import Cell, CellError
 from gesture_bridge.tracking.filters import PRESETS, FrameFilter, FrameFilterConfig
 from gesture_bridge.vocabulary import Vocabulary, VocabularyError, load_vocabulary, merge
@@ -69,7 +70,9 @@ runs for days."""
 @dataclass
 class ControllerOptions:
     vocabularies: Sequence[str]
-    source: str
+    source: str | Sequence[str]
+    """One source spec, or several ``NAME=SPEC`` read together (their transforms from
+    ``cell``, two hand sensors fused: :mod:`gesture_bridge.sources.multi`)."""
     decoder: str = f"127.0.0.1:{p.DEFAULT_PORT}"
     token: str | None = None
     arm: str = "left"
@@ -92,7 +95,11 @@ class ControllerOptions:
     tasks: Sequence[str] = ()
     """Task names of the program being taught, in order (default: the dashboard case's)."""
     cell: str | None = None
-    """Cell calibration YAML (surfaces, robot placement) for point-and-go vocabularies."""
+    """Cell calibration YAML (surfaces, robot placement) for point-and-go vocabularies, and
+    the sensor transforms of named sources."""
+    fuse: str | None = None
+    """Named sources: the two hand sensors to fuse (``A,B``), ``none``, or None: the two
+    that may give hands."""
     report_keep: int = REPORT_KEEP
     """How many recent events and commands the report holds (the counts cover all)."""
     grip_width: float = 0.041666
@@ -187,7 +194,7 @@ class ControllerDaemon:
         if self.vocabulary.modes and self.mode not in self.vocabulary.modes:
             raise ValueError(f"--mode {self.mode}: the vocabularies have modes "
                              f"{', '.join(self.vocabulary.modes)}")
-        self.source = source or open_source(options.source)
+        self.source = source or self._open_source()
         self.recognizer = self.vocabulary.recognizer()
         self.control = GestureControl(self._binder(self.vocabulary),
                                       self._discrete(self.vocabulary),
@@ -224,6 +231,27 @@ class ControllerDaemon:
         self._pending_enable = options.enable
         self._wake = asyncio.Event()
         self._done = False
+
+    def _open_source(self) -> Source:
+        texts = [self.options.source] if isinstance(self.options.source, str) else list(
+            self.options.source)
+        if len(texts) == 1 and parse_named_source(texts[0])[0] is None:
+            return open_source(texts[0])
+        cell = None
+        if self.options.cell:
+            try:
+                cell = Cell.from_yaml(self.options.cell)
+            except CellError as e:
+                raise ValueError("\n".join(e.errors)) from None
+        source = open_sources(texts, cell=cell, fuse=self.options.fuse, out=self.out)
+        for name, src in getattr(source, "sources", {}).items():
+            self.out(f"source {name}: {src.spec}, into G by {cell.source if cell else '?'}"
+                     f"'s sensor {name}")
+        fused = getattr(source, "fused", None)
+        if fused:
+            self.out(f"fusing the hands of {fused[0]} and {fused[1]} (Algorithm 1; "
+                     f"{fused[0]} is the paper's B)")
+        return source
 
     @property
     def arm(self) -> str:
@@ -531,6 +559,7 @@ def main(args) -> int:
         vocabularies=args.vocabulary, source=args.source, decoder=args.decoder, token=args.token,
         arm=args.arm, speed=args.speed, mode=args.mode, fast=args.fast, filter=args.filter,
         enable=args.enable, program=args.program, cell=args.cell,
+        fuse=getattr(args, "fuse", None),
         tasks=[t.strip() for t in args.tasks.split(",")] if args.tasks else ())
     try:
         report = asyncio.run(run_controller(options))

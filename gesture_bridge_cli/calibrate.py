@@ -35,12 +35,12 @@ from gesture_bridge.frames import HandFrame
 
 
 def parse_named_source(text: str) -> tuple[str, str]:
-    """``"bottom=replay:b.jsonl"`` → ``("bottom", "replay:b.jsonl")``; ValueError if unnamed."""
-    name, sep, spec = text.partition("=")
-    if not sep or not name or not spec or ":" in name:
-        raise ValueError(f"--source {text!r}: expected NAME=SPEC, e.g. bottom=replay:b.jsonl")
-    if name == "G":
-        raise ValueError(f"--source {text!r}: 'G' is the cell frame itself, not a sensor")
+    """``"bottom=replay:b.jsonl"`` → ``("bottom", "replay:b.jsonl")``; ValueError if unnamed
+    (:func:`gesture_bridge.sources.multi.parse_named_source`, as the controller reads it)."""
+    from gesture_bridge.sources.multi import parse_named_source as parse
+
+    name, spec = parse(text, require_name=True)
+    assert name is not None
     return name, spec
 
 

@@ -224,9 +224,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"where the decoder listens (default {_DECODER})")
     p.add_argument("--vocabulary", action="append", required=True, metavar="FILE",
                    help="vocabulary YAML; repeat to merge (e.g. body_jog.yaml and hand_jog.yaml)")
-    p.add_argument("--source", required=True, metavar="SPEC",
+    p.add_argument("--source", action="append", required=True, metavar="[NAME=]SPEC",
                    help="synthetic:SCRIPT.yaml | replay:FILE.jsonl | leap:FILE.json | "
-                        "leap-ws://HOST:6437 | kinect-csv:FILE")
+                        "leap-ws://HOST:6437 | kinect-csv:FILE; repeat as NAME=SPEC for "
+                        "several sensors (transforms from --cell's sensors: NAME, two hand "
+                        "sensors fused)")
+    p.add_argument("--fuse", metavar="A,B|none",
+                   help="the two named hand sources to fuse (default: the two that may give "
+                        "hands); none: no fusion")
     p.add_argument("--arm", default="left", choices=["left", "right", "both"],
                    help="arm the bindings' {arm} selects (default left)")
     p.add_argument("--speed", type=float, default=1.0,
@@ -241,8 +246,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="send ENABLE once connected (switch the drives on)")
     _token_arguments(p, "the decoder's shared token, if it needs one")
     p.add_argument("--cell", metavar="FILE.yaml",
-                   help="cell calibration (work surfaces, robot placement) for point and go, "
-                        "e.g. vocabularies/cells/cocohrip.yaml")
+                   help="cell calibration (work surfaces, robot placement, sensor "
+                        "transforms) for point and go and named sources, e.g. "
+                        "vocabularies/cells/cocohrip.yaml")
     p.add_argument("--program", metavar="FILE.yaml",
                    help="teach: record the operations done in program mode to this file "
                         "(saved on exit and on a @save gesture)")

@@ -14,8 +14,10 @@ Every source can be read two ways:
   handed out.
 
 Frames come out in the cell frame G (the source's :class:`SensorCalibration` applied)
-unless the source was opened with ``frame="sensor"``. Sources do not filter:
-put a :class:`gesture_bridge.tracking.filters.FrameFilter` behind them.
+unless the source was opened with ``frame="sensor"``. A source given a sensor ``name``
+(``--source bottom=leap-ws://…``) labels its sensor-coordinate frames with that name
+(``frame_id``), so that each of two alike sensors gets its own transform into G.
+Sources do not filter: put a :class:`gesture_bridge.tracking.filters.FrameFilter` behind them.
 
 All source exceptions are defined here.
 """
@@ -64,11 +66,15 @@ class Source(abc.ABC):
 
     Attributes: ``spec`` (the string it was opened from), ``labels`` (ground
     truth spans if the source has them, else empty), ``frame`` (``"G"`` or
-    ``"sensor"``: the coordinates its frames are in) and ``calibration``.
+    ``"sensor"``: the coordinates its frames are in), ``calibration``, ``name`` (the
+    sensor's name, None: its frames keep their sensor type's frame id, ``leap``,
+    ``kinect``) and ``kind`` (``"hand"``, ``"body"``, or None when only its frames tell).
     """
 
     spec: str
     labels: list[GroundTruth]
+    kind: Literal["hand", "body"] | None = None
+    name: str | None = None
 
     def __init__(self, spec: str, *, frame: FrameSpace = "G",
                  calibration: SensorCalibration | None = None) -> None:
@@ -84,7 +90,10 @@ class Source(abc.ABC):
         """All frames, as fast as possible, without sleeping; a new pass on every call."""
 
     def to_output(self, frame: TrackingFrame) -> TrackingFrame:
-        """``frame`` (in its sensor's coordinates) in the coordinates this source yields."""
+        """``frame`` (in its sensor's coordinates) in the coordinates this source yields,
+        labelled with the source's ``name`` first when it has one."""
+        if self.name is not None and frame.frame_id != "G":
+            frame.frame_id = self.name
         return self.calibration.to_g(frame) if self.frame == "G" else frame
 
     async def stream(

@@ -79,6 +79,8 @@ def parse_kinect_line(line: str, *, where: str = "kinect csv",
 class KinectCsvSource(Source):
     """Body frames from a Kinect v2 CSV recording; the whole file is checked when opened."""
 
+    kind = "body"
+
     def __init__(self, path: str | Path, *, spec: str | None = None, frame: FrameSpace = "G",
                  calibration: SensorCalibration | None = None,
                  inferred_confidence: float = 0.5) -> None:

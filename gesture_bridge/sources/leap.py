@@ -192,6 +192,8 @@ def load_leap_recording(path: str | Path) -> tuple[dict, list[Mapping]]:
 class LeapFileSource(Source):
     """Frames from a leapjs-playback recording (``leap:FILE.json``); checked when opened."""
 
+    kind = "hand"
+
     def __init__(self, path: str | Path, *, spec: str | None = None, frame: FrameSpace = "G",
                  calibration: SensorCalibration | None = None) -> None:
         self.path = Path(path)
@@ -298,6 +300,8 @@ class LeapWebSocketSource(Source):
     a refused or broken connection raises :class:`SourceConnectionError`.
     ``decoder`` holds the handshake and message counters of the last connection.
     """
+
+    kind = "hand"
 
     def __init__(self, spec: str = f"leap-ws://127.0.0.1:{DEFAULT_PORT}", *,
                  frame: FrameSpace = "G", calibration: SensorCalibration | None = None,

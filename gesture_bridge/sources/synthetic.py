@@ -12,9 +12,11 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from gesture_bridge.frames import GroundTruth, TrackingFrame
+import numpy as np
+
+from gesture_bridge.frames import GroundTruth, HandFrame, TrackingFrame
 from gesture_bridge.sources.base import FrameSpace, Source
-from gesture_bridge.tracking.calibration import SensorCalibration
+from gesture_bridge.tracking.calibration import SensorCalibration, transform_frame
 
 
 class SyntheticSource(Source):
@@ -26,7 +28,9 @@ class SyntheticSource(Source):
     performer, so passes are identical. ``labels`` are the ground truth of the
     most recent pass (or of the performer built at open).
 
-    The performer emits frames in G; ``frame="sensor"`` changes nothing.
+    The performer emits frames in G; with ``frame="sensor"`` they are seen from the sensor
+    (the inverse of its ``calibration`` transform), the source's ``name`` or else the
+    frame type's default sensor (``leap`` for hands, ``kinect`` for bodies).
     """
 
     def __init__(self, script: str | Path, *, spec: str | None = None, frame: FrameSpace = "G",
@@ -59,5 +63,12 @@ class SyntheticSource(Source):
         if not self._fresh:
             self._performer = self._make(self._script, **self._options)
         self._fresh = False
+        sensor = {}
         for frame in self._performer.iter_frames():
-            yield self.to_output(frame)
+            if self.frame == "G":
+                yield frame
+                continue
+            sid = self.name or ("leap" if isinstance(frame, HandFrame) else "kinect")
+            if sid not in sensor:
+                sensor[sid] = np.linalg.inv(self.calibration.transform(sid))
+            yield transform_frame(frame, sensor[sid], sid)
