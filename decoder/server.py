@@ -269,16 +269,24 @@ class Connection:
         self.queue.append(item)
         self.queued.set()
 
-    def cancel(self, kinds: tuple[type, ...], why: str) -> list[p.Err]:
-        """Take every waiting request of these kinds out of the queue; their replies
-        (``ERR STATE why``, in order) for the caller to send."""
+    def cancel(self, kinds: tuple[type, ...], why: str, *, in_place: bool) -> list[p.Err]:
+        """Cancel every waiting request of these kinds (``ERR STATE why``). ``in_place``
+        (another connection's STOP or HALT): each reply takes its request's place in the
+        queue, so this connection's replies keep their order and none is lost when it
+        closes before that STOP is confirmed; returns nothing. Otherwise (the preempting
+        connection's own, answered right after its STOP's reply) they are taken out and
+        returned, in order, for the caller to send."""
         if not self.queue:
             return []
         keep: deque[p.Request | p.Err] = deque()
         cancelled = []
         for item in self.queue:
             if isinstance(item, kinds):
-                cancelled.append(p.Err(item.seq, p.ErrorCode.STATE, f"{item.VERB}: {why}"))
+                err = p.Err(item.seq, p.ErrorCode.STATE, f"{item.VERB}: {why}")
+                if in_place:
+                    keep.append(err)
+                else:
+                    cancelled.append(err)
             else:
                 keep.append(item)
         self.queue = keep
@@ -613,7 +621,7 @@ class DecoderServer:
         stop = isinstance(req, p.Stop)
         why = f"cancelled by {req.VERB} from session {conn.session.session_id}"
         kinds = _CANCELLED_BY_STOP if stop else _CANCELLED_BY_HALT
-        cancelled = [(other, other.cancel(kinds, why))
+        cancelled = [(other, other.cancel(kinds, why, in_place=other is not conn))
                      for other in list(self.connections.values())]
         if not stop:
             self.robot.halt()

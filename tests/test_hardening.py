@@ -329,6 +329,54 @@ async def test_stop_then_quit_in_one_write_answers_the_stop_before_closing():
     await ur5.close()
 
 
+async def test_requests_cancelled_by_another_connections_stop_keep_their_place():
+    # Found by tools/fuzz_decoder.py (148 missing replies in 300 s on Baxter): another
+    # connection's STOP took this one's waiting requests out of its queue and answered
+    # them only once the drives confirmed; this connection answered what came after them
+    # first (unnumbered lines got each other's replies) and, closing before the
+    # confirmation, lost them. Now each cancelled reply takes its request's place.
+    from decoder import protocol as p
+
+    ur5 = ur5_decoder(stop_inline_s=0.0)
+    await ur5.start()
+    confirm = ur5.robot.wait_disabled
+
+    def slow_drives(timeout: float) -> list[str]:  # confirmed 0.2 s late, every time
+        time.sleep(0.2)
+        return confirm(timeout)
+
+    ur5.robot.wait_disabled = slow_drives
+    plan = ur5.robot.plan
+
+    def slow_plan(req):  # as long as Baxter's can take: the MOVE is still being planned
+        time.sleep(0.5)  # when the STOP comes
+        return plan(req)
+
+    ur5.robot.plan = slow_plan
+    c = await LineClient.connect(ur5.port)
+    session = int((await c.ok("HELLO role=control"))["session"])
+    x, y, z = (float(v) for v in (await c.ok("STATE"))["arm.tcp"].split(",")[:3])
+    # unnumbered: only the order tells which reply is whose
+    c.write(f"MOVE arm=arm {x:.4f} {y - 0.1:.4f} {z:.4f}\nJOG arm=arm axis=+z ttl=2\n"
+            "PING\nQUIT\n")
+    conn = ur5.server.connections[session]
+    end = time.monotonic() + 10.0
+    while not (isinstance(conn.current, p.Move) and any(isinstance(r, p.Quit) for r in conn.queue)):
+        assert time.monotonic() < end, (conn.current, list(conn.queue))
+        await asyncio.sleep(0.0002)  # the MOVE is being planned, the rest wait behind it
+    other = await LineClient.connect(ur5.port)
+    assert (await other.request("STOP")) == "- OK drives=disabled"
+    replies = [await c.reply(5.0) for _ in range(4)]
+    assert replies[0].startswith("- ERR STATE MOVE: "), replies
+    assert replies[1].startswith("- ERR STATE JOG: cancelled by STOP"), replies
+    assert replies[2].startswith("- OK"), replies
+    assert replies[3] == "- OK bye=1", replies
+    await asyncio.wait_for(c.eof.wait(), 2.0)
+    await other.close()
+    await c.close()
+    await ur5.close()
+
+
 async def test_past_the_queue_bound_requests_get_busy_in_their_turn():
     # Found by tools/soak.py: ERR BUSY went out at once, ahead of the replies queued
     # before it (19 776 replies out of order in a 16-client soak).
