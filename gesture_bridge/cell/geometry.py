@@ -86,18 +86,18 @@ def closest_approach(origin: ArrayLike, through: ArrayLike,
     ``origin``); ``d`` is the perpendicular distance (m). None when a point is not
     finite or ``origin`` and ``through`` are closer than :data:`MIN_SEGMENT`.
     """
-    o, h, p = _point(origin, "origin"), _point(through, "through"), _point(point, "point")
-    if not (np.isfinite(o).all() and np.isfinite(h).all() and np.isfinite(p).all()):
+    ox, oy, oz = (float(c) for c in origin)
+    hx, hy, hz = (float(c) for c in through)
+    px, py, pz = (float(c) for c in point)
+    vx, vy, vz = hx - ox, hy - oy, hz - oz
+    n = math.sqrt(vx * vx + vy * vy + vz * vz)
+    if not (math.isfinite(n) and math.isfinite(px + py + pz) and n >= MIN_SEGMENT):
         return None
-    v = h - o
-    n = float(np.linalg.norm(v))
-    if n < MIN_SEGMENT:
-        return None
-    u = v / n
-    w = p - o
-    t = float(w @ u)
-    d = float(np.linalg.norm(w - t * u))
-    return t, d
+    ux, uy, uz = vx / n, vy / n, vz / n
+    wx, wy, wz = px - ox, py - oy, pz - oz
+    t = wx * ux + wy * uy + wz * uz
+    dx, dy, dz = wx - t * ux, wy - t * uy, wz - t * uz
+    return t, math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
 def reach_score(head: ArrayLike, hand: ArrayLike,
@@ -136,37 +136,30 @@ def point_side(elbow: ArrayLike, hand: ArrayLike, max_angle: float = DEFAULT_POI
                left: ArrayLike = USER_LEFT) -> Side | None:
     """``"left"``/``"right"`` when elbow → hand lies within ``max_angle`` of that side, else None.
 
-    ``left`` is the person's left in the sensor frame (unit vector; the default is
-    a Kinect v2 facing the person). The paper's rule with its x axis along
-    ``left``: ``|α| < max_angle`` (left) or ``|α − 180°| < max_angle`` (right), and
-    the angles to the two other axes within ``90° ± max_angle`` (the paper's
-    50°-130° for 40°; implied by the first, kept so the rule reads as the paper's).
+    ``left`` is the person's left in the sensor frame (a unit vector; the default is a
+    Kinect v2 facing the person). The paper's rule with its x axis along ``left``:
+    ``α < max_angle`` (left) or ``180° − α < max_angle`` (right), α the angle between
+    elbow → hand and ``left``. Its second condition, the angles β, γ to the two other
+    axes within ``90° ± max_angle`` (50°-130° for 40°), follows from the first
+    (``cos²β + cos²γ = sin²α < sin² max_angle``), so it is not evaluated
+    (tests/test_reach.py checks the two agree). None when a joint is not finite or the
+    two are closer than :data:`MIN_SEGMENT`.
     """
     if not 0 < max_angle < math.pi / 2:
         raise ValueError(f"max_angle must be in (0, 90°), got {math.degrees(max_angle):.1f}°")
-    e, h = _point(elbow, "elbow"), _point(hand, "hand")
-    if not (np.isfinite(e).all() and np.isfinite(h).all()):
+    ex, ey, ez = (float(c) for c in elbow)
+    hx, hy, hz = (float(c) for c in hand)
+    lx, ly, lz = (float(c) for c in left)
+    vx, vy, vz = hx - ex, hy - ey, hz - ez
+    n = math.sqrt(vx * vx + vy * vy + vz * vz)
+    ln = math.sqrt(lx * lx + ly * ly + lz * lz)
+    if not (math.isfinite(n) and n >= MIN_SEGMENT and ln > 0.0):
         return None
-    v = h - e
-    if float(np.linalg.norm(v)) < MIN_SEGMENT:
-        return None
-    x = _point(left, "left")
-    x = x / np.linalg.norm(x)
-    # An orthonormal basis (x, y, z) with x the person's left: the paper's axes.
-    helper = np.array([0.0, 1.0, 0.0]) if abs(x[1]) < 0.9 else np.array([0.0, 0.0, 1.0])
-    z = np.cross(x, helper)
-    z /= np.linalg.norm(z)
-    y = np.cross(z, x)
-    angles = axis_angles(np.array([v @ x, v @ y, v @ z]))
-    if angles is None:
-        return None
-    alpha, beta, gamma = angles
-    lo, hi = math.pi / 2 - max_angle, math.pi / 2 + max_angle
-    if not (lo <= beta <= hi and lo <= gamma <= hi):
-        return None
-    if alpha < max_angle:
+    c = (vx * lx + vy * ly + vz * lz) / (n * ln)
+    edge = math.cos(max_angle)
+    if c > edge:
         return "left"
-    if math.pi - alpha < max_angle:
+    if c < -edge:
         return "right"
     return None
 

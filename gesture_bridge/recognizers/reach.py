@@ -45,6 +45,7 @@ returns it. That is what a robot agent broadcasts to the election.
 from __future__ import annotations
 
 import math
+import statistics
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -187,10 +188,22 @@ class HandSpeeds:
             if len(h) < STILL_MIN_SAMPLES or h[-1][0] - h[0][0] < STILL_WINDOW / 2:
                 self.speed[k] = None
                 continue
-            a = np.asarray(h)
-            tc = a[:, 0] - a[:, 0].mean()
-            v = (tc @ (a[:, 1:] - a[:, 1:].mean(axis=0))) / float(tc @ tc)
-            self.speed[k] = float(np.linalg.norm(v))
+            n = len(h)
+            t0 = h[0][0]
+            st = sx = sy = sz = stt = sxt = syt = szt = 0.0
+            for tt, x, y, z in h:  # one pass, times relative to the oldest sample
+                tt -= t0
+                st += tt
+                sx += x
+                sy += y
+                sz += z
+                stt += tt * tt
+                sxt += tt * x
+                syt += tt * y
+                szt += tt * z
+            den = n * stt - st * st
+            vx, vy, vz = n * sxt - st * sx, n * syt - st * sy, n * szt - st * sz
+            self.speed[k] = math.sqrt(vx * vx + vy * vy + vz * vz) / den
 
 
 class _Layout:
@@ -200,7 +213,7 @@ class _Layout:
 
     def __init__(self, layout: str) -> None:
         self.joints = arm_joints(layout)
-        self.slots = sorted({self.joints.head, self.joints.neck, *self.joints.hips,
+        self.slots: list[int] = sorted({self.joints.head, self.joints.neck, *self.joints.hips,
                              *(i for arm in self.joints.arms.values() for i in arm)})
         self.memory = _JointMemory(len(LAYOUTS[layout]))
         self.speeds = HandSpeeds([arm[2] for arm in self.joints.arms.values()])
@@ -210,12 +223,12 @@ def frame_points(frame: BodyFrame, slots: Sequence[int]) -> tuple[Points, np.nda
     """The tracked joints of ``frame`` at ``slots`` as lists (None: not tracked), and the
     confidences; other rows None."""
     P: Points = [None] * len(frame.joints)
-    J, C = frame.joints, frame.confidence
-    for k in slots:
-        if C[k] > 0.0:
-            p = J[k]
-            if math.isfinite(p[0]) and math.isfinite(p[1]) and math.isfinite(p[2]):
-                P[k] = [float(p[0]), float(p[1]), float(p[2])]
+    C = frame.confidence
+    rows = frame.joints[slots].tolist()
+    conf = C[slots].tolist()
+    for k, p, c in zip(slots, rows, conf, strict=True):
+        if c > 0.0 and math.isfinite(p[0]) and math.isfinite(p[1]) and math.isfinite(p[2]):
+            P[k] = p
     return P, C
 
 
@@ -228,7 +241,7 @@ class ReachRecognizer:
         self.specs = tuple(specs)
         self.gestures = tuple(s.name for s in self.specs)
         self._stops = [s.stop for s in self.specs]
-        self._sensor = [np.asarray(s.sensor, dtype=float) for s in self.specs]
+        self._sensor = [tuple(float(c) for c in s.sensor) for s in self.specs]
         self.reset()
 
     def reset(self) -> None:
@@ -253,10 +266,10 @@ class ReachRecognizer:
         h = self._history[i]
         if not h or h[-1][0] != self._last_t:
             return None
-        return float(np.median([d for _, d in h]))
+        return statistics.median(d for _, d in h)
 
-    def arm_score(self, spec: ReachSpec, sensor: np.ndarray, P: Points, joints: ArmJoints,
-                  side: str, speeds: HandSpeeds) -> float | None | bool:
+    def arm_score(self, spec: ReachSpec, sensor: tuple[float, float, float], P: Points,
+                  joints: ArmJoints, side: str, speeds: HandSpeeds) -> float | None | bool:
         """``side``'s score on this frame (a float), False if it does not reach, None: unknown."""
         ok = extended_and_raised(P, joints, side, spec.extension, spec.min_raise)
         if ok is not True:
@@ -264,7 +277,9 @@ class ReachRecognizer:
         head, hand = P[joints.head], P[joints.arms[side][2]]
         if head is None or hand is None:
             return None
-        d = reach_score(np.subtract(head, sensor), np.subtract(hand, sensor), spec.radius)
+        sx, sy, sz = sensor
+        d = reach_score((head[0] - sx, head[1] - sy, head[2] - sz),
+                        (hand[0] - sx, hand[1] - sy, hand[2] - sz), spec.radius)
         if d is None:
             return False
         if spec.max_speed is not None:
@@ -314,7 +329,7 @@ class ReachRecognizer:
         for i, phase in decisions:
             side = self._side[i]
             if phase != PROGRESS and self._history[i]:
-                self._scores[i] = float(np.median([d for _, d in self._history[i]]))
+                self._scores[i] = statistics.median(d for _, d in self._history[i])
             elif phase == START:
                 self._scores[i] = None
             c = 1.0
