@@ -6,7 +6,9 @@ Built-in schemes (their modules are imported when first used):
 - ``replay:FILE.jsonl``: a JSON Lines recording (:mod:`.replay`; :func:`record` writes one);
 - ``leap:FILE.json``: a Leap Motion protocol-v6 recording (:mod:`.leap`);
 - ``leap-ws://HOST:PORT``: the live Leap service (:mod:`.leap`);
-- ``kinect-csv:FILE``: a Kinect v2 body CSV (:mod:`.kinect`).
+- ``kinect-csv:FILE``: a Kinect v2 body CSV (:mod:`.kinect`);
+- ``camera:N`` / ``video:FILE``: a webcam or a video, MediaPipe-tracked (:mod:`.camera`;
+  the ``camera`` extra).
 """
 
 from __future__ import annotations
@@ -81,3 +83,13 @@ register_source("replay", _replay)
 register_source("leap", _leap)
 register_source("leap-ws", _leap_ws)
 register_source("kinect-csv", _kinect_csv)
+
+
+def _camera(spec: str, **options: Any) -> Source:
+    from gesture_bridge.sources.camera import open_camera
+
+    return open_camera(spec, **options)
+
+
+register_source("camera", _camera)
+register_source("video", _camera)

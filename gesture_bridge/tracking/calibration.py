@@ -11,6 +11,9 @@ Defaults (overridable per sensor by a 4×4 in YAML):
 
 - Leap Motion (+x right, +y up, +z toward the user): G = (x, −z, y).
 - Kinect v2 camera space (+y up, +z away from the sensor): G = (−x, z, y).
+- A webcam (OpenCV/MediaPipe camera axes: +x image right, +y image down, +z out of the
+  lens) facing the user: G = (−x, −z, −y), the user's frame as for the Leap (+x their
+  right, +y from them toward the camera, +z up), so hand vocabularies' directions hold.
 
 Both are proper rotations (det +1) with zero translation: G's origin sits at
 the sensor until a measured calibration says otherwise.
@@ -45,8 +48,17 @@ KINECT_TO_G: np.ndarray = np.array(
      [0.0, 0.0, 0.0, 1.0]]
 )
 
+#: Webcam camera axes → G, the camera facing the user: (x, y, z)_cam ↦ (−x, −z, −y).
+CAMERA_TO_G: np.ndarray = np.array(
+    [[-1.0, 0.0, 0.0, 0.0],
+     [0.0, 0.0, -1.0, 0.0],
+     [0.0, -1.0, 0.0, 0.0],
+     [0.0, 0.0, 0.0, 1.0]]
+)
+
 #: The sensor frame ids sources put in ``frame_id``, and their default transforms.
-DEFAULT_TRANSFORMS: dict[str, np.ndarray] = {"leap": LEAP_TO_G, "kinect": KINECT_TO_G}
+DEFAULT_TRANSFORMS: dict[str, np.ndarray] = {"leap": LEAP_TO_G, "kinect": KINECT_TO_G,
+                                             "camera": CAMERA_TO_G}
 
 #: Largest accepted deviation of RᵀR from I and of det R from 1 (about 7 significant digits).
 RIGID_TOLERANCE = 1e-5
