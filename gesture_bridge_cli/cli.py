@@ -108,6 +108,12 @@ def _controller(args: argparse.Namespace) -> int:
     return controller.main(args)
 
 
+def _agent(args: argparse.Namespace) -> int:
+    from gesture_bridge_cli import agent
+
+    return agent.main(args)
+
+
 def _demo(args: argparse.Namespace) -> int:
     from gesture_bridge_cli import demo
 
@@ -257,19 +263,74 @@ def build_parser() -> argparse.ArgumentParser:
                         "four); a @task next gesture moves on")
     p.set_defaults(func=_controller)
 
+    p = sub.add_parser("agent", help="one robot of a cell: its sensor, the election over "
+                                     "Zenoh, its decoder",
+                       description="Run a robot agent: recognize reach and point on this "
+                                   "robot's own sensor (in its own frame), elect the robot the "
+                                   "person reached for with the other agents of the cell over "
+                                   "a Zenoh fabric, and forward the vocabularies' commands to "
+                                   "this robot's decoder only while it is selected.")
+    p.add_argument("--robot-id", required=True, metavar="ID", help="this robot's id, e.g. r1")
+    p.add_argument("--cell", required=True, metavar="NAME",
+                   help="the cell's name (part of every key: gb/NAME/robot/ID/...)")
+    p.add_argument("--roster", required=True, metavar="ID,ID,...",
+                   help="every robot id of the cell, this one included (elections need a "
+                        "majority of it)")
+    p.add_argument("--decoder", default=_DECODER, metavar="HOST:PORT",
+                   help=f"this robot's decoder (default {_DECODER})")
+    p.add_argument("--source", required=True, metavar="SPEC",
+                   help="this robot's body sensor, read in its own camera space: "
+                        "replay:FILE.jsonl | kinect-csv:FILE | synthetic:SCRIPT.yaml")
+    p.add_argument("--vocabulary", action="append", metavar="FILE",
+                   help="command vocabulary for the selected robot (body/hand); repeat to "
+                        "merge; select_robot.yaml is always loaded")
+    p.add_argument("--fabric-connect", action="append", metavar="ENDPOINT",
+                   help="Zenoh endpoint of another agent, e.g. tcp/10.0.0.1:7447 (repeat)")
+    p.add_argument("--fabric-listen", action="append", metavar="ENDPOINT",
+                   help="Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeat)")
+    p.add_argument("--scouting", action="store_true",
+                   help="find the other agents by Zenoh multicast scouting (off by default)")
+    p.add_argument("--fabric-fault", metavar="SPEC",
+                   help="inject faults into this agent's election messages: "
+                        "drop=P,delay=S,dup=P,seed=N[,kinds=score+beat+decision] (tests)")
+    p.add_argument("--cue-command", metavar="CMD",
+                   help="run CMD for every cue, {cue} replaced (e.g. 'espeak-ng {cue}'); "
+                        "default: silent")
+    p.add_argument("--sensor-pose", metavar="X,Y,Z,YAW",
+                   help="the sensor in this robot's base frame: metres and the heading of "
+                        "its optical axis in degrees (default 0,0,0,0)")
+    p.add_argument("--point-ttl", type=float, default=0.5, metavar="S",
+                   help="how long a point left/right jogs the selected robot (default 0.5 s)")
+    p.add_argument("--window", type=float, default=0.1, metavar="S",
+                   help="election window: how long to wait for a skeleton (default 0.1 s)")
+    p.add_argument("--idle-timeout", type=float, default=30.0, metavar="S",
+                   help="a selection without commands ends after this (default 30 s)")
+    p.add_argument("--arm", default=None, help="arm {arm} names (default: the robot's first)")
+    p.add_argument("--speed", type=float, default=1.0, help="value of {speed} (default 1)")
+    p.add_argument("--enable", action="store_true", help="send ENABLE once connected")
+    p.add_argument("--fast", action="store_true", help="replay as fast as possible")
+    p.add_argument("--linger", type=float, default=0.5, metavar="S",
+                   help="stay in the cell this long after a finite source ends (default 0.5)")
+    p.add_argument("--replay-clock", choices=["relative", "monotonic"], default="relative",
+                   help="monotonic: the recording's timestamps are this host's monotonic "
+                        "clock (agents replaying one performance in step: the test bed)")
+    _token_arguments(p, "the decoder's shared token, if it needs one")
+    p.set_defaults(func=_agent)
+
     p = sub.add_parser("demo", help="the whole system on loopback (what `make demo` runs)",
                        description="Start the decoder, jog each arm by script, then let the "
                                    "synthetic performer do every gesture of the body and hand "
                                    "vocabularies; print commands, acks, displacements, "
                                    "recognition and latency.")
     p.add_argument("scenario", nargs="?", default="jog",
-                   choices=["jog", "dashboard", "pointing", "teleop"],
+                   choices=["jog", "dashboard", "pointing", "teleop", "cell"],
                    help="jog (default, what make demo runs): scripted jogs, then every body "
                         "and hand gesture; dashboard: teach Table 1's four tasks by gesture, "
                         "save the program and replay it; pointing: point at the pointing "
                         "paper's 9 markers and confirm each with the pistol; teleop: the "
                         "performer teleoperates an arm (figure-eight, wrist roll, reach and "
-                        "grasp, hand lost)")
+                        "grasp, hand lost); cell: a UR5 and a Baxter, each with its own "
+                        "Kinect and agent, elect by reach over Zenoh")
     p.add_argument("--robot", choices=["baxter", "ur10"], default=None,
                    help="teleop: the robot (default baxter; ur10 is the paper's)")
     p.add_argument("--filter", default=None, metavar="PRESET",

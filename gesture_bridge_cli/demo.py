@@ -489,8 +489,15 @@ async def run_teleop_demo(robot: str = "baxter", filter: str = "paper_leap_ur10"
     return 0 if ok else 1
 
 
+def run_cell_demo():
+    """Two robots of a cell elect by reach over Zenoh (:mod:`gesture_bridge_cli.demo_cell`)."""
+    from gesture_bridge_cli.demo_cell import run_cell_demo as run
+
+    return run()
+
+
 SCENARIOS = {"jog": run_demo, "dashboard": run_dashboard_demo, "pointing": run_pointing_demo,
-             "teleop": run_teleop_demo}
+             "teleop": run_teleop_demo, "cell": run_cell_demo}
 
 
 def main(args=None) -> int:

@@ -144,9 +144,10 @@ class ElectionConfig:
 
     Defaults: ``window`` 0.1 s (issue 13: every agent that sees the person scores and
     publishes within it); ``decide_within`` 0.5 s (a person perceives a longer wait; loss
-    is retried inside it); ``beat_period`` 0.1 s; ``hold_lease`` 1 s and ``exclude_after``
-    2.5 s (a partitioned holder lets go within a second; a silent member is left out of
-    elections 2.5 s after its last word); ``clock_drift`` 0.05 (a generous bound on how
+    is retried inside it); ``beat_period`` 0.1 s; ``hold_lease`` 2 s and ``exclude_after``
+    5 s (a partitioned holder lets go within 2 s, and a host stalled that long by load
+    lets go too rather than guess; a silent member is left out of elections 5 s after
+    its last word); ``clock_drift`` 0.05 (a generous bound on how
     far any two local clocks' rates differ from true); ``skeleton_max_age`` 0.3 s (a
     Kinect frame is 33 ms); ``idle_timeout`` 30 s without a command; ``resend`` 0.03 s;
     ``join_within`` 1 s: a reach this robot recognizes within a second of hearing of an
@@ -157,8 +158,8 @@ class ElectionConfig:
     window: float = 0.1
     decide_within: float = 0.5
     beat_period: float = 0.1
-    hold_lease: float = 1.0
-    exclude_after: float = 2.5
+    hold_lease: float = 2.0
+    exclude_after: float = 5.0
     clock_drift: float = 0.05
     skeleton_max_age: float = 0.3
     idle_timeout: float = 30.0
