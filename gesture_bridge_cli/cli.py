@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import sys
+import textwrap
 
 from decoder.options import DRIVES_MODES, ROBOTS, DecoderOptions
 from decoder.protocol import DEFAULT_PORT
@@ -108,6 +110,12 @@ def _controller(args: argparse.Namespace) -> int:
     return controller.main(args)
 
 
+def _view(args: argparse.Namespace) -> int:
+    from gesture_bridge_view import app
+
+    return app.main(args)
+
+
 def _agent(args: argparse.Namespace) -> int:
     from gesture_bridge_cli import agent
 
@@ -201,12 +209,28 @@ def _can(args: argparse.Namespace) -> int:
     return scan.main(args)
 
 
+class _VersionAction(argparse.Action):
+    """``--version``: the metadata is read only when asked (not on every parser build)."""
+
+    def __init__(self, option_strings: list[str], dest: str = argparse.SUPPRESS,
+                 default: str = argparse.SUPPRESS, help: str | None = None) -> None:
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        from gesture_bridge_cli import version
+
+        print(f"{parser.prog} {version()}")
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="gesture-bridge",
         description="Body and hand gestures to robot motion: the external controller, the "
                     "robot-side decoder, and their tools.",
     )
+    ap.add_argument("--version", action=_VersionAction,
+                    help="print the installed version (package metadata) and exit")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -261,7 +285,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tasks", metavar="A,B,...",
                    help="names of the program's tasks in order (default: the dashboard case's "
                         "four); a @task next gesture moves on")
+    p.add_argument("--record", metavar="FILE.mcap",
+                   help="record the run to MCAP: frames as sourced, gesture events, commands "
+                        "and their replies with rtts, feedback, and the decoder's state (its "
+                        "own monitor session); replay:FILE.mcap replays the frames")
     p.set_defaults(func=_controller)
+
+    p = sub.add_parser("view", help="a live 3D view of the robot in the browser (viser)",
+                       description="Serve a page that shows the robot from its URDF meshes "
+                                   "moving as its drives report (a monitor session on the "
+                                   "decoder: it never takes control), its tools, motion, "
+                                   "drives and events. Example: gesture-bridge view --decoder "
+                                   "127.0.0.1:5005, then open http://127.0.0.1:8080/.")
+    from gesture_bridge_view.cli_args import add_view_arguments
+
+    add_view_arguments(p, _DECODER)
+    _token_arguments(p, "the decoder's shared token, if it needs one")
+    p.set_defaults(func=_view)
 
     p = sub.add_parser("agent", help="one robot of a cell: its sensor, the election over "
                                      "Zenoh, its decoder",
@@ -305,6 +345,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="election window: how long to wait for a skeleton (default 0.1 s)")
     p.add_argument("--idle-timeout", type=float, default=30.0, metavar="S",
                    help="a selection without commands ends after this (default 30 s)")
+    p.add_argument("--hold-lease", type=float, default=None, metavar="S",
+                   help="a selected robot lets go when it has not heard from a majority "
+                        "of the cell for this long (default 2 s)")
+    p.add_argument("--exclude-after", type=float, default=None, metavar="S",
+                   help="a silent robot is left out of elections after this; must exceed "
+                        "the lease (default 2.5 x the lease)")
     p.add_argument("--arm", default=None, help="arm {arm} names (default: the robot's first)")
     p.add_argument("--speed", type=float, default=1.0, help="value of {speed} (default 1)")
     p.add_argument("--enable", action="store_true", help="send ENABLE once connected")
@@ -434,12 +480,86 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--sdo-timeout", type=float, default=0.1, metavar="S",
                    help="seconds to wait for each identity read (default 0.1)")
     c.set_defaults(func=_can)
+    _add_examples(ap)
     return ap
+
+
+#: One or more example command lines per subcommand (its --help epilog; a subcommand
+#: block may give its own ``epilog=`` instead). tests/test_cli_help.py parses every one.
+EXAMPLES: dict[str, tuple[str, ...]] = {
+    "decoder": ("gesture-bridge decoder",
+                "gesture-bridge decoder --robot ur10 --drives process",
+                "gesture-bridge decoder --host 0.0.0.0 --token-file token.txt"),
+    "drives": ("gesture-bridge drives --can-interface socketcan --can-channel vcan0",),
+    "controller": (
+        "gesture-bridge controller --vocabulary vocabularies/hand_jog.yaml --source camera:0",
+        "gesture-bridge controller --vocabulary vocabularies/body_jog.yaml "
+        "--source synthetic:vocabularies/scripts/demo_body.yaml --decoder 127.0.0.1:5005",
+        "gesture-bridge controller --vocabulary vocabularies/hand_jog.yaml "
+        "--source leap-ws://127.0.0.1:6437 --filter paper_leap_ur10 --enable"),
+    "view": ("gesture-bridge view --decoder 127.0.0.1:5005 --listen 127.0.0.1:8080",),
+    "demo": ("gesture-bridge demo", "gesture-bridge demo teleop --robot ur10"),
+    "vocab": ("gesture-bridge vocab check vocabularies/body_jog.yaml "
+              "vocabularies/hand_jog.yaml",),
+    "vocab check": ("gesture-bridge vocab check vocabularies/body_jog.yaml "
+                    "vocabularies/hand_jog.yaml",),
+    "record": ("gesture-bridge record --source leap-ws://127.0.0.1:6437 --live -o hands.jsonl",
+               "gesture-bridge record --source video:clip.mp4 -o clip.jsonl"),
+    "program": ("gesture-bridge program show dashboard.yaml",
+                "gesture-bridge program run dashboard.yaml --enable"),
+    "program run": ("gesture-bridge program run dashboard.yaml --decoder 127.0.0.1:5005 "
+                    "--enable",),
+    "program show": ("gesture-bridge program show dashboard.yaml",),
+    "calibrate": ("gesture-bridge calibrate --source bottom=replay:b.jsonl "
+                  "--source side=replay:s.jsonl -o cell.yaml --offset-ms auto",),
+    "can": ("gesture-bridge can scan --can-interface socketcan --can-channel can0",),
+    "can scan": ("gesture-bridge can scan --can-interface socketcan --can-channel can0 "
+                 "--nodes 1-14",),
+}
+
+
+def subcommand_parsers(ap: argparse.ArgumentParser,
+                       path: str = "") -> list[tuple[str, argparse.ArgumentParser]]:
+    """Every (sub)subcommand's parser below ``ap``, as ("program run", parser) pairs."""
+    out = []
+    for action in ap._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, parser in action.choices.items():
+                full = f"{path} {name}".strip()
+                out.append((full, parser))
+                out.extend(subcommand_parsers(parser, full))
+    return out
+
+
+def _add_examples(ap: argparse.ArgumentParser) -> None:
+    """Each subcommand's --help ends with its examples (its own epilog, else EXAMPLES);
+    the description is wrapped here, since the raw formatter keeps the epilog's lines."""
+    width = min(shutil.get_terminal_size().columns, 100) - 2
+    for name, parser in subcommand_parsers(ap):
+        if parser.epilog is None and name in EXAMPLES:
+            parser.epilog = "example:\n" + "\n".join(f"  {ex}" for ex in EXAMPLES[name])
+        if parser.description:
+            parser.description = textwrap.fill(parser.description, width)
+        parser.formatter_class = argparse.RawDescriptionHelpFormatter
+
+
+#: The install extra each subcommand needs beyond the controller side (extras.EXTRAS);
+#: without it the subcommand ends with one line naming the extra (exit 2).
+_NEEDS_EXTRA = {_decoder: "decoder", _drives: "decoder", _can: "decoder", _demo: "decoder",
+                _view: "view"}
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    extra = _NEEDS_EXTRA.get(args.func)
+    if extra is not None:
+        from gesture_bridge_cli.extras import missing_message
+
+        message = missing_message(extra, f"gesture-bridge {args.command}")
+        if message is not None:
+            print(message, file=sys.stderr)
+            return 2
     if hasattr(args, "token_file"):
         try:
             args.token = resolve_token(args, dict(os.environ))

@@ -1,0 +1,423 @@
+"""The view's moving parts: the hub producers put into, the painter thread, the decoder
+monitor, and ``gesture-bridge view``.
+
+Nothing here can slow the decoder's servo loop or the controller:
+
+- the decoder sees one more *monitor* session (never a control owner: HELLO role=monitor)
+  that SUBSCRIBEs to STATE at the view's rate (≤ :data:`MAX_RATE_HZ`); its STATE replies
+  are formatted once per snapshot however many sessions read them, and a reader that
+  falls behind is dropped by the decoder, never waited for;
+- producers (the link's reader, the controller's frame loop) only put values into
+  :class:`~gesture_bridge_view.state.Slot` s or bounded deques: an assignment, never a
+  wait; the newest value wins and the ones it replaced are counted as dropped;
+- the :class:`ViewPainter` thread takes them at most ``rate`` times a second and does all
+  the work (parsing STATE, the URDF's forward kinematics, viser's messages); the page
+  shows its update rate and every drop count.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import logging
+import signal
+import sys
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from decoder import protocol as p
+from gesture_bridge_view.cli_args import check_rate, parse_listen
+from gesture_bridge_view.state import (
+    EventLog,
+    JointMap,
+    RateMeter,
+    RobotState,
+    Slot,
+    StateError,
+    command_target,
+    parse_state,
+    stats_line,
+    tool_motion,
+)
+
+log = logging.getLogger("gesture_bridge.view")
+
+COMMANDS_KEEP = 32
+"""Commands waiting for the painter (jog axes, targets); older ones are dropped, counted."""
+
+
+@dataclass
+class ViewHub:
+    """Where producers put what the view shows; every put is O(1) and never waits."""
+
+    state: Slot[tuple[p.Fields, float]] = field(default_factory=Slot)
+    body: Slot[Any] = field(default_factory=Slot)
+    hands: Slot[Any] = field(default_factory=Slot)
+    gesture: Slot[Any] = field(default_factory=Slot)
+    pointing: Slot[Any] = field(default_factory=Slot)
+    events: deque[str] = field(default_factory=lambda: deque(maxlen=64))
+    events_seen: int = 0
+    commands: deque[str] = field(default_factory=lambda: deque(maxlen=COMMANDS_KEEP))
+    commands_seen: int = 0
+    motions: int = 0
+    """Planned motions seen (MOVE and primitives: PROGRESS/DONE/ABORTED of new ids)."""
+    connection: str = "connecting…"
+    robot: str | None = None
+    """The robot the decoder's HELLO named."""
+    robot_ready: threading.Event = field(default_factory=threading.Event)
+
+    # --- decoder side (the link's reader) -----------------------------------------
+
+    def on_event(self, event: p.Event) -> None:
+        if event.name == "STATE":
+            self.state.put((event.fields, time.monotonic()))
+            return
+        if event.name == "PROGRESS":
+            return
+        self.events.append(p.format_reply(event))
+        self.events_seen += 1
+        if event.name in ("DONE", "ABORTED"):
+            self.motions += 1
+
+    def on_state_reply(self, reply: p.Ok) -> None:
+        self.state.put((reply.fields, time.monotonic()))
+
+    # --- controller side -----------------------------------------------------------
+
+    def on_command(self, line: str) -> None:
+        self.commands.append(line)
+        self.commands_seen += 1
+
+    @property
+    def commands_dropped(self) -> int:
+        return max(0, self.commands_seen - self._commands_taken - len(self.commands))
+
+    _commands_taken: int = 0
+    _events_taken: int = 0
+
+    def take_commands(self) -> list[str]:
+        out = []
+        while self.commands:
+            out.append(self.commands.popleft())
+        self._commands_taken += len(out)
+        return out
+
+    def take_events(self) -> list[str]:
+        out = []
+        while self.events:
+            out.append(self.events.popleft())
+        self._events_taken += len(out)
+        return out
+
+    @property
+    def events_dropped(self) -> int:
+        return max(0, self.events_seen - self._events_taken - len(self.events))
+
+
+class ViewPainter(threading.Thread):
+    """Takes the hub's latest values at most ``rate`` times a second and paints them.
+
+    ``build`` is called once on this thread, before the first paint, with the robot's name
+    (the decoder's HELLO): it loads the URDF and builds the scenes (seconds: the meshes)
+    and returns ``(robot_scene, joint_map, controller_scene_or_None)``.
+    """
+
+    def __init__(self, server: Any, hub: ViewHub, rate: float,
+                 build: Callable[[str], tuple[Any, JointMap, Any]],
+                 *, on_error: Callable[[str], None] | None = None) -> None:
+        super().__init__(name="view-painter", daemon=True)
+        check_rate(rate, "view rate")
+        self.server, self.hub, self.rate, self.build = server, hub, rate, build
+        self.on_error = on_error or (lambda text: log.error("%s", text))
+        self.stop_event = threading.Event()
+        self.painted = 0
+        """Robot updates painted (a STATE taken and shown)."""
+        self.meter = RateMeter()
+        self.log = EventLog()
+        self.started_at: float | None = None
+        self.first_paint_at: float | None = None
+        self.error: str | None = None
+        self._prev: RobotState | None = None
+        self._prev_fields: p.Fields = ()
+
+    def stop(self) -> None:
+        self.stop_event.set()
+
+    def rate_hz(self) -> float:
+        return self.meter.rate(time.monotonic())
+
+    def stats(self) -> str:
+        hub = self.hub
+        slots = [("state", hub.state), ("body", hub.body), ("hands", hub.hands),
+                 ("gesture", hub.gesture), ("pointing", hub.pointing)]
+        text = stats_line(slots, self.rate_hz(), self.painted)
+        if hub.events_dropped:
+            text += f", events {hub.events_dropped} dropped"
+        if hub.commands_dropped:
+            text += f", commands {hub.commands_dropped}/{hub.commands_seen} dropped"
+        return text
+
+    def run(self) -> None:
+        self.started_at = time.monotonic()
+        hub = self.hub
+        while not hub.robot_ready.wait(0.1):
+            if self.stop_event.is_set():
+                return
+        try:
+            robot, joints, ctrl = self.build(hub.robot or "")
+        except Exception as e:  # noqa: BLE001 - shown on the page and said on the console
+            self.error = f"cannot show robot {hub.robot!r}: {type(e).__name__}: {e}"
+            self.on_error(self.error)
+            with contextlib.suppress(Exception):
+                self.server.gui.add_markdown(f"**view error** {self.error}")
+            return
+        period = 1.0 / self.rate
+        next_t = time.monotonic()
+        last_stats = 0.0
+        while not self.stop_event.is_set():
+            now = time.monotonic()
+            try:
+                self._paint(robot, joints, ctrl, now)
+                if now - last_stats >= 0.5:
+                    last_stats = now
+                    robot.show_stats(self.stats())
+                    robot.show_panel(hub.connection, self._prev, hub.motions)
+            except StateError as e:
+                self.on_error(f"view: {e}")
+            next_t += period
+            delay = next_t - time.monotonic()
+            if delay < 0:  # behind: skip the missed periods, never burst to catch up
+                next_t = time.monotonic()
+                delay = 0.0
+            self.stop_event.wait(delay)
+
+    def _paint(self, robot: Any, joints: JointMap, ctrl: Any, now: float) -> None:
+        hub = self.hub
+        item = hub.state.take()
+        if item is not None:
+            fields, t = item
+            state = parse_state(fields, t)
+            if self._prev is None or fields != self._prev_fields:  # idle: nothing to move
+                robot.show_state(state, joints.joints(state))
+            robot.show_motion(tool_motion(self._prev, state))
+            self._prev_fields = fields
+            self._prev = state
+            self.painted += 1
+            self.meter.tick(now)
+            if self.first_paint_at is None:
+                self.first_paint_at = now
+        lines = hub.take_events()
+        if lines:
+            for line in lines:
+                self.log.add(line)
+            robot.show_events(self.log)
+        for line in hub.take_commands():
+            target = command_target(line)
+            if target is not None:
+                robot.show_command(target)
+            elif line.split(" ", 1)[0].upper() in ("HALT", "STOP"):
+                for arm in robot.tools:
+                    robot.hide_jog(arm)
+        if ctrl is None:
+            return
+        body = hub.body.take()
+        if body is not None:
+            ctrl.show_body(body)
+        hands = hub.hands.take()
+        if hands is not None:
+            ctrl.show_hands(hands)
+        gesture = hub.gesture.take()
+        if gesture is not None:
+            ctrl.show_gesture(gesture)
+        pointing = hub.pointing.take()
+        if pointing is not None:
+            ctrl.show_pointing(*pointing)
+
+
+def start_server(host: str, port: int) -> Any:
+    """A viser server bound to ``host:port`` (127.0.0.1 unless told), quiet."""
+    import viser
+
+    server = viser.ViserServer(host=host, port=port, label="gesture-bridge", verbose=False)
+    server.scene.set_up_direction("+z")
+    # no shadows: a software-rendered browser (no GPU) paints the scene several times faster
+    server.scene.configure_default_lights(cast_shadow=False)
+    server.scene.configure_environment_map(hdri=None)
+    server.initial_camera.position = (2.2, -1.6, 1.2)
+    server.initial_camera.look_at = (0.3, 0.0, 0.0)
+    server.scene.add_grid("/grid", width=4.0, height=4.0, cell_size=0.25, section_size=1.0,
+                          shadow_opacity=0.0, position=(0.0, 0.0, -0.9))
+    return server
+
+
+def robot_builder(server: Any, robot_arg: str | None, cell: Any | None = None,
+                  with_controller: bool = False
+                  ) -> Callable[[str], tuple[Any, JointMap, Any]]:
+    """The painter's ``build``: the robot config (``robot_arg``, else the name the decoder
+    gave), its URDF from example-robot-data (no Pinocchio), the scenes."""
+
+    def build(name: str) -> tuple[Any, JointMap, Any]:
+        from decoder.robot_config import load_robot_config
+        from decoder.robot_data import find_urdf
+        from gesture_bridge_view.scene import ControllerScene, RobotScene, load_urdf
+
+        config = load_robot_config(robot_arg or name)
+        if config.model.urdf_path is not None:
+            path = config.model.urdf_path
+        else:
+            path = find_urdf(config.model.description, config.model.urdf)
+        began = time.monotonic()
+        urdf = load_urdf(path)
+        log.info("view: %s loaded from %s in %.1f s", config.name, path,
+                 time.monotonic() - began)
+        T = None
+        if cell is not None:
+            T = cell.robot_transform(None if config.name not in cell.robots else config.name)
+        robot = RobotScene(server, urdf, config, T)
+        ctrl = ControllerScene(server, cell) if with_controller else None
+        return robot, JointMap.from_config(config), ctrl
+
+    return build
+
+
+class DecoderMonitor:
+    """The view's monitor session on the decoder: HELLO role=monitor, then STATE once and
+    SUBSCRIBE state at the view's rate, again after every reconnection."""
+
+    def __init__(self, host: str, port: int, hub: ViewHub, rate: float,
+                 token: str | None = None, out: Callable[[str], None] | None = None) -> None:
+        from gesture_bridge.link import DecoderLink
+
+        self.hub, self.rate = hub, rate
+        self.out = out or (lambda line: None)
+        # A monitor feeds no watchdog: a long timeout, so that a second's stall of this
+        # process (the meshes loading) is not taken for a dead decoder.
+        self.link = DecoderLink(host, port, role="monitor", token=token, timeout=5.0,
+                                heartbeat=1.0,
+                                on_event=hub.on_event, on_status=self._status,
+                                on_connect=self._connected, on_disconnect=self._lost)
+
+    def _status(self, text: str) -> None:
+        self.out(text)
+
+    def _connected(self, generation: int) -> None:
+        info = self.link.session_info
+        self.hub.connection = (f"{info.get('robot', '?')} at {self.link.host}:{self.link.port}"
+                               f" (monitor session {info.get('session', '?')})")
+        self.hub.robot = info.get("robot")
+        self.hub.robot_ready.set()
+        self.link.send(p.State()).add_done_callback(self._state_reply)
+        self.link.send(p.Subscribe(topic="state", rate=self.rate)).add_done_callback(
+            self._subscribed)
+
+    def _state_reply(self, fut: asyncio.Future) -> None:
+        with contextlib.suppress(Exception):
+            reply = fut.result()
+            if isinstance(reply, p.Ok):
+                self.hub.on_state_reply(reply)
+
+    def _subscribed(self, fut: asyncio.Future) -> None:
+        try:
+            reply = fut.result()
+        except Exception as e:  # noqa: BLE001 - the link reconnects; say so
+            self.out(f"view: SUBSCRIBE lost ({e})")
+            return
+        if isinstance(reply, p.Err):
+            self.out(f"view: SUBSCRIBE refused: {reply.code.value} {reply.message}")
+
+    def _lost(self) -> None:
+        self.hub.connection = "connection lost, reconnecting…"
+
+    async def start(self, wait: float | None = 10.0) -> None:
+        await self.link.start(wait=wait)
+
+    async def close(self) -> None:
+        await self.link.close()
+
+
+# --- gesture-bridge view --------------------------------------------------------------
+
+
+def load_cell(path: str | None) -> Any:
+    if not path:
+        return None
+    from gesture_bridge.tracking.cell import Cell, CellError
+
+    try:
+        return Cell.from_yaml(path)
+    except CellError as e:
+        raise ValueError("\n".join(e.errors)) from None
+
+
+async def _run_view(args: argparse.Namespace) -> int:
+    from gesture_bridge.controller import parse_endpoint
+    from gesture_bridge.link import LinkError
+
+    host, port = parse_endpoint(args.decoder)
+    listen_host, listen_port = parse_listen(args.listen)
+    check_rate(args.rate)
+    cell = load_cell(args.cell)
+    hub = ViewHub()
+    server = start_server(listen_host, listen_port)
+    print(f"view: http://{listen_host}:{server.get_port()}/ (watching the decoder at "
+          f"{host}:{port})", flush=True)
+    painter = ViewPainter(server, hub, args.rate,
+                          robot_builder(server, args.robot, cell, with_controller=cell
+                                        is not None),
+                          on_error=lambda t: print(t, file=sys.stderr, flush=True))
+    painter.start()
+    monitor = DecoderMonitor(host, port, hub, args.rate, token=args.token,
+                             out=lambda t: print(t, flush=True))
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        with contextlib.suppress(NotImplementedError, RuntimeError):
+            loop.add_signal_handler(sig, stop.set)
+    began = time.monotonic()
+    try:
+        try:
+            await monitor.start(wait=None)
+        except LinkError as e:
+            print(f"gesture-bridge view: {e}", file=sys.stderr)
+            return 2
+        ready_logged = False
+        while not stop.is_set():
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(stop.wait(), 0.5)
+            if painter.error is not None:
+                return 2
+            if not ready_logged and painter.first_paint_at is not None:
+                ready_logged = True
+                print(f"view: robot shown ({painter.first_paint_at - painter.started_at:.1f} s"
+                      " after start)", flush=True)
+            if args.duration is not None and time.monotonic() - began >= args.duration:
+                break
+    finally:
+        elapsed = time.monotonic() - began
+        painter.stop()
+        await monitor.close()
+        painter.join(timeout=5.0)
+        active = (time.monotonic() - painter.first_paint_at
+                  if painter.first_paint_at is not None else 0.0)
+        mean = painter.painted / active if active > 0 else 0.0
+        print(f"view: {painter.painted} robot updates in {elapsed:.1f} s "
+              f"(mean {mean:.1f} /s since the first); {painter.stats()}", flush=True)
+        server.stop()
+    return 0
+
+
+def main(args: argparse.Namespace) -> int:
+    logging.basicConfig(level=logging.INFO if getattr(args, "verbose", False)
+                        else logging.WARNING)
+    try:
+        return asyncio.run(_run_view(args))
+    except (ValueError, OSError) as e:
+        print(f"gesture-bridge view: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
