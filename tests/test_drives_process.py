@@ -204,7 +204,7 @@ def test_drive_options_are_checked_with_the_reason():
         DecoderDaemon(DecoderOptions(robot=ROBOT, port=0, drives="elsewhere"))
 
 
-@pytest.mark.parametrize("interface", ["gblink", "remote"])
+@pytest.mark.parametrize("interface", ["gblink"])  # remote: the start-up error test
 async def test_drives_subcommand_prints_one_ready_line_and_stops_on_sigterm(interface: str):
     port = free_port()
     url = f"ws://127.0.0.1:{port}/" if interface == "remote" else f"127.0.0.1:{port}"

@@ -55,7 +55,13 @@ async def test_a_streamed_target_is_reached_within_1_mm_and_then_expires(ur5):
     goal = start[:3] + [0.04, -0.05, 0.03]
     quat = " ".join(f"{v:.7f}" for v in start[3:])
     line = f"SERVO arm=arm {goal[0]:.6f} {goal[1]:.6f} {goal[2]:.6f} {quat}"
-    replies = await stream(c, line, 2.0)
+    # Stream until the drives report the goal (about 2 s on a quiet machine; a loaded one
+    # stretches the servo's time, so the bound is generous and nothing here is timed).
+    replies: list[str] = []
+    for _ in range(30):
+        replies += await stream(c, line, 0.5)
+        if float(np.linalg.norm(tcp(await c.ok("STATE"))[:3] - goal)) < 1e-3:
+            break
     assert all(r == "- OK" for r in replies), replies[:3]
     event = await c.wait_event("* STATUS code=SERVO_EXPIRED", timeout=2.0)
     assert "arm=arm" in event

@@ -47,20 +47,21 @@ Figures, per transport:
   feedback lags the last SYNC.
 
 The choice (decoder/drives.py), measured on the 2-core development VM with other work
-sharing the cores (load average 1.5-7), Baxter, 10 s each: python-can-remote served by
-the drive process costs the decoder's process the least, 1.2-1.3 ms of CPU per tick
-(32-35 µs/frame), against 1.9-2.4 ms for udp_multicast, where every process also reads
-its own datagrams back (29-33 frames received per tick instead of 16-19), and 1.6-1.8 ms
-for master and drives together in one process (virtual). It needs neither root nor a
-namespace around the decoder and its TCP clients (udp_multicast does), and a restarted
-drive process serves the same address. The hub layout costs a third process 2.3-2.7 ms
-per tick. The drive side is the limit: python-can-remote's server is pure Python (~150
-µs of CPU per forwarded frame, ~7 500 frames/s here), so for Baxter (~18 500 frames/s)
-the drive process falls behind once the cores are shared: frames then queue in its
-receive socket (one-way master→drives 0.6-2 s, STOP's frames included), where
-udp_multicast drops instead (heartbeats lost). With UR5 (6 drives) the deployed decoder
-holds 500 Hz with its drives in a process of their own (decoder 44 % of a core, drive
-process 81 %; STOP → all disabled p50 7 ms, p99 64 ms, against 1.8 / 4.0 ms in-process).
+sharing the cores. Earlier (load average 1.5-7, Baxter, 10 s each): python-can-remote
+served by the drive process cost the decoder's process 1.2-1.3 ms of CPU per tick (32-35
+µs/frame), against 1.9-2.4 ms for udp_multicast, where every process also reads its own
+datagrams back (29-33 frames received per tick instead of 16-19), and 1.6-1.8 ms for
+master and drives together in one process (virtual); the hub layout costs a third process
+2.3-2.7 ms per tick. python-can-remote's server is pure Python (~150 µs of the drive
+process's CPU per forwarded frame), so for Baxter (~18 500 frames/s while jogging) the
+drive process fell behind once the cores were shared: frames queued in its receive
+socket (STOP's included), the servo withheld ticks (240-330 Hz) and heartbeats were lost.
+Now (``--transport gblink --transport remote --seconds 5``, Baxter holding, load average
+12, one run after the other): gblink costs the drive process 316 µs of CPU per tick
+(remote: 908) and the master's process 524 µs (remote: 817): a tick's RPDO1s cross in one
+write, the drives' answers to a SYNC in one write back, and the drive process has no
+server thread. Both need neither root nor a namespace around the decoder and its TCP
+clients (udp_multicast does), and a restarted drive process serves the same address.
 Where the kernel has vcan, SocketCAN moves frames in the kernel and is the choice.
 
 Usage::

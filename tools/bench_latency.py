@@ -20,7 +20,7 @@ Measures, per drives mode and in one run (DESIGN.md §7; goals from issue 8):
 
 Drives modes (``--drives``, default ``both``): ``process``, the deployed shape (the
 decoder in a process of its own built as ``gesture-bridge decoder --drives process``
-builds it, its simulated drives in a child ``gesture-bridge drives``, python-can-remote
+builds it, its simulated drives in a child ``gesture-bridge drives``, gblink
 on 127.0.0.1 between them; this process only talks TCP to it and watches the bus), and
 ``inproc`` (decoder and drives on python-can's virtual bus on a thread of this process).
 See :class:`DecoderRig`. Nothing in the decoder is patched.
@@ -273,7 +273,7 @@ class DisableProbe:
 
     Records for each node the bus timestamp of that TPDO1 (``msg.timestamp``: python-can's
     virtual bus stamps a frame with ``time.time()`` when the sender sends it; over
-    python-can-remote that stamp is taken in the drive process and carried to every
+    gblink that stamp is taken in the drive process and carried to every
     client) and ``time.perf_counter()`` when this callback saw it. When
     every node has been recorded it calls the ``done`` callback once (listener thread).
     """
@@ -1139,13 +1139,13 @@ def main(argv: Sequence[str] | None = None) -> int:
          "of its own) and gesture_bridge.link.DecoderLink (its own rtts); series interleaved "
          f"in blocks of {plan.block}, {plan.interval * 1e3:g} ms between requests, "
          f"{plan.warmup} warm-up samples dropped"),
-        ("stop clock: bus stamp of each drive's disabled TPDO1 (python-can-remote: time.time() "
+        ("stop clock: bus stamp of each drive's disabled TPDO1 (gblink: time.time() "
          "when the drive process sent it; virtual: at the drive's send) - time.time() just "
          "before the STOP write, over the first --stop-observed samples (bus observer on: "
          "TPDO1 only); the observer row uses time.perf_counter() on both sides; the upper "
          "bound is STOP's reply (the decoder replies once it saw every drive disabled) over "
          "all samples; STOP phases run first, from rest, then the rtt series"),
-        ("servo jitter: from the SYNC frames' bus stamps (over python-can-remote stamped in "
+        ("servo jitter: from the SYNC frames' bus stamps (over gblink stamped in "
          "the drive process as it receives them: the period the drives see) and from the "
          "servo thread's own tick starts (decoder.robot.TickRecorder, its observer hook)"),
     ]

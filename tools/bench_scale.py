@@ -7,7 +7,7 @@ joint; four Baxter decoders, each with its simulated drives in their own process
 
 (a) Per robot (Baxter: 18 drives, UR5: 6), one decoder in the deployed shape
     (:class:`gesture_bridge_cli.bench.rig.DecoderRig` ``process``: the decoder in a process
-    of its own, its drives in theirs, python-can-remote on 127.0.0.1 between them), two windows:
+    of its own, its drives in theirs, gblink on 127.0.0.1 between them), two windows:
     ``idle`` (drives enabled, nothing commanded) and ``jog`` (every arm jogging: one
     control client sends ``JOG arm=both`` (or the one arm) every 50 ms, the sign
     alternating, so the setpoint changes every tick and the arm stays put). Figures:
@@ -18,7 +18,7 @@ joint; four Baxter decoders, each with its simulated drives in their own process
       system) over the window: % of one core, per tick, per tick per joint, and for the
       drive process per frame on the wire (2 × joints + 1 frames a tick: RPDO1 each,
       SYNC, TPDO1 each);
-    - SYNC/tick: SYNC frames stamped on the drives' bus (one more python-can-remote
+    - SYNC/tick: SYNC frames stamped on the drives' bus (one more gblink
       client, SYNC only: 1 frame a tick) per servo tick sent; below 1 the drive process
       falls behind and its queue grows (every frame, STOP's included, waits its turn).
 
@@ -34,8 +34,8 @@ joint; four Baxter decoders, each with its simulated drives in their own process
     arm; the rest of a tick (the bus sends) per frame = (tick cost − step) / frames sent;
     the drive process per frame from (a), and split into the rack's own hot path (the
     simulated drives alone, in this process, no transport: ``tools/bench_rack_frames.py``)
-    and the rest (the python-can-remote transport: websocket frames, virtual-bus copies,
-    thread hand-overs).
+    and the rest (the transport: gblink's socket reads and writes and frame records, the
+    process's threads and their hand-overs).
 
 Exit status: 0 when measured (a missed goal is a "no"), 1 when something could not be
 measured, 2 on bad arguments. ``--quick``: short windows, two decoders side by side.
@@ -178,7 +178,7 @@ class Window:
 
 class SyncWatch:
     """One more client on a decoder's bus seeing SYNC only, counting what reaches the
-    drives' side (python-can-remote stamps a frame in the drive process)."""
+    drives' side (gblink stamps a frame in the drive process)."""
 
     def __init__(self, rig: DecoderRig) -> None:
         import can
@@ -425,7 +425,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     out = [f"scale benchmark: python {sys.version.split()[0]}, {os.cpu_count()} cores, load "
            f"average {os.getloadavg()[0]:.2f}, {time.monotonic() - t0:.0f} s; every decoder "
-           "in a process of its own with its simulated drives in theirs (python-can-remote "
+           "in a process of its own with its simulated drives in theirs (gblink "
            "on 127.0.0.1); CPU = user+sys from /proc/PID/stat over the window, % of one core",
            ""]
     if windows:
@@ -476,8 +476,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 out.append(f"    drive process per tick: {drv:.0f} us CPU, of which the rack's "
                            f"own hot path (its {w.joints} drives, no transport; "
                            f"tools/bench_rack_frames.py) {rack:.0f} us and the transport "
-                           f"(python-can-remote: websocket frames in and out, virtual-bus "
-                           f"copies, threads) ~{drv - rack:.0f} us; at "
+                           f"(gblink: socket reads and writes, frame records, the "
+                           f"process's threads) ~{drv - rack:.0f} us; at "
                            f"{1 / w.period:g} Hz that process needs "
                            f"{drv * 1e-6 / w.period * 100:.0f} % of a core")
     print("\n".join(out), flush=True)

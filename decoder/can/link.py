@@ -207,6 +207,15 @@ class LinkBus(can.BusABC):
     def fileno(self) -> int:
         return self._sock.fileno()
 
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """The next frame: one already read is handed out at once (the host applied the
+        filters), without ``BusABC.recv``'s per-frame clock reads and logging call (18
+        frames a tick: a tenth of the master's receive cost)."""
+        pending = self._pending
+        if pending:
+            return pending.popleft()
+        return super().recv(timeout)
+
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         self.send_many((msg,))
 
@@ -288,6 +297,15 @@ class LinkHostBus(can.BusABC):
         self.channel = channel
         self.channel_info = f"gblink host on {channel}"
         super().__init__(channel, can_filters=can_filters, **kwargs)
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """As :meth:`LinkBus.recv`: a frame already read is handed out at once (the
+        host's own ``can_filters``, if any, still apply)."""
+        pending = self._pending
+        if pending and self._filters is None:
+            self._receiver = threading.get_ident()
+            return pending.popleft()
+        return super().recv(timeout)
 
     @property
     def clients(self) -> int:

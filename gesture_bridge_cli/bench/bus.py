@@ -2,7 +2,7 @@
 drive's setpoint leaves rest and stops, and the map of bus stamps onto the monotonic clock.
 
 Bus stamps are ``time.time()`` (python-can's virtual bus stamps a frame at send; over
-python-can-remote the stamp is taken in the drive process and carried to every client);
+gblink the stamp is taken in the drive process and carried to every client);
 :class:`ClockMap` maps them to ``time.monotonic_ns`` with an offset measured at start.
 """
 

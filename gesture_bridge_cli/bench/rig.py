@@ -2,7 +2,7 @@
 
 :class:`DecoderRig` runs the decoder in one of two drives modes (``--drives``): ``process``,
 the deployed shape (the decoder in a process of its own, its simulated drives in theirs,
-python-can-remote on 127.0.0.1 between them; this process talks TCP to it and watches the
+gblink (decoder.can.link) on 127.0.0.1 between them; this process talks TCP to it and watches the
 bus), or ``inproc`` (decoder and drives on python-can's virtual bus on a thread of this
 process). Both attach a :class:`decoder.robot.TickRecorder` to the servo (its observer
 hook) and read it through :meth:`DecoderRig.ticks`; nothing in the decoder is patched.
@@ -76,7 +76,7 @@ def drives_modes(choice: str) -> tuple[str, ...]:
 def add_drives_argument(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--drives", choices=(*DRIVES_MODES, "both"), default="both",
                     help="process: the deployed shape (the decoder in a process of its own, "
-                         "its simulated drives in theirs, python-can-remote on 127.0.0.1 "
+                         "its simulated drives in theirs, gblink on 127.0.0.1 "
                          "between them); inproc: decoder and drives in this interpreter "
                          "(virtual bus); both (default): each in turn")
 
@@ -146,9 +146,9 @@ class DecoderRig:
 
     ``process`` (the deployed shape): the decoder in a process of its own (a spawned
     child building :class:`decoder.daemon.DecoderDaemon` as the daemon does), its simulated
-    drives in theirs (``gesture-bridge drives``), python-can-remote on 127.0.0.1 between
-    them; this process talks to it over TCP only and watches the bus as one more
-    python-can-remote client (:meth:`open_bus`), which the server feeds only the frames
+    drives in theirs (``gesture-bridge drives``), gblink (:mod:`decoder.can.link`) on
+    127.0.0.1 between them; this process talks to it over TCP only and watches the bus
+    as one more gblink client (:meth:`open_bus`), which the drive process feeds only the frames
     its filters let through. ``inproc``: the decoder and its drives on python-can's
     ``virtual`` bus on a thread of this process (its own event loop), the bus watched by
     an in-process listener. Both attach a :class:`decoder.robot.TickRecorder` (the
@@ -268,7 +268,7 @@ class DecoderRig:
 
     def open_bus(self, arbitration_ids: Sequence[int] | None = None) -> Any:
         """One more client on the decoder's bus, seeing only ``arbitration_ids`` (None:
-        every frame). Over python-can-remote the filter runs in the drive process, so
+        every frame). Over gblink (and python-can-remote) the filter runs in the drive process, so
         the frames left out never cross the websocket."""
         from decoder.can.link import open_bus
 
@@ -325,7 +325,7 @@ def servo_rate_copy(robot: str, rate_hz: float, directory: str) -> str:
 class SyncRecorder:
     """python-can listener: the bus stamp (``msg.timestamp``, time.time()) of every SYNC.
 
-    Over python-can-remote a frame is stamped in the drive process when it reaches the
+    Over gblink (and python-can-remote) a frame is stamped in the drive process when it reaches the
     drives' bus there, so the SYNC stamps are the servo period as the drives see it; on
     the in-process virtual bus, when the servo thread sent it."""
 
