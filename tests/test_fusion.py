@@ -302,9 +302,21 @@ def test_eval_fusion_prints_calibration_error_and_fusion_cost_as_json(capsys):
     spec = importlib.util.spec_from_file_location("eval_fusion", path)
     tool = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(tool)
-    assert tool.main(["--trials", "1", "--seconds", "3", "--pairs", "40", "--json"]) == 0
+    assert tool.main(["--trials", "1", "--seconds", "3", "--pairs", "40", "--table-trials", "2",
+                      "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["calibration"]["met"] is True
+    assert [r["gesture"] for r in report["table2"]] == ["SIDE_GRASP", "PALM_UP_GRASP",
+                                                        "PINCH_THUMB_RING"]
+    for row in report["table2"]:
+        assert row["trials"] == 2
+        for k, name in enumerate(("bottom", "side", "fused")):
+            cell = row[name]
+            assert cell["low"] <= cell["rate"] <= cell["high"] and 0 <= cell["correct"] <= 2
+            assert cell["paper"] == {"SIDE_GRASP": (0.633, 0.867, 0.90),
+                                     "PALM_UP_GRASP": (0.20, 0.733, 0.833),
+                                     "PINCH_THUMB_RING": (0.067, 0.633, 0.733)}[
+                                         row["gesture"]][k]
     assert report["fusion_cost_us"]["pairs"] > 0 and report["fusion_cost_us"]["p50"] > 0.0
 
 

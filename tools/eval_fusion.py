@@ -1,9 +1,9 @@
-"""Two hand sensors (issue 12): self-calibration error against the simulated truth, and the
-fusion cost per pair of frames. A skeleton: Table 2 (recognition, bottom / side / fused)
-needs the occlusion model of issue 12, step 5, and is not reproduced yet.
+"""Two hand sensors (issue 12): self-calibration error against the simulated truth, the
+fusion cost per pair of frames, and the paper's Table 2 (recognition by the bottom sensor
+alone, the side alone, and fused) on the occlusion model.
 
-    python tools/eval_fusion.py                # 20 calibrations of 5 s, 2000 fused pairs
-    python tools/eval_fusion.py --quick        # 3 calibrations, 300 pairs
+    python tools/eval_fusion.py                # 20 calibrations, 2000 pairs, 300 trials each
+    python tools/eval_fusion.py --quick        # 3 calibrations, 300 pairs, 30 trials each
     python tools/eval_fusion.py --json
     python tools/eval_fusion.py --bench        # the fusion cost alone, µs of CPU per pair
 
@@ -15,7 +15,10 @@ Fusion cost (:func:`gesture_bridge.evaluation.fusion_experiment.fusion_cost`): b
 sensors' ``HandFusion.push`` per pair of frames (and the tick mode: two ``update``, one
 ``fused``), CPU µs of the thread (goal ≤ 50 µs), and
 the same in units of one small numpy reduction on this machine, which compares across
-machines.
+machines. Table 2 (:func:`gesture_bridge.evaluation.fusion_experiment.table2`): each of the
+three gestures ``--table-trials`` times before the paper's two sensors through
+:mod:`gesture_bridge.sources.performer.occlusion`, the key point classified from each
+sensor and from the fusion, with 95 % Wilson intervals, beside the paper's figures.
 """
 
 from __future__ import annotations
@@ -31,9 +34,13 @@ import numpy as np
 from gesture_bridge.evaluation.fusion_experiment import (
     CALIBRATION_GOAL,
     FUSION_COST_GOAL_US,
+    PAPER_TABLE_2,
+    TABLE_2_GOAL,
+    Table2Row,
     calibration_trial,
     fusion_cost,
     numpy_floor_us,
+    table2,
 )
 from gesture_bridge.evaluation.stats import json_plain
 
@@ -49,6 +56,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--outliers", type=float, default=0.1,
                     help="fraction of grossly wrong side frames (default 0.1)")
     ap.add_argument("--pairs", type=int, help="fused pairs of frames timed (default 2000)")
+    ap.add_argument("--table-trials", type=int,
+                    help="Table 2 trials per gesture (default 300, --quick 30; 0: skip)")
     ap.add_argument("--json", action="store_true", help="one JSON document")
     ap.add_argument("--bench", action="store_true",
                     help="the fusion cost alone (default 5000 pairs), CPU us per pair")
@@ -66,6 +75,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     tick = fusion_cost(pairs, tick=True)[min(20, pairs // 10):]
     floor = numpy_floor_us(2000 if args.quick else 20000)
     warm = cost[min(20, len(cost) // 10):]
+    n_table = args.table_trials if args.table_trials is not None else (30 if args.quick else 300)
+    table = table2(n_table) if n_table > 0 else []
     goal_mm, goal_deg = CALIBRATION_GOAL
     report = {
         "calibration": {
@@ -89,6 +100,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "met": bool(np.percentile(warm, 50) <= FUSION_COST_GOAL_US),
             "tick_p50": float(np.percentile(tick, 50)),
         },
+        "table2": [_table_row(r) for r in table],
     }
     if args.json:
         json.dump(json_plain(report), sys.stdout, indent=2)
@@ -109,9 +121,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"  = {f['in_numpy_floors']:.0f} x this machine's small-numpy floor "
           f"({floor:.1f} us for np.sum(a * a) on 5x3); one fused frame per pair (update, "
           f"update, fused): p50 {f['tick_p50']:.0f} us")
-    print("Table 2 (recognition bottom / side / fused): not yet, needs the occlusion model "
-          "(issue 12, step 5)")
+    if table:
+        print(f"Table 2, recognition rate, {n_table} trials per gesture (95 % Wilson interval;"
+              f" paper: 30 trials), goal fused >= {TABLE_2_GOAL:.0%}")
+        print(f"  {'gesture':18s} {'bottom':>22s} {'side':>22s} {'fused':>22s}")
+        for row in report["table2"]:
+            cells = [f"{c['rate']:4.0%} [{c['low']:3.0%}-{c['high']:3.0%}] ({c['paper']:4.0%})"
+                     for c in (row["bottom"], row["side"], row["fused"])]
+            print(f"  {row['gesture']:18s} " + " ".join(f"{c:>22s}" for c in cells)
+                  + ("   met" if row["fused"]["rate"] >= TABLE_2_GOAL else "   NOT met"))
+        print("  (paper's figure in parentheses; single-sensor goal: within 10 points of it)")
     return 0
+
+
+def _table_row(row: Table2Row) -> dict:
+    from gesture_bridge.evaluation.selection import wilson
+
+    out: dict = {"gesture": row.gesture, "trials": row.trials}
+    for k, name in enumerate(("bottom", "side", "fused")):
+        low, high = wilson(row.correct[k], row.trials)
+        out[name] = {"correct": row.correct[k], "rate": row.correct[k] / row.trials,
+                     "low": low, "high": high, "paper": PAPER_TABLE_2[row.gesture][k]}
+    return out
 
 
 def _bench(pairs: int, as_json: bool, argv: Sequence[str] | None) -> int:

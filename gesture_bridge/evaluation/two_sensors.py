@@ -3,9 +3,9 @@ self-calibration and fusion tests and ``tools/eval_fusion.py`` share.
 
 The hand is the performer's kinematic hand (:func:`gesture_bridge.sources.performer.hand.
 hand_geometry`, G coordinates); each sensor sees it through its ``T_G_sensor`` with
-Gaussian joint noise (``noise``, m, per coordinate). There is no occlusion model yet (issue
-12, step 5: joints hidden by fingers or palm, noise growing with the palm angle): both
-sensors see every joint.
+Gaussian joint noise (``noise``, m, per coordinate): both sensors see every joint. What a
+sensor sees of a hand that turns (joints hidden by fingers or palm, noise growing with the
+palm angle) is :mod:`gesture_bridge.sources.performer.occlusion`.
 
 The paper's geometry (../shared/papers/multi-leapmotion-fusion.md, §2.3; reading notes
 1.1 b): the bottom sensor B is a Leap at the origin of G (``LEAP_TO_G``), the side sensor S

@@ -1,0 +1,92 @@
+"""What one hand sensor sees of the performer's hand (gesture_bridge.sources.performer.
+occlusion): the paper's finger occlusion and palm occlusion, the SDK's guess for a finger it
+cannot see, and the grasp poses of Table 2 classified from θ_s."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gesture_bridge.evaluation import fusion_experiment as fe
+from gesture_bridge.evaluation import two_sensors as sim
+from gesture_bridge.sources.performer.hand import hand_geometry
+from gesture_bridge.sources.performer.occlusion import (
+    OcclusionConfig,
+    SensorModel,
+    visible_fraction,
+)
+from gesture_bridge.tracking.fusion import HandFusion, finger_features
+
+SENSORS = sim.paper_sensors()
+
+
+def _state(curls, roll_deg: float) -> np.ndarray:
+    st = np.zeros((1, 11))
+    st[0, 2] = 0.2
+    st[0, 5] = math.radians(roll_deg)
+    st[0, 6:11] = curls
+    return st
+
+
+def _seen(curls, roll_deg: float, sensor: str) -> np.ndarray:
+    return visible_fraction(hand_geometry(_state(curls, roll_deg), "right"), SENSORS[sensor])[0]
+
+
+def test_a_flat_hand_facing_a_sensor_is_seen_whole():
+    assert _seen([0.05, 0, 0, 0, 0], 0.0, "bottom").tolist() == [1.0] * 5
+    assert _seen([0.05, 0, 0, 0, 0], 120.0, "side").tolist() == [1.0] * 5
+
+
+def test_a_fist_turned_palm_up_is_hidden_from_the_bottom_by_the_palm():
+    # palm occlusion (§2.1): the curled fingers are behind the back of the hand
+    assert _seen([0.8, 0.95, 0.95, 0.95, 0.95], 180.0, "bottom").tolist() == [0.0] * 5
+    assert _seen([0.8, 0.95, 0.95, 0.95, 0.95], 0.0, "bottom").min() >= 2 / 3
+
+
+def test_a_hand_turned_on_its_side_hides_fingers_behind_one_another_from_the_bottom():
+    # finger occlusion (§2.1): thumb up, the little finger below hides the index and middle;
+    # the side sensor (120 deg) sees them
+    bottom = _seen([0.6] * 5, 90.0, "bottom")
+    side = _seen([0.6] * 5, 90.0, "side")
+    assert bottom[1] == 0.0 and bottom[2] == 0.0 and bottom[4] == 1.0
+    assert side[1] == 1.0 and side[2] == 1.0
+
+
+def test_a_finger_the_sensor_loses_drifts_toward_the_sdks_guess_and_stays_stable():
+    cfg = OcclusionConfig(noise_deg=0.0, noise_deg_90=0.0, jitter_deg=0.0, joint_noise=0.0)
+    n = 110
+    states = np.repeat(_state([0.8, 0.95, 0.95, 0.95, 0.95], 180.0), n, axis=0)
+    states[0, 5] = 0.0  # seen once, palm down, then turned palm up: lost at once
+    reported, tracked, _ = SensorModel(SENSORS["bottom"], cfg).observe(states)
+    assert tracked[0].all() and not tracked[1:].any()
+    prior = np.asarray(cfg.prior_curl)
+    # first-order toward the prior from the last seen curl, time constant tau
+    expected = prior + (states[0, 6:11] - prior) * math.exp(-(n - 1) / (cfg.rate * cfg.tau))
+    assert reported[-1, 6:11] == pytest.approx(expected, abs=0.01)
+    # the drift is slow: the fusion's energy test calls it STABLE (a frozen finger)
+    frames = SensorModel(SENSORS["bottom"], cfg).frames(states, np.arange(n) / cfg.rate)
+    fusion = HandFusion(SENSORS)
+    for k, f in enumerate(frames):
+        fusion.update("bottom", f, k / cfg.rate)
+    assert (fusion.statuses("bottom", "right")[:5] == 0).all()
+
+
+def test_the_sdk_reports_a_hidden_curled_thumb_extended_as_in_fig_8a():
+    cfg = OcclusionConfig(noise_deg=0.0, noise_deg_90=0.0, jitter_deg=0.0, joint_noise=0.0)
+    states = np.repeat(_state([0.85, 0.05, 0.05, 0.75, 0.05], 150.0), 60, axis=0)
+    states[:, 6] = np.linspace(0.05, 0.85, 60)  # the thumb curls while the bottom cannot see it
+    frames = SensorModel(SENSORS["bottom"], cfg).frames(states, np.arange(60) / cfg.rate)
+    assert frames[-1].hands[0].fingers[0].extended       # flags from the corrupted geometry
+    side = SensorModel(SENSORS["side"], cfg).frames(states, np.arange(60) / cfg.rate)
+    assert not side[-1].hands[0].fingers[0].extended
+
+
+@pytest.mark.parametrize("name", list(fe.POSES))
+def test_each_pose_is_classified_as_itself_and_far_from_every_pose_is_rejected(name):
+    pose = fe.POSES[name]
+    hand = sim.hand_frames(_state(pose.curls, pose.roll_deg), np.zeros(1))[0].hands[0]
+    assert fe.palm_class(hand.palm_normal) == pose.palm
+    assert fe.classify(finger_features(hand)[0], pose.palm) == name
+    assert fe.classify(np.full(5, 6.0), pose.palm) is None
