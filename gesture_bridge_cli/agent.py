@@ -292,7 +292,12 @@ class RobotAgent(ControllerDaemon):
         cues, cell.cues = cell.cues, []
         for cue in cues:
             self._cue(cue)
-        selected = cell.selected(self.clock())
+        now = self.clock()
+        selected = cell.selected(now)
+        if selected != self._was_selected:
+            self.out(f"[{self._last_t:9.3f}] cell {cell.name}: "
+                     + ("holds the selection" if selected else "released the selection")
+                     + f" @{now:.6f}")
         if selected and not self._was_selected:
             self.selections += 1
         if self._was_selected and not selected and self._moved_while_selected:
@@ -379,7 +384,11 @@ def options_from_args(args) -> AgentOptions:
     roster = [r.strip() for r in (args.roster or "").split(",") if r.strip()]
     if not roster:
         raise ValueError("--roster R1,R2,...: every robot id of the cell (this one too)")
-    election = ElectionConfig(window=args.window, idle_timeout=args.idle_timeout)
+    defaults = ElectionConfig()
+    election = ElectionConfig(
+        window=args.window, idle_timeout=args.idle_timeout,
+        hold_lease=args.hold_lease or defaults.hold_lease,
+        exclude_after=args.exclude_after or 2.5 * (args.hold_lease or defaults.hold_lease))
     return AgentOptions(
         robot_id=args.robot_id, cell=args.cell, roster=roster, source=args.source,
         decoder=args.decoder, vocabularies=args.vocabulary or (),
