@@ -106,6 +106,9 @@ class ControllerOptions:
     """Teleop: the grippers' full opening (m), Baxter's electric gripper
     (decoder/robots/baxter.yaml; the protocol does not report it). An arm whose STATE has
     no gripper streams no grip."""
+    record: str | None = None
+    """Record the run to this MCAP file (:mod:`gesture_bridge.recording`): frames, gesture
+    events, commands, replies, feedback, and the decoder's state through a monitor session."""
 
 
 @dataclass
@@ -231,6 +234,13 @@ class ControllerDaemon:
         self._pending_enable = options.enable
         self._wake = asyncio.Event()
         self._done = False
+        self.observers: list = []
+        """Observers of the run: ``on_frame`` (as sourced), ``on_event``, ``on_command``,
+        ``on_reply``, ``async start()`` and ``async close(commands)``; they only watch."""
+        if options.record:
+            from gesture_bridge.recording import ControllerRecorder
+
+            self.observers.append(ControllerRecorder.for_controller(self))
 
     def _open_source(self) -> Source:
         texts = [self.options.source] if isinstance(self.options.source, str) else list(
@@ -350,7 +360,13 @@ class ControllerDaemon:
 
     async def run(self) -> ControllerReport:
         """Run until the source ends (finite sources) or the task is cancelled."""
-        await self.link.start(wait=10.0)
+        for o in self.observers:
+            await o.start()
+        try:
+            await self.link.start(wait=10.0)
+        except BaseException:
+            await self._close_observers()
+            raise
         recog = asyncio.create_task(self._recognize(), name="recognize")
         watch = asyncio.create_task(self._watch_vocabularies(), name="reload")
         body_sub, hand_sub = self.frames_body.subscribe(), self.frames_hand.subscribe()
@@ -360,6 +376,8 @@ class ControllerDaemon:
                 self._frames_in += 1
                 topic = self.frames_body if isinstance(frame, BodyFrame) else self.frames_hand
                 topic.publish(frame)
+                for o in self.observers:
+                    o.on_frame(frame)
                 self._wake.set()
             # finite source: let the recognizer drain, then stop moving and wait for replies
             self._done = True
@@ -377,11 +395,17 @@ class ControllerDaemon:
                     await t
             await self.link.close()
             await self.source.aclose()
+            await self._close_observers()
         self.report.frames = self._frames_in
         self.report.dropped_frames = body_sub.dropped + hand_sub.dropped
         if self.filter is not None:
             self.report.out_of_order = self.filter.dropped_out_of_order
         return self.report
+
+    async def _close_observers(self) -> None:
+        observers, self.observers = self.observers, []
+        for o in observers:
+            await o.close(self.report.commands)
 
     async def _recognize(self) -> None:
         body_sub, hand_sub = self._subs
@@ -417,6 +441,8 @@ class ControllerDaemon:
         pointing = self.pointing
         for ev in events:
             self.report.add_event(ev)
+            for o in self.observers:
+                o.on_event(ev)
             (self.body_events if ev.modality == "body" else self.hand_events).publish(ev)
             if pointing is not None and (ev.is_stop or ev.gesture == pointing.confirm):
                 pointing.arm = self.control.arm  # as the last @arm left it
@@ -460,6 +486,8 @@ class ControllerDaemon:
                 continue
             record = CommandRecord(cmd, time.monotonic_ns(), pointing=pointing, teleop=teleop)
             self.report.add_command(record)
+            for o in self.observers:
+                o.on_command(record)
             try:
                 fut = self.link.send(cmd.line)
             except p.ProtocolError as e:  # a binding the decoder would refuse
@@ -476,6 +504,8 @@ class ControllerDaemon:
             reply = fut.result()
         except (LinkError, asyncio.CancelledError) as e:
             record.reply, record.ok = f"lost: {e}", False
+            for o in self.observers:
+                o.on_reply(record)
             if record.pointing and self.pointing is not None:
                 self.pointing.on_move_lost(cmd.t, str(e))
                 self._flush_feedback()
@@ -487,6 +517,8 @@ class ControllerDaemon:
         record.rtt_ns = time.monotonic_ns() - record.sent_ns
         record.ok = isinstance(reply, p.Ok)
         record.reply = p.format_reply(reply)
+        for o in self.observers:
+            o.on_reply(record)
         if record.pointing and self.pointing is not None:
             self.pointing.on_decoder_reply(reply)
             self._flush_feedback()
@@ -560,6 +592,7 @@ def main(args) -> int:
         arm=args.arm, speed=args.speed, mode=args.mode, fast=args.fast, filter=args.filter,
         enable=args.enable, program=args.program, cell=args.cell,
         fuse=getattr(args, "fuse", None),
+        record=getattr(args, "record", None),
         tasks=[t.strip() for t in args.tasks.split(",")] if args.tasks else ())
     try:
         report = asyncio.run(run_controller(options))

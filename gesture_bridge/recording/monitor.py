@@ -103,6 +103,26 @@ class ControllerRecorder:
                         if decoder is not None else None)
         self._ids: dict[int, int] = {}
 
+    @classmethod
+    def for_controller(cls, daemon: Any) -> ControllerRecorder:
+        """The recorder of ``daemon.options.record``: its source, its decoder (a monitor
+        session of its own), the robot's base in G from ``--cell`` when it has one; the
+        daemon's feedback lines from now on go to ``/log`` too."""
+        from gesture_bridge.controller import parse_endpoint
+        from gesture_bridge.tracking.cell import Cell, CellError
+
+        options = daemon.options
+        base = None
+        if options.cell:
+            with contextlib.suppress(CellError, OSError):
+                base = Cell.from_yaml(options.cell).robot_transform()
+        rec = cls(options.record, source=daemon.source, decoder=parse_endpoint(options.decoder),
+                  token=options.token, robot_base=base,
+                  metadata={"vocabularies": list(options.vocabularies), "arm": options.arm,
+                            "mode": daemon.mode, "filter": options.filter, "fast": options.fast})
+        daemon.out = tee(daemon.out, rec.on_feedback)
+        return rec
+
     async def start(self) -> None:
         if self.monitor is not None:
             await self.monitor.start(wait=None)
