@@ -279,6 +279,12 @@ def robot_builder(server: Any, robot_arg: str | None, cell: Any | None = None,
         if cell is not None:
             T = cell.robot_transform(None if config.name not in cell.robots else config.name)
         robot = RobotScene(server, urdf, config, T)
+        if cell is not None and cell.markers:  # look at the work, from the person's side
+            import numpy as np
+
+            c = np.mean([m.point_G for m in cell.markers.values()], axis=0)
+            server.initial_camera.look_at = tuple(float(v) for v in c)
+            server.initial_camera.position = tuple(float(v) for v in c + [-1.2, -1.6, 1.1])
         ctrl = ControllerScene(server, cell) if with_controller else None
         return robot, JointMap.from_config(config), ctrl
 
@@ -366,9 +372,10 @@ async def _run_view(args: argparse.Namespace) -> int:
     server = start_server(listen_host, listen_port)
     print(f"view: http://{listen_host}:{server.get_port()}/ (watching the decoder at "
           f"{host}:{port})", flush=True)
+    feed = bool(getattr(args, "feed_stdin", False))
     painter = ViewPainter(server, hub, args.rate,
-                          robot_builder(server, args.robot, cell, with_controller=cell
-                                        is not None),
+                          robot_builder(server, args.robot, cell,
+                                        with_controller=feed or cell is not None),
                           on_error=lambda t: print(t, file=sys.stderr, flush=True))
     painter.start()
     monitor = DecoderMonitor(host, port, hub, args.rate, token=args.token,
@@ -378,6 +385,7 @@ async def _run_view(args: argparse.Namespace) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         with contextlib.suppress(NotImplementedError, RuntimeError):
             loop.add_signal_handler(sig, stop.set)
+    feeder = asyncio.create_task(_read_feed(hub, stop), name="view-feed") if feed else None
     began = time.monotonic()
     try:
         try:
@@ -399,6 +407,8 @@ async def _run_view(args: argparse.Namespace) -> int:
                 break
     finally:
         elapsed = time.monotonic() - began
+        if feeder is not None:
+            feeder.cancel()
         painter.stop()
         await monitor.close()
         painter.join(timeout=5.0)
@@ -409,6 +419,20 @@ async def _run_view(args: argparse.Namespace) -> int:
               f"(mean {mean:.1f} /s since the first); {painter.stats()}", flush=True)
         server.stop()
     return 0
+
+
+async def _read_feed(hub: ViewHub, stop: asyncio.Event) -> None:
+    """The controller's batches from stdin into the hub; the view ends with its feed."""
+    from gesture_bridge_view.feed import feed_hub, read_batches
+
+    loop = asyncio.get_running_loop()
+    reader = asyncio.StreamReader(limit=2**24)
+    await loop.connect_read_pipe(lambda: asyncio.StreamReaderProtocol(reader), sys.stdin)
+    try:
+        async for batch in read_batches(reader):
+            feed_hub(hub, batch)
+    finally:
+        stop.set()
 
 
 def main(args: argparse.Namespace) -> int:
