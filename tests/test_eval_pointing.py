@@ -4,6 +4,7 @@ and tools/eval_pointing.py's command line (a subprocess)."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import subprocess
 import sys
@@ -49,9 +50,15 @@ def test_leap_noise_gives_millimetre_errors_that_the_pipeline_reports():
     assert all(np.linalg.norm(np.array(p.truth) - p.target) < 1e-3 for p in ps)
 
 
-def test_the_command_line_prints_tables_and_json():
-    rc, text = run_tool("--reps", "1", "--markers", "H1", "--models", "none", "--filter", "none")
+def test_the_command_line_prints_tables_and_json(tmp_path):
+    plots = importlib.util.find_spec("matplotlib") is not None  # the plots extra
+    rc, text = run_tool("--reps", "1", "--markers", "H1", "--models", "none", "--filter", "none",
+                        *(("--plot", str(tmp_path)) if plots else ()))
     assert rc == 0 and "Tables 2 and 4" in text and "PASS  noise-free pipeline error" in text
+    row = next(line.split() for line in text.splitlines() if line.split()[:1] == ["H1"])
+    assert len(row) == 12 and row[-1] == "1/1", row  # a cell in every column, 1 of 1 sent
+    if plots:
+        assert (tmp_path / "error_none_none.png").read_bytes()[:4] == b"\x89PNG"
     rc, text = run_tool("--reps", "1", "--markers", "V2", "--models", "none", "--json")
     doc = json.loads(text)
     assert rc == 0 and [r["filter"] for r in doc["runs"]] == ["none", "paper_leap_ur10"]

@@ -4,6 +4,7 @@ JSONL recording."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 import subprocess
@@ -184,9 +185,14 @@ def test_mirrored_hand_is_the_other_side_reflected_in_x(shipped):
 
 def test_quick_run_prints_every_section_and_writes_the_figures(tmp_path):
     path = tmp_path / "figures.json"
+    plots = importlib.util.find_spec("matplotlib") is not None  # the plots extra
     code, text, _ = run_tool("--quick", "-k", "1", "-n", "1", "--idle-minutes", "0.2",
-                             "--seed", "3", "--json", str(path))
+                             "--seed", "3", "--json", str(path),
+                             *(("--plot", str(tmp_path)) if plots else ()))
     assert code == 0, text
+    if plots:
+        for name in ("rate", "confusion_body", "confusion_hand", "latency_body"):
+            assert (tmp_path / f"{name}.png").read_bytes()[:4] == b"\x89PNG", name
     for heading in ("body confusion", "hand confusion", "per gesture", "false motion triggers",
                     "STOP misses", "recognition cost", "goals"):
         assert heading in text

@@ -46,6 +46,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
@@ -62,6 +63,7 @@ from gesture_bridge.evaluation.pointing_experiment import (
 from gesture_bridge.evaluation.stats import json_plain
 from gesture_bridge.tracking.cell import Cell
 from gesture_bridge.vocabulary import load_vocabulary
+from gesture_bridge_cli import present
 
 REPO = Path(__file__).resolve().parents[1]
 CELL = REPO / "vocabularies" / "cells" / "cocohrip.yaml"
@@ -70,9 +72,8 @@ VOCABULARY = REPO / "vocabularies" / "pointing.yaml"
 
 # --- output -------------------------------------------------------------------------------------
 
-def _f(v: float | None, w: int = 7) -> str:
-    return f"{'-':>{w}}" if v is None or (isinstance(v, float) and math.isnan(v)) else \
-        f"{v:{w}.2f}"
+def _f(v: float | None) -> str:
+    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.2f}"
 
 
 def format_run(r: RunResult) -> str:
@@ -85,25 +86,38 @@ def format_run(r: RunResult) -> str:
         ms = [m for m in r.markers if m.surface == surface]
         a, b = ms[0].axes
         tables = "2 and 4" if ms[0].marker.startswith("H") else "3 and 5"
-        lines.append(f"  {surface} (Tables {tables} of the paper; dispersion along {a}, {b}), mm:")
-        lines.append(f"    {'marker':6} {'ours':>7} {'paper1':>7} {'paper2':>7} | "
-                     f"{'ours ' + a:>8} {'ours ' + b:>8} {'p2 ' + a:>7} {'p2 ' + b:>7} "
-                     f"{'p1 ' + a:>7} {'p1 ' + b:>7} | {'pipe':>6} {'ok':>5}")
+        rows = []
         for m in ms:
             pe = m.paper_error_mm or (None, None)
             pd = m.paper_dispersion_mm or (None, None, None, None)
-            lines.append(f"    {m.marker:6} {_f(m.mean_error_mm)} {_f(pe[0])} {_f(pe[1])} | "
-                         f"{_f(m.dispersion_mm[0], 8)} {_f(m.dispersion_mm[1], 8)} {_f(pd[2])} "
-                         f"{_f(pd[3])} {_f(pd[0])} {_f(pd[1])} | {_f(m.pipeline_max_mm, 6)} "
-                         f"{m.confirmed:>2}/{m.n:<2}")
+            rows.append([m.marker, _f(m.mean_error_mm), _f(pe[0]), _f(pe[1]),
+                         _f(m.dispersion_mm[0]), _f(m.dispersion_mm[1]), _f(pd[2]), _f(pd[3]),
+                         _f(pd[0]), _f(pd[1]), _f(m.pipeline_max_mm), f"{m.confirmed}/{m.n}"])
         key = "H" if ms[0].marker.startswith("H") else "V"
         pe, pd = PAPER_ERROR.get(key, (None, None)), PAPER_DISPERSION.get(key)
         pd = pd or (None, None, None, None)
-        lines.append(f"    {'all':6} {_f(r.overall[f'{surface}_mean_error_mm'])} {_f(pe[0])} "
-                     f"{_f(pe[1])} | {_f(r.overall[f'{surface}_dispersion_a_mm'], 8)} "
-                     f"{_f(r.overall[f'{surface}_dispersion_b_mm'], 8)} {_f(pd[2])} {_f(pd[3])} "
-                     f"{_f(pd[0])} {_f(pd[1])} |")
+        rows.append(["all", _f(r.overall[f"{surface}_mean_error_mm"]), _f(pe[0]), _f(pe[1]),
+                     _f(r.overall[f"{surface}_dispersion_a_mm"]),
+                     _f(r.overall[f"{surface}_dispersion_b_mm"]), _f(pd[2]), _f(pd[3]),
+                     _f(pd[0]), _f(pd[1]), "", ""])
+        lines += ["    " + line for line in present.table(
+            ["marker", "ours", "paper1", "paper2", f"ours {a}", f"ours {b}", f"p2 {a}",
+             f"p2 {b}", f"p1 {a}", f"p1 {b}", "pipe", "ok"], rows,
+            title=f"{surface} (Tables {tables} of the paper; dispersion along {a}, {b}), mm")]
     return "\n".join(lines)
+
+
+def write_plots(folder: Path, results: Sequence[RunResult]) -> list[Path]:
+    """Mean pointing error per marker, one PNG per run, with the paper's mean with
+    feedback as the line to beat; their paths."""
+    written = []
+    for r in results:
+        written.append(present.bars(
+            folder / f"error_{r.model}_{r.filter}.png", [m.marker for m in r.markers],
+            [m.mean_error_mm if m.mean_error_mm is not None else math.nan for m in r.markers],
+            title=f"pointing error per marker: noise {r.model}, filter {r.filter}",
+            ylabel="mean error, mm", goal=PAPER_WITH_FEEDBACK_MM, goal_label="paper"))
+    return written
 
 
 def goals(results: Sequence[RunResult]) -> list[tuple[str, bool, str]]:
@@ -138,6 +152,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--window", type=float, default=0.3, help="PointAndGo window, s")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--json", action="store_true", help="print one JSON document")
+    ap.add_argument("--plot", metavar="DIR", default=None,
+                    help="write error_<model>_<filter>.png (mean error per marker) to DIR; "
+                         "needs the plots extra (matplotlib)")
     args = ap.parse_args(argv)
 
     cell = Cell.from_yaml(args.cell)
@@ -176,6 +193,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print()
         for g, ok, fig in checks:
             print(f"{'PASS' if ok else 'FAIL'}  {g}: {fig}")
+    if args.plot:
+        try:
+            for path in write_plots(Path(args.plot), results):
+                print(f"plot: {path}", file=sys.stderr if args.json else sys.stdout)
+        except present.PlotError as e:
+            print(f"eval_pointing: {e}", file=sys.stderr)
+            return 1
     return 0 if all(ok for _, ok, _ in checks) else 1
 
 

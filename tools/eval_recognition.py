@@ -92,6 +92,7 @@ from gesture_bridge.sources import SourceError, open_source
 from gesture_bridge.sources.performer import BODY_GESTURES, HAND_GESTURES
 from gesture_bridge.tracking.filters import PRESETS
 from gesture_bridge.vocabulary import Vocabulary, VocabularyError, load_vocabulary, merge
+from gesture_bridge_cli import present
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_VOCABULARIES = (REPO / "vocabularies" / "body_jog.yaml",
@@ -117,15 +118,10 @@ def confusion_text(modality: str, rows: Sequence[str], columns: Sequence[str],
     """An aligned confusion matrix: gesture columns headed by their row number, ``.`` = 0."""
     number = {g: str(i + 1) for i, g in enumerate(columns)}
     cols = [*columns, NONE]
-    width = max(4, *(len(str(v)) for v in counts.values())) if counts else 4
-    label_w = max(len(r) for r in rows) + 4
-    head = " " * label_w + "".join(f"{number.get(c, c):>{width + 1}}" for c in cols)
-    lines = [f"{modality} confusion (rows performed, columns recognized; '.' = 0)", head]
-    for r in rows:
-        tag = f"{number[r]:>2} {r}" if r in number else f"   {r}"
-        cells = "".join(f"{(counts.get((r, c), 0) or '.')!s:>{width + 1}}" for c in cols)
-        lines.append(f"{tag:<{label_w}}{cells}")
-    return lines
+    body = [[f"{number[r]:>2} {r}" if r in number else f"   {r}",
+             *((counts.get((r, c), 0) or ".") for c in cols)] for r in rows]
+    return [f"{modality} confusion (rows performed, columns recognized; '.' = 0)",
+            *present.table(["", *(number.get(c, c) for c in cols)], body)]
 
 
 @dataclass(slots=True)
@@ -161,10 +157,7 @@ def build_report(tally: Tally, cost: CostMeter, vocab: Vocabulary, *,
     lines.append("")
     lines.append("frame period T (median): " + ", ".join(
         f"{m} {1e3 * v:.1f} ms" for m, v in sorted(periods.items())))
-    hdr = (f"{'gesture':<13}{'mod':<5}{'performed':>9}{'correct':>8}{'rate':>9}"
-           f"{'p50':>6}{'p95':>6}{'p99':>6}{'max':>6}  {'bound ms':<12}{'in bound':>9}  goal")
-    lines.append("per gesture (latency = start event - label start, ms)")
-    lines.append(hdr)
+    rows: list[list[object]] = []
     per_gesture: dict[str, dict[str, Any]] = {}
     for g in gestures:
         n = tally.performed[g]
@@ -187,9 +180,9 @@ def build_report(tally: Tally, cost: CostMeter, vocab: Vocabulary, *,
         lat_ok = bool(lat) and frac >= LATENCY_PERCENTILE / 100.0 - 1e-12
         goal = ("rate " + ("ok" if rate_ok else "LOW") + ", latency "
                 + ("ok" if lat_ok else "SLOW"))
-        lines.append(f"{g:<13}{gest.modality:<5}{n:>9}{tally.correct[g]:>8}{100 * rate:>8.1f}%"
-                     f"{_fmt_ms(p[50]):>6}{_fmt_ms(p[95]):>6}{_fmt_ms(p[LATENCY_PERCENTILE]):>6}"
-                     f"{_fmt_ms(mx):>6}  {bound_txt:<12}{100 * frac:>8.1f}%  {goal}")
+        rows.append([g, gest.modality, n, tally.correct[g], f"{100 * rate:.1f}%",
+                     _fmt_ms(p[50]), _fmt_ms(p[95]), _fmt_ms(p[LATENCY_PERCENTILE]),
+                     _fmt_ms(mx), bound_txt, f"{100 * frac:.1f}%", goal])
         per_gesture[g] = {
             "modality": gest.modality, "kind": gest.kind, "stop": g in stops,
             "performed": n, "correct": tally.correct[g], "rate": rate,
@@ -198,6 +191,10 @@ def build_report(tally: Tally, cost: CostMeter, vocab: Vocabulary, *,
             "latency_bound_s": bound,
             "latency_bound": "hold + frame" if bound is not None else "stroke + frame",
             "within_bound": frac, "rate_goal_met": rate_ok, "latency_goal_met": lat_ok}
+    lines += present.table(
+        ["gesture", "mod", "performed", "correct", "rate", "p50", "p95", "p99", "max",
+         "bound ms", "in bound", "goal"], rows, right=(2, 3, 4, 5, 6, 7, 8, 10),
+        title="per gesture (latency = start event - label start, ms)")
 
     lines.append("")
     minutes = tally.background_minutes
@@ -233,9 +230,10 @@ def build_report(tally: Tally, cost: CostMeter, vocab: Vocabulary, *,
     lines.append("")
     lines.append("recognition cost per recognizer.feed (µs; perf_counter_ns)")
     costs = cost.summary()
-    for key, c in costs.items():
-        lines.append(f"  {key:<20}{c['frames']:>9} frames  mean {c['mean_us']:6.1f}  "
-                     f"p50 {c['p50_us']:6.1f}  p99 {c['p99_us']:6.1f}")
+    lines += present.table(
+        ["stream", "frames", "mean", "p50", "p99"],
+        [[key, c["frames"], f"{c['mean_us']:.1f}", f"{c['p50_us']:.1f}", f"{c['p99_us']:.1f}"]
+         for key, c in costs.items()])
     if "hand:2 (mirrored)" in costs:
         lines.append("  (two-hand frames: every one-hand frame plus its mirror image, fed to a "
                      "second recognizer)")
@@ -284,6 +282,35 @@ def build_report(tally: Tally, cost: CostMeter, vocab: Vocabulary, *,
     return Report(data, lines, verdicts)
 
 
+def write_plots(folder: Path, tally: Tally, vocab: Vocabulary,
+                periods: Mapping[str, float]) -> list[Path]:
+    """The run's PNG plots in ``folder`` (see ``--plot``); their paths."""
+    performed = [g for g in vocab.gestures if tally.performed[g]]
+    written = [present.bars(folder / "rate.png", performed,
+                            [100 * tally.rate(g) for g in performed],
+                            title="recognition rate per gesture", ylabel="%",
+                            goal=100 * GOAL_RATE)]
+    for m, counts in tally.confusion.items():
+        cols = [g for g in vocab.gestures if vocab.gestures[g].modality == m]
+        rows = [r for r in dict.fromkeys(r for r, _c in sorted(counts))]
+        rows = [g for g in cols if g in rows] + [r for r in rows if r not in cols]
+        written.append(present.confusion(folder / f"confusion_{m}.png", rows, [*cols, NONE],
+                                         counts, title=f"{m} confusion"))
+        over = []  # latency minus its bound, for the gestures with a fixed bound
+        for g in cols:
+            spec = vocab.gestures[g]
+            timing = getattr(spec.spec, "timing", None)
+            if spec.kind == "swipe" or timing is None:
+                continue
+            bound = float(timing.hold) + periods.get(m, math.nan)
+            over += [1e3 * (v - bound) for v in tally.latency.get(g, [])]
+        if over:
+            written.append(present.histogram(
+                folder / f"latency_{m}.png", over, title=f"{m} decision latency - bound "
+                "(postures, hand poses)", xlabel="ms", goal=0.0, goal_label="bound"))
+    return written
+
+
 # --- driver --------------------------------------------------------------------------
 
 class _CannotMeasure(Exception):
@@ -323,6 +350,10 @@ def _parser() -> argparse.ArgumentParser:
                    help=f"seconds before a label's start when it has no transition start "
                         f"(default {LEAD_S})")
     p.add_argument("--json", metavar="OUT", default=None, help="write all figures to OUT")
+    p.add_argument("--plot", metavar="DIR", default=None,
+                   help="write PNG plots to DIR: rate.png (per gesture, with the goal), "
+                        "confusion_<modality>.png, latency_<modality>.png (latency minus "
+                        "its bound; the goal is at 0). Needs the plots extra (matplotlib)")
     p.add_argument("--quick", action="store_true", help="a smoke run of ~15 s")
     return p
 
@@ -384,7 +415,8 @@ def main(argv: Sequence[str] | None = None, *, out: TextIO | None = None) -> int
         vocab = _load(args.vocabulary or DEFAULT_VOCABULARIES)
         if args.jsonl:
             mode = f"{len(args.jsonl)} labelled recording(s)"
-            streams: Iterable = _streams_jsonl(args.jsonl)
+            streams: Iterable = present.progress(_streams_jsonl(args.jsonl),
+                                                 total=len(args.jsonl), what="recordings")
             notes.append("two-hand cost: one-hand frames also fed mirrored to a second "
                          "recognizer (unscored)")
             config: dict[str, Any] = {"jsonl": list(args.jsonl)}
@@ -405,7 +437,7 @@ def main(argv: Sequence[str] | None = None, *, out: TextIO | None = None) -> int
                                   repetitions=s["repetitions"], idle_minutes=s["idle_minutes"],
                                   layouts=layouts)
             streams = ((r.name, r.performer_obj.iter_frames(), r.performer_obj.labels)
-                       for r in runs)
+                       for r in present.progress(runs, what="performers' streams"))
             notes.append("the performer shows one hand: two-hand cost is measured on every "
                          "hand frame plus its mirror image (x -> -x), fed to a second "
                          "recognizer")
@@ -429,6 +461,13 @@ def main(argv: Sequence[str] | None = None, *, out: TextIO | None = None) -> int
     for line in report.lines:
         print(line, file=out)
     print(f"({frames} frames in {elapsed:.1f} s wall)", file=out)
+    if args.plot:
+        try:
+            for path in write_plots(Path(args.plot), tally, vocab, periods):
+                print(f"plot: {path}", file=out)
+        except present.PlotError as e:
+            print(f"eval_recognition: {e}", file=sys.stderr)
+            return 1
     if args.json:
         try:
             Path(args.json).write_text(json.dumps(json_plain(report.data), indent=1,
