@@ -12,6 +12,7 @@ a real webcam (none on this machine).
 
 from __future__ import annotations
 
+import asyncio
 import importlib.util
 import os
 import re
@@ -284,3 +285,51 @@ def test_the_video_source_tracks_the_astronaut_and_drives_a_decoder(tmp_path):
         except subprocess.TimeoutExpired:
             decoder.kill()
             decoder.wait()
+
+
+# --- the webcam path for swipes: the performer's hand through the camera mapping ----------
+
+def hand_to_landmarks(hand, camera_at: np.ndarray) -> HandLandmarks:
+    """A G-frame Hand (the performer's) as MediaPipe would report it from a camera at
+    ``camera_at`` (G, facing the user, CAMERA_TO_G's rotation)."""
+    pts_g = np.empty((21, 3))
+    pts_g[0] = hand.palm_position - 0.07 * hand.direction
+    for f, idx in zip(hand.fingers, FINGER_LANDMARKS, strict=True):
+        pts_g[list(idx)] = f.joints
+    pts_cam = (pts_g - camera_at) @ G_FROM_CAM
+    world = pts_cam - pts_cam.mean(axis=0)
+    image = CAM.project(pts_cam) / (CAM.width, CAM.height)
+    return HandLandmarks(world=world, image=image,
+                         label="Left" if hand.side == "right" else "Right", score=0.95)
+
+
+async def test_the_performers_swipes_seen_by_a_30_hz_camera_give_the_same_jogs():
+    """Every hand gesture of demo_hand.yaml, re-seen as a webcam 0.5 m in front of the hand
+    would see it: 30 Hz instead of the Leap's 110, through the landmark mapping (placement,
+    flags, grab, palm velocity by finite difference). The controller's commands are those
+    of the Leap-rate original."""
+    from gesture_bridge.controller import ControllerDaemon, ControllerOptions
+
+    script = f"synthetic:{ROOT / 'vocabularies' / 'scripts' / 'demo_hand.yaml'}"
+    vocab = [str(ROOT / "vocabularies" / "hand_jog.yaml")]
+
+    def commands(frames) -> list[str]:
+        ctl = ControllerDaemon(ControllerOptions(vocabularies=vocab, source=script),
+                               out=lambda line: None)
+        return [c.line for f in frames for c in ctl.process(f) if c.kind != "refresh"]
+
+    leap = [f for f in open_source(script).iter_frames() if f.kind == "hand"]
+    camera_at = np.array([0.0, 0.5, 0.2])
+    mapper, cal, seen, next_t = LandmarkMapper(CAM), SensorCalibration.default(), [], 0.0
+    for f in leap:
+        if f.timestamp + 1e-9 < next_t:
+            continue
+        next_t = f.timestamp + 1.0 / 30.0
+        lms = [hand_to_landmarks(h, camera_at) for h in f.hands]
+        seen.append(cal.to_g(mapper.hands(lms, f.timestamp)))
+    rate = len(seen) / (leap[-1].timestamp - leap[0].timestamp)
+    assert 25 < rate < 31, rate
+    expected = commands(leap)
+    assert len(expected) >= 7, expected  # six swipes and the fist's STOP at least
+    assert commands(seen) == expected
+    await asyncio.sleep(0)
