@@ -394,6 +394,7 @@ async def _run_view(args: argparse.Namespace) -> int:
             print(f"gesture-bridge view: {e}", file=sys.stderr)
             return 2
         ready_logged = False
+        last_stats = time.monotonic()
         while not stop.is_set():
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(stop.wait(), 0.5)
@@ -403,6 +404,10 @@ async def _run_view(args: argparse.Namespace) -> int:
                 ready_logged = True
                 print(f"view: robot shown ({painter.first_paint_at - painter.started_at:.1f} s"
                       " after start)", flush=True)
+            every = getattr(args, "stats_every", None)
+            if every and time.monotonic() - last_stats >= every:
+                last_stats = time.monotonic()
+                print(f"view: {painter.stats()}", flush=True)
             if args.duration is not None and time.monotonic() - began >= args.duration:
                 break
     finally:

@@ -44,6 +44,8 @@ def add_view_arguments(ap: argparse.ArgumentParser, decoder_default: str) -> Non
                          "the cell's surfaces and markers")
     ap.add_argument("--duration", type=float, metavar="S",
                     help="exit after S seconds (default: until Ctrl-C or SIGTERM)")
+    ap.add_argument("--stats-every", type=float, metavar="S",
+                    help="print the update rate and drop counts every S seconds")
     ap.add_argument("--feed-stdin", action="store_true", help=argparse.SUPPRESS)
     # (the controller's --view: frames, gestures and commands come on stdin, see
     # gesture_bridge_view.feed; the view ends when stdin does)

@@ -835,6 +835,8 @@ class Plan:
     """Stop samples taken with the bus observer (the rest: STOP's reply only)."""
     fast_rate_hz: float = 1000.0
     """The servo loop's second run, on a config copy with this ``servo_rate_hz``."""
+    with_view: bool = False
+    """Also the load with the browser view attached (gesture_bridge_cli.bench.view_load)."""
 
 
 def parse_args(argv: Sequence[str] | None) -> Plan:
@@ -869,6 +871,10 @@ def parse_args(argv: Sequence[str] | None) -> Plan:
     ap.add_argument("--quick", action="store_true",
                     help="smoke run with few samples (fails only if nothing measured)")
     ap.add_argument("--json", metavar="FILE", help="also write the figures to FILE as JSON")
+    ap.add_argument("--with-view", action="store_true",
+                    help="also run the load with gesture-bridge view attached (and a headless "
+                         "Chromium on it where installed): servo jitter with and without it, "
+                         "and the view's update rate")
     a = ap.parse_args(argv)
     samples = a.samples if a.samples is not None else (500 if a.quick else REQUIRED_SAMPLES)
     other = a.other_samples if a.other_samples is not None else (200 if a.quick else 1000)
@@ -891,7 +897,7 @@ def parse_args(argv: Sequence[str] | None) -> Plan:
     if a.stop_observed < 1:
         ap.error(f"--stop-observed must be ≥ 1, got {a.stop_observed}")
     return Plan(samples, stop, warmup, load, a.interval, 100, a.quick, a.robot, a.json,
-                a.drives, other, behind, stop_s, a.stop_observed)
+                a.drives, other, behind, stop_s, a.stop_observed, with_view=a.with_view)
 
 
 async def measure_rtt_and_stop(plan: Plan, echo_port: int, rig: DecoderRig) -> dict[str, Any]:
@@ -965,6 +971,7 @@ class ModeResult:
     loads: list[LoadResult] = field(default_factory=list)
     error: str | None = None
     """Set when the mode could not be measured at all."""
+    view_lines: list[str] = field(default_factory=list)
 
 
 def run_mode(plan: Plan, mode: str, echo_port: int, workdir: str) -> ModeResult:
@@ -984,6 +991,14 @@ def run_mode(plan: Plan, mode: str, echo_port: int, workdir: str) -> ModeResult:
         print(f"load: {LOAD_CLIENTS} clients x {LOAD_RATE_HZ:g}/s for {plan.load_seconds:g} s",
               file=sys.stderr, flush=True)
         res.loads.append(measure_load(rig, LOAD_CLIENTS, LOAD_RATE_HZ, plan.load_seconds))
+        if plan.with_view:  # issue 14: the same load with the browser view attached
+            from gesture_bridge_cli.bench.view_load import measure_with_view, view_lines
+
+            print("load with the view attached", file=sys.stderr, flush=True)
+            loaded, fig = measure_with_view(lambda label: measure_load(
+                rig, LOAD_CLIENTS, LOAD_RATE_HZ, plan.load_seconds, label), rig.port)
+            res.loads.append(loaded)
+            res.view_lines = view_lines(res.loads[0], loaded, fig)
     except Exception as e:  # noqa: BLE001 - reported in the table
         res.error = f"{type(e).__name__}: {e}"
     finally:
@@ -1110,7 +1125,7 @@ def report(plan: Plan, m: ModeResult) -> str:
                      + ", ".join(f"{k} {v}" for k, v in sorted(b.plan_replies.items())))
     for load in m.loads:
         lines += load_lines(load)
-    lines += ["", f"goals (drives {m.mode}):", *goal_lines(m, rows)]
+    lines += ["", f"goals (drives {m.mode}):", *goal_lines(m, rows), *m.view_lines]
     return "\n".join(lines)
 
 
