@@ -14,7 +14,7 @@ Goals (issue 13): selection ≥ 99 % at both geometries, reach ≥ 99 %, pointin
 0 double selections in ≥ 10 000 randomized elections.
 
     python tools/eval_selection.py                # 10 + 1000 trials, 10 000 elections
-    python tools/eval_selection.py --quick        # a smoke run (10 + 20 trials, 300 elections)
+    python tools/eval_selection.py --quick        # a smoke run (2 + 4 trials, 200 elections)
     python tools/eval_selection.py --trials 200 --json
 """
 
@@ -31,6 +31,7 @@ from gesture_bridge.evaluation.selection import (
     GOALS,
     PAPER_TABLE_I,
     PAPER_TABLE_II,
+    VOCABULARY,
     GestureTally,
     SelectionTally,
     table_i,
@@ -38,7 +39,7 @@ from gesture_bridge.evaluation.selection import (
     wilson,
 )
 from gesture_bridge.evaluation.stats import Summary, json_plain
-from gesture_bridge.vocabulary import load_vocabulary
+from gesture_bridge.vocabulary import VocabularyError, load_vocabulary
 
 
 def _rate(k: int, n: int) -> str:
@@ -95,8 +96,9 @@ def table_ii_text(tab: dict[str, SelectionTally], title: str) -> list[str]:
         out.append(f"  {name}: first attempts without the robot reached for's skeleton "
                    f"{t.no_skeleton_first}/{t.trials}; fidgeting (no reach) trials that selected "
                    f"a robot {t.false_selections}/{t.none_trials}; double selections "
-                   f"{t.double_selections}; reach recognized -> selected p50 {lat.p50:.1f} ms "
-                   f"p99 {lat.p99:.1f} ms (in-memory broadcast, 0.5-3 ms a message)")
+                   f"{t.double_selections}; a robot's reach recognized -> it is selected p50 "
+                   f"{lat.p50:.1f} ms p99 {lat.p99:.1f} ms (in-memory broadcast, 0.5-3 ms a "
+                   "message)")
     return out
 
 
@@ -135,11 +137,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--tables", default="1,2,elections",
                     help="which parts: any of 1, 2, elections (default all)")
     ap.add_argument("--quick", action="store_true",
-                    help="smoke run: 10 + 20 trials, 300 elections")
+                    help="smoke run: 2 + 4 trials, 200 elections")
+    ap.add_argument("--vocabulary", default=None,
+                    help="the vocabulary each robot runs (default vocabularies/select_robot.yaml)")
     ap.add_argument("--json", action="store_true", help="one JSON document instead of text")
     args = ap.parse_args(argv)
     if args.quick:
-        args.trials, args.elections = 20, 300
+        args.paper_trials, args.trials, args.elections = min(args.paper_trials, 2), 4, 200
     if args.trials < 1 or args.paper_trials < 0 or args.elections < 0 or args.attempts < 1:
         ap.error("--trials and --attempts must be >= 1, --paper-trials and --elections >= 0")
     if not 0.0 <= args.acquisition_failure <= 1.0:
@@ -148,8 +152,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     bad = parts - {"1", "2", "elections"}
     if bad:
         ap.error(f"--tables: unknown part(s) {', '.join(sorted(bad))} (use 1, 2, elections)")
-    vocab = load_vocabulary(
-        __import__("gesture_bridge.evaluation.selection", fromlist=["VOCABULARY"]).VOCABULARY)
+    try:
+        vocab = load_vocabulary(args.vocabulary or VOCABULARY)
+    except (OSError, VocabularyError) as e:
+        ap.error(f"--vocabulary: {e}")
     opts = {"acquisition_failure": args.acquisition_failure, "attempts": args.attempts,
             "vocab": vocab}
     lines: list[str] = []

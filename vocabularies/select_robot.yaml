@@ -8,9 +8,15 @@
 #                sphere of Fig. 3; a sensor behind the person never counts). The agents
 #                of the cell elect one robot: the smallest distance wins.
 #   point_left   the left forearm pointing to the person's left, within 40 deg (the
-#                paper's -40 deg < alpha < 40 deg on the sensor's x axis), the arm straight
-#                and still, held 300 ms
+#                paper's -40 deg < alpha < 40 deg), the arm straight and still, held 300 ms
 #   point_right  the right forearm pointing to the person's right, the same
+#
+# Pointing is measured against the person's own shoulder line (reference: body), not the
+# sensor's x axis as in the paper (reference: sensor): a person turned 15 deg from the
+# sensor (towards the robot they mean, say) who points 20 deg forward of their side
+# leaves the paper's cone. On tools/eval_selection.py's yardstick (60 trials, seed 5) the
+# paper's axis missed 5 of 120 pointings, the shoulder line none: run it with
+# --vocabulary on a copy of this file that says reference: sensor.
 #
 # The events carry the arm (side) and reach's recognizer the score the election uses;
 # what they do is the cell agent's (select, send), so they bind to no command here.
@@ -40,6 +46,7 @@ gestures:
     direction: left
     arm: same             # the paper's rule is per arm: the left arm points left
     within: 40deg
+    reference: body       # the person's own left, whichever way they face
     max_speed: 400mm/s
     hold: 300ms
 
@@ -49,6 +56,7 @@ gestures:
     direction: right
     arm: same
     within: 40deg
+    reference: body
     max_speed: 400mm/s
     hold: 300ms
 

@@ -62,7 +62,7 @@ from gesture_bridge.vocabulary import load_vocabulary
 from gesture_bridge.vocabulary.model import Vocabulary
 
 __all__ = [
-    "GEOMETRIES", "GOALS", "PAPER_TABLE_I", "PAPER_TABLE_II", "SCRIPT", "Geometry",
+    "GEOMETRIES", "GOALS", "PAPER_TABLE_I", "PAPER_TABLE_II", "SCRIPT", "VOCABULARY", "Geometry",
     "GestureTally", "SelectionTally", "gesture_trial", "none_trial", "run_cell",
     "selection_trial", "table_i", "table_ii", "wilson",
 ]
@@ -246,7 +246,7 @@ class CellRun:
     reached: set[str]
     """Robots whose reach recognizer fired."""
     latencies: list[float]
-    """First reach recognized → a robot selected (simulated seconds)."""
+    """A robot's own reach recognized → that robot selected (simulated seconds)."""
     cues: list[tuple[float, str, str]]
     acquired: dict[str, bool] = field(default_factory=dict)
     """Which robots' Kinects acquired the skeleton in this performance."""
@@ -267,7 +267,7 @@ def run_cell(perf: CellPerformer, vocab: Vocabulary, agents: dict, *,
             heapq.heappush(heap, (f.timestamp, next(seq), "frame", (m, f)))
     next_tick = dict.fromkeys(names, math.inf)
     run = CellRun([], set(), 0, set(), [], [], dict(perf.acquired))
-    first_reach = [math.inf]
+    recognized_at = dict.fromkeys(names, math.inf)
     was = dict.fromkeys(names, False)
 
     def settle(m: str, t: float) -> None:
@@ -285,9 +285,9 @@ def run_cell(perf: CellPerformer, vocab: Vocabulary, agents: dict, *,
             run.ever_selected.add(m)
             if any(agents[o].selected(t) for o in names if o != m):
                 run.double_selections += 1
-            if first_reach[0] < math.inf:
-                run.latencies.append(t - first_reach[0])
-                first_reach[0] = math.inf
+            if recognized_at[m] < math.inf:
+                run.latencies.append(t - recognized_at[m])
+                recognized_at[m] = math.inf
         was[m] = now_sel
         due = max(a.next_deadline(), t)
         if due < next_tick[m]:
@@ -309,7 +309,7 @@ def run_cell(perf: CellPerformer, vocab: Vocabulary, agents: dict, *,
             agents[m].on_skeleton(t, p.reach.current_score(p.reach_name))
             if p.reach_name in started:
                 run.reached.add(m)
-                first_reach[0] = min(first_reach[0], t)
+                recognized_at[m] = min(recognized_at[m], t)
                 score = p.reach.score(p.reach_name)
                 agents[m].on_reach(t, score if score is not None else 0.0)
             settle(m, t)

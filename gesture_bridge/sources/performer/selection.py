@@ -26,11 +26,17 @@ the arm. The arm angles are solved by a few fixed-point steps on the forward kin
 Waver (``Act("waver", target=..., decoy=...)``): the person first reaches towards the
 decoy (the other robot, or a spot beside the target) and holds it a little too short
 (0.2-0.45 s), then moves on and holds the target. The label is the target's: a reach
-recognizer must not fire on the decoy and must fire on the target.
+recognizer that fires on the decoy (the arm slows into and out of it, so it may look held
+for 0.5 s) selects the wrong robot for a moment, and the reach at the target must then
+take the selection over.
 
 Point (``Act("point_left")``, ``"point_right"``): the arm on that side straight out
-sideways (elevation 75-100°, plane of elevation −15-25°, elbow 0-15°), the paper's
-pointing. Rest (``"rest"``): both arms hanging. None (``"none"``): what people do that is
+sideways (elevation 80-100°, plane of elevation −10-20°, elbow 0-10°; the hand's own 10°
+flexion comes on top), the paper's pointing. (With 75-100°, −15-25° and 0-15° the
+elbow → hand line leaves the paper's ±40° cone in ~8 % of pointings when the person is
+turned 15° from the sensor: that is a pointing to the front-left, not to the left.)
+
+Rest (``"rest"``): both arms hanging. None (``"none"``): what people do that is
 no gesture: a hand at the chest, on the hip, arms crossed, a forearm raised to talk, the
 arm out to the side pointing at nothing below shoulder height, a hand scratching the head
 (new poses every 0.5-1.5 s).
@@ -354,8 +360,8 @@ class CellPerformer:
         elif act.kind in ("point_left", "point_right"):
             q = self._hanging(rng)
             k = 3 if act.kind == "point_left" else 0
-            q[k:k + 3] = (_uniform_deg(rng, 75, 100), _uniform_deg(rng, -15, 25),
-                          _uniform_deg(rng, 0, 15))
+            q[k:k + 3] = (_uniform_deg(rng, 80, 100), _uniform_deg(rng, -10, 20),
+                          _uniform_deg(rng, 0, 10))
             extra["arm"] = "left" if k == 3 else "right"
             t_on = plan.move(q, speed)
             plan.labels.append(GroundTruth(act.kind, t_on, t_on + act.hold, "body", extra))
