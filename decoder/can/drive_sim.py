@@ -455,11 +455,14 @@ class SimulatedDriveRack:
         controlword, counts = PDO1_STRUCT.unpack(data)
         target = counts * frames.POSITION_UNIT
         drive = self.drives[node]
-        before = drive.statusword()
+        # An RPDO1 changes the statusword only through the power state (a state change
+        # also resets the demand; a latched target acts at SYNC), so the state tells,
+        # without two statuswords per frame (19 RPDO1s a tick while jogging).
+        before = drive.machine.state
         emcy = drive.receive_rpdo(controlword, target)
         if emcy is not None:
             self._send_emcy(emcy)
-        if drive.statusword() != before:
+        if drive.machine.state is not before:
             self._send_tpdo(drive)
 
     def _on_sync(self) -> None:
