@@ -504,6 +504,9 @@ EXAMPLES: dict[str, tuple[str, ...]] = {
         "gesture-bridge controller --vocabulary vocabularies/hand_jog.yaml "
         "--source leap-ws://127.0.0.1:6437 --filter paper_leap_ur10 --enable"),
     "view": ("gesture-bridge view --decoder 127.0.0.1:5005 --listen 127.0.0.1:8080",),
+    "agent": ("gesture-bridge agent --robot-id r1 --cell lab --roster r1,r2 "
+              "--decoder 127.0.0.1:5005 --source kinect-csv:body.csv "
+              "--vocabulary vocabularies/body_jog.yaml --fabric-listen tcp/127.0.0.1:7447",),
     "demo": ("gesture-bridge demo", "gesture-bridge demo teleop --robot ur10"),
     "vocab": ("gesture-bridge vocab check vocabularies/body_jog.yaml "
               "vocabularies/hand_jog.yaml",),
