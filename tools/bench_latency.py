@@ -674,6 +674,8 @@ class LoadResult:
     woken: int = 0
     """Ticks pulled forward by a command (a JOG from rest); their periods are short by
     design and count in the jitter."""
+    withheld: int = 0
+    """Servo slots withheld in the window (drives behind)."""
     syncs: int = 0
     sync_rate_hz: float = float("nan")
     sync_jitter: Summary = field(default_factory=lambda: Summary.of([]))
@@ -720,14 +722,15 @@ def measure_load(rig: DecoderRig, clients: int, rate_hz: float, seconds: float,
                 ready += 1
             else:
                 outs.append(payload)
-        c0 = rig.tick_count()
+        c0, held0 = rig.tick_count(), rig.withheld()
         cpu0, w0 = rig.cpu(), time.monotonic()
         sync.recording = True
         go.set()
         time.sleep(seconds)
         sync.recording = False
-        c1 = rig.tick_count()
+        c1, held1 = rig.tick_count(), rig.withheld()
         cpu1, w1 = rig.cpu(), time.monotonic()
+        res.withheld = held1 - held0
         while len(outs) < clients:
             kind, payload = results.get(timeout=seconds + 30.0)
             if kind == "done":
@@ -793,6 +796,8 @@ def load_lines(load: LoadResult) -> list[str]:
                 load.overruns)
            + f"; woken ticks {load.woken}",
            keep_up,
+           f"  servo slots withheld (the drives' answers 2 SYNCs behind: "
+           f"decoder.robot.SYNC_BACKLOG): {load.withheld}",
            f"  servo tick cost: p50 {fmt_ms(c.p50)}  p99 {fmt_ms(c.p99)}  max "
            f"{fmt_ms(c.max)} ms (of a {period * 1e3:g} ms period)",
            f"  CPU (user+sys / wall, % of one core, {os.cpu_count()} cores): {cpu}"]

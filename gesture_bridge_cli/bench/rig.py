@@ -127,6 +127,8 @@ def _decoder_child(robot: str, conn: Any) -> None:
                 msg = await loop.run_in_executor(None, conn.recv)
                 if msg[0] == "count":
                     conn.send(rec.count)
+                elif msg[0] == "withheld":
+                    conn.send(d.robot.withheld_ticks)
                 elif msg[0] == "ticks":
                     conn.send(tick_slice(rec, *msg[1:]))
                 else:
@@ -255,6 +257,13 @@ class DecoderRig:
 
     def tick_count(self) -> int:
         return self._rec.count if self._rec is not None else self._ask(("count",))
+
+    def withheld(self) -> int:
+        """Servo slots withheld so far because the drives were behind
+        (:attr:`decoder.robot.Robot.withheld_ticks`)."""
+        if self._rec is not None:
+            return int(self.decoder.robot.withheld_ticks)
+        return int(self._ask(("withheld",)))
 
     def ticks(self, count0: int, count1: int | None = None) -> dict[str, Any]:
         """The servo's ticks ``count0 .. count1-1`` as its TickRecorder saw them."""
