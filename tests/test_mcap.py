@@ -375,3 +375,32 @@ async def test_record_with_a_decoder_records_its_state_as_a_monitor(decoder, tmp
     assert check.channels["/decoder/joint_states"].schema == "foxglove.JointStates"
     assert same_frames(list(open_source(f"replay:{path}").iter_frames()),
                        list(src.iter_frames())) is None
+
+
+# --- the CLI and the documented layout ----------------------------------------------------
+
+def test_record_subcommand_writes_mcap_and_names_a_bad_output(tmp_path, capsys):
+    from gesture_bridge_cli.cli import main
+
+    out = tmp_path / "cli.mcap"
+    spec = f"synthetic:{script(tmp_path, HAND_SCRIPT)}"
+    assert main(["record", "--source", spec, "-o", str(out), "--limit", "40"]) == 0
+    assert "recorded 40 frames" in capsys.readouterr().out
+    assert McapReplaySource(out).frame_count == 40
+    assert main(["record", "--source", spec, "-o", str(tmp_path / "no" / "x.mcap")]) == 2
+    assert f"{tmp_path / 'no' / 'x.mcap'}: cannot write" in capsys.readouterr().err
+
+
+def test_the_foxglove_layout_shows_only_topics_the_recorder_writes():
+    layout = json.loads((ROOT / "docs" / "foxglove" / "gesture-bridge.json").read_text())
+    written = {t.name for t in s.TOPICS}
+    used = set()
+    for panel in layout["configById"].values():
+        used |= set(panel.get("topics", {}))
+        used |= {p["value"].split(".")[0] for p in panel.get("paths", [])}
+        used |= {panel[k] for k in ("topicPath", "diffTopicPath", "topicToRender") if k in panel}
+    assert used and used <= written, used - written
+
+    def panels(node):
+        return [node] if isinstance(node, str) else panels(node["first"]) + panels(node["second"])
+    assert sorted(panels(layout["layout"])) == sorted(layout["configById"])

@@ -79,6 +79,11 @@ class DecoderMonitor:
         await self.link.start(wait=wait)
 
     async def close(self) -> None:
+        """End the subscription (so the decoder stops streaming first), then the session."""
+        if self.link.connected.is_set():
+            with contextlib.suppress(Exception):
+                await asyncio.wait_for(self.link.request(p.Subscribe(topic="state", rate=0.0)),
+                                       self.link.timeout)
         await self.link.close()
 
 
@@ -98,7 +103,8 @@ class ControllerRecorder:
         self.recorder = McapRecorder(path, source=source.spec, frame=source.frame,
                                      metadata=metadata, block=False,
                                      sensor_transforms=sensor_transforms(source),
-                                     robot_base=robot_base)
+                                     robot_base=np.eye(4) if robot_base is None and
+                                     decoder is not None else robot_base)
         self.monitor = (DecoderMonitor(self.recorder, *decoder, token=token, rate=state_rate)
                         if decoder is not None else None)
         self._ids: dict[int, int] = {}
@@ -120,6 +126,9 @@ class ControllerRecorder:
                   token=options.token, robot_base=base,
                   metadata={"vocabularies": list(options.vocabularies), "arm": options.arm,
                             "mode": daemon.mode, "filter": options.filter, "fast": options.fast})
+        if base is None:
+            rec.recorder.log("the robot base is drawn at G's origin (no --cell placement)",
+                             "record")
         daemon.out = tee(daemon.out, rec.on_feedback)
         return rec
 

@@ -27,6 +27,8 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import IO
 
+import numpy as np
+
 from gesture_bridge.frames import (
     FINGER_NAMES,
     LAYOUTS,
@@ -154,12 +156,14 @@ class _McapWriter:
     """The same for ``FILE.mcap`` (:class:`gesture_bridge.recording.McapRecorder`, blocking:
     nothing dropped); ``recorder`` also takes the decoder monitor's state."""
 
-    def __init__(self, path: str | Path, source: Source, metadata: Mapping | None) -> None:
+    def __init__(self, path: str | Path, source: Source, metadata: Mapping | None,
+                 robot_base: object = None) -> None:
         from gesture_bridge.recording import McapRecorder, sensor_transforms
 
         self.recorder = McapRecorder(path, source=source.spec, frame=source.frame,
                                      metadata=metadata, block=True,
-                                     sensor_transforms=sensor_transforms(source))
+                                     sensor_transforms=sensor_transforms(source),
+                                     robot_base=robot_base)  # type: ignore[arg-type]
         self.count = 0
         self.last_t: float | None = None
 
@@ -175,11 +179,11 @@ class _McapWriter:
         self.recorder.close()
 
 
-def _open_writer(path: str | Path, source: Source, metadata: Mapping | None
-                 ) -> _Writer | _McapWriter:
-    """MCAP for ``*.mcap``, JSON Lines otherwise."""
+def _open_writer(path: str | Path, source: Source, metadata: Mapping | None,
+                 robot_base: object = None) -> _Writer | _McapWriter:
+    """MCAP for ``*.mcap`` (``robot_base``: T_G_base for its /tf), JSON Lines otherwise."""
     if Path(path).suffix.lower() == ".mcap":
-        return _McapWriter(path, source, metadata)
+        return _McapWriter(path, source, metadata, robot_base)
     return _Writer(path, source, metadata)
 
 
@@ -225,13 +229,15 @@ async def record_stream(source: Source, path: str | Path, *, limit: int | None =
     if decoder is not None and Path(path).suffix.lower() != ".mcap":
         raise ValueError(f"{path}: the decoder's state is recorded to MCAP only "
                          "(give an output FILE.mcap)")
-    w = _open_writer(path, source, metadata)
+    w = _open_writer(path, source, metadata, None if decoder is None else np.eye(4))
     monitor = None
     try:
         if decoder is not None:
             from gesture_bridge.recording import STATE_RATE, DecoderMonitor
 
             assert isinstance(w, _McapWriter)
+            w.recorder.log("the robot base is drawn at G's origin (record knows no cell "
+                           "placement)", "record")
             monitor = DecoderMonitor(w.recorder, *decoder, token=token,
                                      rate=state_rate or STATE_RATE)
             await monitor.start()
