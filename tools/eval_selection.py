@@ -16,6 +16,7 @@ Goals (issue 13): selection ≥ 99 % at both geometries, reach ≥ 99 %, pointin
     python tools/eval_selection.py                # 10 + 1000 trials, 10 000 elections
     python tools/eval_selection.py --quick        # a smoke run (2 + 4 trials, 200 elections)
     python tools/eval_selection.py --trials 200 --json
+    python tools/eval_selection.py --tables fabric  # + H1's latency over real Zenoh fabrics
 """
 
 from __future__ import annotations
@@ -120,6 +121,24 @@ def elections_text(n: int, seed: int) -> tuple[list[str], dict]:
                    "latency_ms_p99": res.latency_percentile(99) * 1e3}
 
 
+def fabric_text(agents: int, elections: int) -> tuple[list[str], dict]:
+    """H1's election latency over the real fabric (tools/bench_election.py's measure)."""
+    import runpy
+    from pathlib import Path
+
+    bench = runpy.run_path(str(Path(__file__).with_name("bench_election.py")),
+                           run_name="bench_election")
+    r = bench["measure"](agents=agents, elections=elections, hosts="auto")
+    goal = bench["GOAL_P99"]
+    lines = [f"Election latency over the Zenoh fabric (tools/bench_election.py: {r['agents']} "
+             f"agents on {r['hosts']} hosts, {r['measured']}/{r['elections']} elections "
+             f"measured, load {r['load']:.1f} on {r['cores']} cores):",
+             f"  reach -> selected p50 {r['selected_p50'] * 1e3:.1f} ms  p99 "
+             f"{r['selected_p99'] * 1e3:.1f} ms (goal p99 <= {goal * 1e3:.0f} ms: "
+             f"{'meets' if r['selected_p99'] <= goal else 'BELOW'}); wrong {r['wrong']}"]
+    return lines, r
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=1000,
@@ -135,7 +154,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--attempts", type=int, default=3,
                     help="tries the person makes after the cues (default 3)")
     ap.add_argument("--tables", default="1,2,elections",
-                    help="which parts: any of 1, 2, elections (default all)")
+                    help="which parts: any of 1, 2, elections, fabric (the election latency "
+                         "over real Zenoh fabrics, tools/bench_election.py; processes, and "
+                         "network namespaces where root allows) (default 1,2,elections)")
+    ap.add_argument("--fabric-elections", type=int, default=100,
+                    help="elections of the fabric latency part (default 100)")
     ap.add_argument("--quick", action="store_true",
                     help="smoke run: 2 + 4 trials, 200 elections")
     ap.add_argument("--vocabulary", default=None,
@@ -149,9 +172,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not 0.0 <= args.acquisition_failure <= 1.0:
         ap.error("--acquisition-failure must be in [0, 1]")
     parts = {p.strip() for p in args.tables.split(",") if p.strip()}
-    bad = parts - {"1", "2", "elections"}
+    bad = parts - {"1", "2", "elections", "fabric"}
     if bad:
-        ap.error(f"--tables: unknown part(s) {', '.join(sorted(bad))} (use 1, 2, elections)")
+        ap.error(f"--tables: unknown part(s) {', '.join(sorted(bad))} "
+                 "(use 1, 2, elections, fabric)")
     try:
         vocab = load_vocabulary(args.vocabulary or VOCABULARY)
     except (OSError, VocabularyError) as e:
@@ -182,6 +206,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         el_lines, el_doc = elections_text(args.elections, args.seed)
         lines += el_lines
         doc["elections"] = el_doc
+    if "fabric" in parts:
+        fab_lines, fab_doc = fabric_text(2, args.fabric_elections)
+        lines += fab_lines
+        doc["fabric"] = fab_doc
+    elif "elections" in parts:
+        lines.append("  (election latency over real fabrics: --tables fabric, or "
+                     "python tools/bench_election.py)")
     lines.append(f"[{time.process_time() - t_start:.0f} s CPU; a loaded machine: CPU time, "
                  "not wall time]")
     if args.json:
