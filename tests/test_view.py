@@ -103,6 +103,70 @@ def test_listen_and_rate_options() -> None:
         check_rate(120.0)
 
 
+def test_a_controller_batch_crosses_the_pipe_into_the_hub() -> None:
+    import numpy as np
+
+    from gesture_bridge.frames import BodyFrame
+    from gesture_bridge.recognizers.events import GestureEvent
+    from gesture_bridge_view.app import ViewHub
+    from gesture_bridge_view.feed import encode, feed_hub, read_batches
+
+    body = BodyFrame(timestamp=1.0, layout="coco18", joints=np.zeros((18, 3)),
+                     confidence=np.ones(18))
+    ev = GestureEvent("UP", "progress", 1.0, 0, "body", progress=0.4)
+    data = encode({"body": body, "hands": None, "gestures": [ev], "pointing": None,
+                   "commands": ["JOG arm=left axis=+z"]})
+
+    async def read() -> list:
+        reader = asyncio.StreamReader()
+        reader.feed_data(data * 2)
+        reader.feed_eof()
+        return [b async for b in read_batches(reader)]
+
+    batches = asyncio.run(read())
+    assert len(batches) == 2
+    hub = ViewHub()
+    for b in batches:
+        feed_hub(hub, b)
+    assert hub.body.take().layout == "coco18" and hub.body.dropped == 1
+    assert hub.gesture.take().progress == 0.4
+    assert hub.take_commands() == ["JOG arm=left axis=+z"] * 2
+
+
+@pytest.mark.e2e
+async def test_the_monitor_follows_state_and_leaves_control_free(decoder) -> None:
+    """The view's session on the decoder: a monitor (anyone may still take control), and
+    STATE streamed into its hub at its rate, moving when the robot moves."""
+    from gesture_bridge_view.app import DecoderMonitor, ViewHub
+
+    hub = ViewHub()
+    monitor = DecoderMonitor("127.0.0.1", decoder.port, hub, rate=30.0)
+    await monitor.start(wait=10.0)
+    ctl = await LineClient.connect(decoder.port)
+    try:
+        hello = await ctl.ok("HELLO role=control")  # refused BUSY if the view held control
+        assert hub.robot == "baxter" and hub.robot_ready.is_set()
+        assert monitor.link.session_info["role"] == "monitor"
+
+        async def state_after(n: int):
+            start = hub.state.offered
+            deadline = time.monotonic() + 20.0
+            while hub.state.offered < start + n:
+                assert time.monotonic() < deadline, "no STATE stream"
+                await asyncio.sleep(0.05)
+            return parse_state(hub.state.take()[0])
+
+        z0 = (await state_after(2)).tools["left"].xyz[2]
+        for _ in range(15):
+            await ctl.ok("JOG arm=left axis=+z frame=base ttl=0.3")
+            await asyncio.sleep(0.05)
+        z1 = (await state_after(2)).tools["left"].xyz[2]
+        assert z1 > z0 + 0.005, (z0, z1, hello)
+    finally:
+        await ctl.close()
+        await monitor.close()
+
+
 # --- the real thing ----------------------------------------------------------------
 
 CHROMIUM = find_chromium()
@@ -204,7 +268,7 @@ async def test_the_page_shows_the_robot_and_follows_a_jog(tmp_path) -> None:
             async def jog(seconds: float) -> None:
                 end = time.monotonic() + seconds
                 while time.monotonic() < end:
-                    ctl.write(f"JOG arm={arm} axis=+z frame=base ttl=0.3\n")
+                    await ctl.ok(f"JOG arm={arm} axis=+z frame=base ttl=0.3")
                     await asyncio.sleep(0.1)
 
             z0 = float((await ctl.ok("STATE"))[f"{arm}.tcp"].split(",")[2])
