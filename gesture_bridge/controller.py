@@ -109,6 +109,9 @@ class ControllerOptions:
     record: str | None = None
     """Record the run to this MCAP file (:mod:`gesture_bridge.recording`): frames, gesture
     events, commands, replies, feedback, and the decoder's state through a monitor session."""
+    view: str | None = None
+    """``[HOST:]PORT``: serve the live 3D view there (:mod:`gesture_bridge_view`, a process of
+    its own fed by an observer: the robot, and the frames, gestures and pointing of this run)."""
 
 
 @dataclass
@@ -241,6 +244,10 @@ class ControllerDaemon:
             from gesture_bridge.recording import ControllerRecorder
 
             self.observers.append(ControllerRecorder.for_controller(self))
+        if options.view:
+            from gesture_bridge_view.feed import ControllerFeed
+
+            self.observers.append(ControllerFeed(self, options.view))
 
     def _open_source(self) -> Source:
         texts = [self.options.source] if isinstance(self.options.source, str) else list(
@@ -592,7 +599,7 @@ def main(args) -> int:
         arm=args.arm, speed=args.speed, mode=args.mode, fast=args.fast, filter=args.filter,
         enable=args.enable, program=args.program, cell=args.cell,
         fuse=getattr(args, "fuse", None),
-        record=getattr(args, "record", None),
+        record=getattr(args, "record", None), view=getattr(args, "view", None),
         tasks=[t.strip() for t in args.tasks.split(",")] if args.tasks else ())
     try:
         report = asyncio.run(run_controller(options))
