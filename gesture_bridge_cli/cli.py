@@ -560,6 +560,10 @@ _NEEDS_EXTRA = {_decoder: "decoder", _drives: "decoder", _can: "decoder", _demo:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
+    if "_ARGCOMPLETE" in os.environ:  # a shell asking for completions (argcomplete's hook)
+        import argcomplete
+
+        argcomplete.autocomplete(parser)
     args = parser.parse_args(argv)
     extra = _NEEDS_EXTRA.get(args.func)
     if extra is not None:

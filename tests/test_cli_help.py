@@ -84,3 +84,20 @@ def test_the_extras_checked_are_the_extras_pyproject_installs():
         assert {dist for _, dist in pairs} <= names, extra
         assert names & core <= {"numpy"}, extra  # the camera extra caps numpy below 2
     assert not {"pin", "python-can", "canopen", "example-robot-data", "uvloop"} & core
+
+
+def test_shell_completion_through_argcomplete_costs_nothing_otherwise():
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).parents[1]
+    env = {**os.environ, "_ARGCOMPLETE": "1", "COMP_LINE": "gesture-bridge demo te",
+           "COMP_POINT": "22"}
+    r = subprocess.run(["bash", "-c", f"{sys.executable} -m gesture_bridge_cli 8>&1 9>/dev/null"],
+                       env=env, cwd=root, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["teleop"]
+    build_parser().parse_args(["vocab", "check", "x.yaml"])
+    assert "argcomplete" not in sys.modules
