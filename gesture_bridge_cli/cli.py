@@ -256,7 +256,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="vocabulary YAML; repeat to merge (e.g. body_jog.yaml and hand_jog.yaml)")
     p.add_argument("--source", action="append", required=True, metavar="[NAME=]SPEC",
                    help="synthetic:SCRIPT.yaml | replay:FILE.jsonl | leap:FILE.json | "
-                        "leap-ws://HOST:6437 | kinect-csv:FILE; repeat as NAME=SPEC for "
+                        "leap-ws://HOST:6437 | kinect-csv:FILE | camera:N | video:FILE (the "
+                        "camera extra); repeat as NAME=SPEC for "
                         "several sensors (transforms from --cell's sensors: NAME, two hand "
                         "sensors fused)")
     p.add_argument("--fuse", metavar="A,B|none",
@@ -411,7 +412,8 @@ def build_parser() -> argparse.ArgumentParser:
                               "synthetic:vocabularies/scripts/demo_all.yaml -o run.mcap")
     p.add_argument("--source", required=True, metavar="SPEC",
                    help="synthetic:SCRIPT.yaml | leap:FILE.json | leap-ws://HOST:6437 | "
-                        "kinect-csv:FILE | replay:FILE.jsonl | replay:FILE.mcap")
+                        "kinect-csv:FILE | replay:FILE.jsonl | replay:FILE.mcap | camera:N | "
+                        "video:FILE")
     p.add_argument("-o", "--output", required=True, metavar="FILE.mcap|FILE.jsonl")
     p.add_argument("--limit", type=int, help="stop after this many frames")
     p.add_argument("--live", action="store_true",
