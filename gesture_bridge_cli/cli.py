@@ -352,12 +352,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--exclude-after", type=float, default=None, metavar="S",
                    help="a silent robot is left out of elections after this; must exceed "
                         "the lease (default 2.5 x the lease)")
-    p.add_argument("--hold-lease", type=float, default=None, metavar="S",
-                   help="a selected robot lets go when it has not heard from a majority "
-                        "of the cell for this long (default 2 s)")
-    p.add_argument("--exclude-after", type=float, default=None, metavar="S",
-                   help="a silent robot is left out of elections after this; must exceed "
-                        "the lease (default 2.5 x the lease)")
     p.add_argument("--arm", default=None, help="arm {arm} names (default: the robot's first)")
     p.add_argument("--speed", type=float, default=1.0, help="value of {speed} (default 1)")
     p.add_argument("--enable", action="store_true", help="send ENABLE once connected")
