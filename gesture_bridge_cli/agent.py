@@ -262,15 +262,15 @@ class RobotAgent(ControllerDaemon):
     def _point(self, gesture: str, t: float, origin_ns: int) -> list[Command]:
         side = getattr(self.point_gestures[gesture], "direction", None) or (
             "left" if "left" in gesture else "right")
-        if not self.cell.selected(self.clock()):
-            self.out(f"[{t:9.3f}] cell {self.cell.name}: {gesture} seen, not selected: "
-                     "ignored")
-            return []
         axis = point_axis(self.agent_options.sensor_pose[3], side)
         line = f"JOG arm={self.control.arm} axis={axis} ttl={self.agent_options.point_ttl:g}"
-        self.out(f"[{t:9.3f}] cell {self.cell.name}: {gesture}: sending the robot "
-                 f"{side} ({axis} in its base)")
-        return self._dispatch([Command(line, "motion", gesture, t, origin_ns)])
+        if self.cell.selected(self.clock()):
+            self.out(f"[{t:9.3f}] cell {self.cell.name}: {gesture}: sending the robot "
+                     f"{side} ({axis} in its base)")
+        else:
+            self.out(f"[{t:9.3f}] cell {self.cell.name}: {gesture} seen; not selected, "
+                     "so not sent")
+        return self._dispatch([Command(line, "motion", gesture, t, origin_ns)])  # the gate
 
     # --- the cell ----------------------------------------------------------------------
 

@@ -5,7 +5,8 @@ netns`` allow; :mod:`gesture_bridge_cli.cell_testbed`) running ``gesture-bridge 
 --robot ur5`` and ``gesture-bridge agent`` on its own Kinect's recording, the agents
 meeting on the Zenoh fabric across a switch. The person reaches towards r1, then r2, then
 r3 (one performance, recorded on this machine's monotonic clock so the three replay it in
-step). Every agent drops, delays and duplicates its own election messages; r2's host is
+step); while r2 holds the selection the person points left: only r2 may jog. Every
+agent drops, delays and duplicates its own election messages; r2's host is
 cut off the switch once it holds the selection; r1 is killed as r3's election runs.
 Checked from the agents' own lines (``holds/released the selection @T``, one monotonic
 clock for every namespace of the machine): no two robots ever hold the selection at
@@ -155,7 +156,7 @@ def test_agents_on_separate_hosts_never_select_two_robots_under_faults(bed, tmp_
                    .facing((0.0, 0.0, 1.1)) for r, x in zip(ROBOTS, (-1.5, 0.0, 1.5),
                                                              strict=True)]
         story = [[Act("reach", 1.0, target="r1", arm="right")],
-                 [Act("reach", 1.0, target="r2", arm="right")],
+                 [Act("reach", 1.0, target="r2", arm="right"), Act("point_left", 1.0)],
                  [Act("reach", 1.0, target="r3", arm="left")]]
         # the agents start and meet before the person begins: a few seconds on an idle
         # machine, tens on a loaded one (python's imports), so the lead follows the load
@@ -180,11 +181,14 @@ def test_agents_on_separate_hosts_never_select_two_robots_under_faults(bed, tmp_
             assert hosts[r].wait_for("link: connected", reaches[0].start - time.monotonic()), \
                 f"{r}'s agent was not up before the person began (load " \
                 f"{os.getloadavg()[0]:.0f}):\n" + "\n".join(hosts[r].lines[-20:])
-        # r2's host cut off the switch once it holds the selection (netns only: loopback
-        # has no cable to pull)
+        # r2 selected, then pointed at (only r2 may jog), then its host cut off the switch
+        # (netns only: loopback has no cable to pull)
         r2 = hosts["r2"]
         assert r2.wait_for("holds the selection", reaches[1].end - time.monotonic() + 5), \
             "r2 was never selected:\n" + "\n".join(r2.lines[-30:])
+        point = next(lab for lab in labels if lab.gesture == "point_left")
+        assert r2.wait_for("point_left: JOG", point.end - time.monotonic() + 5), \
+            "r2 did not jog on point_left:\n" + "\n".join(r2.lines[-30:])
         cut = time.monotonic()
         if cell is not None:
             cell.partition(2)
@@ -209,6 +213,9 @@ def test_agents_on_separate_hosts_never_select_two_robots_under_faults(bed, tmp_
     for (a1, b1, r1), (a2, b2, r2_) in zip(flat, flat[1:], strict=False):
         assert r1 == r2_ or a2 >= b1, f"{r1} held {a1:.3f}-{b1:.3f} while {r2_} held from " \
                                       f"{a2:.3f} ({mode})"
+    for r in ("r1", "r3"):  # they saw the point too, but were not selected
+        assert not any("point_left: JOG" in x for x in hosts[r].lines), \
+            f"{r} jogged without the selection:\n" + "\n".join(hosts[r].lines[-30:])
     assert any(a <= reaches[0].end + 1.0 for a, _ in spans["r1"]), spans
     assert any(reaches[1].start <= a for a, _ in spans["r2"]), spans
     if cell is None:
