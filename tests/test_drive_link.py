@@ -165,3 +165,18 @@ def test_master_and_rack_over_gblink_enable_move_and_stop() -> None:
             assert m.wait_all_disabled(WAIT)
     finally:
         rack.close()
+
+
+@pytest.mark.e2e
+def test_can_scan_finds_the_drives_over_gblink() -> None:
+    from decoder.can.scan import scan
+
+    channel = link.channel_for(free_loopback_port())
+    rack = SimulatedDriveRack([DriveParams(n, f"j{n}") for n in (3, 4)], interface="gblink",
+                              channel=channel, serve=True).start()
+    try:
+        found = scan("gblink", channel, range(1, 8), sdo_timeout=WAIT / 10)
+    finally:
+        rack.close()
+    assert [n.node_id for n in found] == [3, 4]
+    assert all(n.identity is not None and n.nmt == "PRE_OPERATIONAL" for n in found), found

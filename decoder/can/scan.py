@@ -32,6 +32,7 @@ from canopen.sdo import SdoAbortedError, SdoCommunicationError
 from decoder.can import frames
 from decoder.can.bringup import Identity, eds_dictionary, expected_identity
 from decoder.can.cia402 import state_from_statusword
+from decoder.can.link import open_bus
 
 _SDO_UPLOAD_DEVICE_TYPE = b"\x40\x00\x10\x00\x00\x00\x00\x00"
 _NMT_NAMES = {s.value: s.name for s in frames.NmtState}
@@ -101,9 +102,9 @@ def scan(
     expected = expected_identity(eds_dictionary(eds)) if eds is not None else None
     od = eds_dictionary(eds) if eds is not None else None
     heartbeats = _Heartbeats()
-    network = canopen.Network()
+    network = canopen.Network(open_bus(interface, channel, **bus_kwargs))  # gblink too
     network.listeners.append(heartbeats)
-    network.connect(interface=interface, channel=channel, **bus_kwargs)
+    network.connect()
     try:
         for n in wanted:
             network.send_message(frames.COB_SDO_RX + n, _SDO_UPLOAD_DEVICE_TYPE)
