@@ -37,6 +37,20 @@ def _tool(*argv: str) -> str:
     return out.getvalue()
 
 
+def test_runs_on_disjoint_seeds_merge_into_one_table(tmp_path):
+    paths = []
+    for seed in (7, 8):
+        text = _tool("--trials", "1", "--tables", "2", "--paper-trials", "0", "--elections", "0",
+                     "--seed", str(seed), "--json")
+        paths.append(tmp_path / f"{seed}.json")
+        paths[-1].write_text(text)
+    merged = _tool("--merge", *map(str, paths))
+    assert "merged from 2 runs (2 selections per geometry" in merged
+    assert "far " in merged and "overlap " in merged
+    with pytest.raises(SystemExit):
+        _tool("--merge", str(tmp_path / "missing.json"))
+
+
 def test_wilson_interval():
     lo, hi = wilson(9, 10)
     assert lo == pytest.approx(0.596, abs=1e-3) and hi == pytest.approx(0.982, abs=1e-3)

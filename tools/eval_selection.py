@@ -121,6 +121,27 @@ def elections_text(n: int, seed: int) -> tuple[list[str], dict]:
                    "latency_ms_p99": res.latency_percentile(99) * 1e3}
 
 
+def merge(paths: Sequence[str]) -> tuple[dict[str, GestureTally], dict[str, SelectionTally]]:
+    """The sums of the figures-that-count tables of several ``--json`` runs (disjoint seeds):
+    one large run split over processes or machines. Latencies are not merged."""
+    t1: dict[str, GestureTally] = {}
+    t2: dict[str, SelectionTally] = {}
+    for path in paths:
+        with open(path, encoding="utf-8") as f:
+            doc = json.load(f)
+        for part, out, cls in (("table_i", t1, GestureTally), ("table_ii", t2, SelectionTally)):
+            for rows in doc.get(part, {}).values():
+                for key, row in rows.items():
+                    acc = out.setdefault(key, cls())
+                    for name, value in row.items():
+                        if name == "confusions":
+                            for c, n in value.items():
+                                acc.confusions[c] = acc.confusions.get(c, 0) + n
+                        elif isinstance(value, int) and hasattr(acc, name):
+                            setattr(acc, name, getattr(acc, name) + value)
+    return t1, t2
+
+
 def fabric_text(agents: int, elections: int) -> tuple[list[str], dict]:
     """H1's election latency over the real fabric (tools/bench_election.py's measure)."""
     import runpy
@@ -164,7 +185,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--vocabulary", default=None,
                     help="the vocabulary each robot runs (default vocabularies/select_robot.yaml)")
     ap.add_argument("--json", action="store_true", help="one JSON document instead of text")
+    ap.add_argument("--merge", nargs="+", metavar="JSON",
+                    help="print the summed tables of these --json runs (disjoint --seed) "
+                         "and run nothing")
     args = ap.parse_args(argv)
+    if args.merge:
+        try:
+            m1, m2 = merge(args.merge)
+        except (OSError, ValueError) as e:
+            ap.error(f"--merge: {e}")
+        lines = []
+        if m1:
+            lines += table_i_text(m1, f"Table I, merged from {len(args.merge)} runs "
+                                      f"({m1['point_left'].trials} trials)")
+        if m2:
+            n = next(iter(m2.values())).trials
+            lines += table_ii_text(m2, f"Table II, merged from {len(args.merge)} runs "
+                                       f"({n} selections per geometry; latencies not merged)")
+        print("\n".join(lines))
+        return 0
     if args.quick:
         args.paper_trials, args.trials, args.elections = min(args.paper_trials, 2), 4, 200
     if args.trials < 1 or args.paper_trials < 0 or args.elections < 0 or args.attempts < 1:
