@@ -3,6 +3,7 @@ traffic and the decoder's state, replay giving the live run's commands, and bad 
 
 from __future__ import annotations
 
+import asyncio
 import json
 import math
 import threading
@@ -12,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import SHARED_DATA
+from conftest import SHARED_DATA, LineClient
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
@@ -303,8 +304,6 @@ def test_bad_files_are_refused_naming_the_file_and_the_fault(tmp_path, good):
     with pytest.raises(SourceSpecError, match="no such file"):
         open_source(f"replay:{tmp_path / 'missing.mcap'}")
     with pytest.raises(ValueError, match="MCAP only"):
-        import asyncio
-
         asyncio.run(record_stream(ListSource([]), tmp_path / "x.jsonl",
                                   decoder=("127.0.0.1", 1)))
 
@@ -366,7 +365,14 @@ async def test_recorded_controller_run_replays_to_the_same_commands(decoder, tmp
 async def test_record_with_a_decoder_records_its_state_as_a_monitor(decoder, tmp_path):
     path = tmp_path / "rec.mcap"
     src = open_source(f"synthetic:{script(tmp_path, '  - gesture: idle, for: 0.6s')}")
-    n = await record_stream(src, path, decoder=("127.0.0.1", decoder.port), state_rate=50)
+    task = asyncio.create_task(record_stream(src, path, decoder=("127.0.0.1", decoder.port),
+                                             state_rate=50))
+    while not decoder.server.connections and not task.done():
+        await asyncio.sleep(0.01)
+    owner = await LineClient.connect(decoder.port)       # the recorder is no control owner:
+    assert (await owner.ok("HELLO role=control"))["role"] == "control"
+    await owner.close()
+    n = await task
     check = check_recording(path)
     assert check.gaps == 0
     c = check.counts()
