@@ -221,6 +221,7 @@ def cam(*argv, timeout=300) -> subprocess.CompletedProcess:
 
 
 @needs_camera_venv
+@pytest.mark.e2e
 def test_the_camera_venv_has_mediapipe_with_its_models_inside_and_numpy_1():
     r = cam(CAMERA_VENV / "bin" / "python", "-c", CHECK_VENV)
     assert r.returncode == 0, r.stderr
@@ -303,6 +304,7 @@ def hand_to_landmarks(hand, camera_at: np.ndarray) -> HandLandmarks:
                          label="Left" if hand.side == "right" else "Right", score=0.95)
 
 
+@pytest.mark.slow
 async def test_the_performers_swipes_seen_by_a_30_hz_camera_give_the_same_jogs():
     """Every hand gesture of demo_hand.yaml, re-seen as a webcam 0.5 m in front of the hand
     would see it: 30 Hz instead of the Leap's 110, through the landmark mapping (placement,

@@ -24,9 +24,13 @@ CTL_PY = CONTROLLER_VENV / "bin" / "python"
 CTL_CLI = CONTROLLER_VENV / "bin" / "gesture-bridge"
 DECODER_ONLY = ("pinocchio", "can", "can_remote", "canopen", "uvloop")
 
-pytestmark = pytest.mark.skipif(
-    not (CONTROLLER_VENV / ".installed").is_file(),
-    reason=f"no controller-only venv at {CONTROLLER_VENV} (build it with `make controller-venv`)")
+pytestmark = [
+    pytest.mark.e2e,  # every test runs the other venv's interpreter or CLI
+    pytest.mark.skipif(
+        not (CONTROLLER_VENV / ".installed").is_file(),
+        reason=f"no controller-only venv at {CONTROLLER_VENV} (build it with "
+               "`make controller-venv`)"),
+]
 
 
 def run(*argv: str | Path, timeout: float = 120) -> subprocess.CompletedProcess:
@@ -75,7 +79,6 @@ def test_the_version_and_help_work_without_extras():
     assert r.returncode == 0 and "example:" in r.stdout.lower(), r
 
 
-@pytest.mark.e2e
 def test_a_controller_only_venv_drives_a_decoder_in_the_full_venv(tmp_path):
     """The README's two-venv path: the decoder from this (full) venv, the controller from
     the controller-only one, over loopback TCP; the controller's jogs are acknowledged."""
