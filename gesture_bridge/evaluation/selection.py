@@ -311,7 +311,8 @@ def run_cell(perf: CellPerformer, vocab: Vocabulary, agents: dict, *,
                 run.reached.add(m)
                 recognized_at[m] = min(recognized_at[m], t)
                 score = p.reach.score(p.reach_name)
-                agents[m].on_reach(t, score if score is not None else 0.0)
+                if score is not None:  # a start always has one (its frame reached)
+                    agents[m].on_reach(t, score)
             settle(m, t)
         elif kind == "deliver":
             m, msg = payload  # type: ignore[misc]
