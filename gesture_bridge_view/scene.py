@@ -38,8 +38,8 @@ log = logging.getLogger("gesture_bridge.view")
 
 TOOL_AXES = 0.08
 """Length of the tool frames' axes, m."""
-ARROW_SCALE = 0.8
-"""Seconds of motion an observed-velocity arrow shows (0.25 m/s → 0.2 m)."""
+ARROW_SCALE = 2.5
+"""Seconds of motion an observed-velocity arrow shows (0.05 m/s, a jog at 20 %: 0.125 m)."""
 JOG_ARROW = 0.15
 """Length of a commanded jog axis arrow, m."""
 ROBOT_COLOR = (0.62, 0.16, 0.14)
