@@ -223,7 +223,8 @@ class RobotAgent(ControllerDaemon):
         seen = self.report.events_seen
         sent = super().process(frame)
         fresh = self.report.events_seen - seen
-        events = list(self.report.events)[-fresh:] if fresh > 0 else []
+        held = self.report.events  # a bounded deque: its last ``fresh`` are this frame's
+        events = [held[-i] for i in range(min(fresh, len(held)), 0, -1)]
         now = self.clock()
         for ev in events:
             if ev.phase in ("start", "end"):
