@@ -133,6 +133,23 @@ def test_a_controller_batch_crosses_the_pipe_into_the_hub() -> None:
     assert hub.take_commands() == ["JOG arm=left axis=+z"] * 2
 
 
+def test_the_view_finds_its_robot_without_pinocchio() -> None:
+    """The view runs where Pinocchio is not installed: the robot config and the URDF search
+    it uses import none (decoder.robot_data, not decoder.kinematics)."""
+    import subprocess
+
+    code = ("import sys; import gesture_bridge_view.app, gesture_bridge_view.feed; "
+            "from decoder.robot_config import load_robot_config; "
+            "from decoder.robot_data import find_urdf; "
+            "c = load_robot_config('ur5'); print(find_urdf(c.model.description, c.model.urdf)); "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in "
+            "('pinocchio', 'can', 'viser', 'yourdfpy')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, check=True).stdout.splitlines()
+    assert out[0].endswith("ur5_robot.urdf")
+    assert out[1] == "[]", out[1]  # viser and yourdfpy only once the painter builds
+
+
 @pytest.mark.e2e
 async def test_the_monitor_follows_state_and_leaves_control_free(decoder) -> None:
     """The view's session on the decoder: a monitor (anyone may still take control), and
