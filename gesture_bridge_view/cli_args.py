@@ -8,7 +8,8 @@ import argparse
 DEFAULT_LISTEN = "127.0.0.1:8080"
 MAX_RATE_HZ = 60.0
 """Highest update rate the view accepts (a browser paints at 60 Hz)."""
-DEFAULT_RATE_HZ = 30.0
+DEFAULT_RATE_HZ = 60.0
+"""The default: the browser's own paint rate; the painter's work is only the joints that moved."""
 
 
 def parse_listen(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:

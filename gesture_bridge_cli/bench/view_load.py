@@ -55,7 +55,7 @@ class ViewFigures:
 class ViewLoad:
     """The view (and a browser on it) attached to a decoder for the duration of a ``with``."""
 
-    def __init__(self, port: int, *, rate: float = 30.0, browser: bool = True,
+    def __init__(self, port: int, *, rate: float = 60.0, browser: bool = True,
                  startup_s: float = 300.0) -> None:
         self.port, self.rate, self.startup_s = port, rate, startup_s
         self.want_browser = browser
