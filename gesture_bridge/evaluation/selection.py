@@ -246,7 +246,7 @@ class CellRun:
     reached: set[str]
     """Robots whose reach recognizer fired."""
     latencies: list[float]
-    """A robot's own reach recognized → that robot selected (simulated seconds)."""
+    """A robot's own reach recognized → that robot selected within 1 s (simulated seconds)."""
     cues: list[tuple[float, str, str]]
     acquired: dict[str, bool] = field(default_factory=dict)
     """Which robots' Kinects acquired the skeleton in this performance."""
@@ -285,9 +285,9 @@ def run_cell(perf: CellPerformer, vocab: Vocabulary, agents: dict, *,
             run.ever_selected.add(m)
             if any(agents[o].selected(t) for o in names if o != m):
                 run.double_selections += 1
-            if recognized_at[m] < math.inf:
+            if t - recognized_at[m] <= 1.0:  # its own reach's election (not a later one)
                 run.latencies.append(t - recognized_at[m])
-                recognized_at[m] = math.inf
+            recognized_at[m] = math.inf
         was[m] = now_sel
         due = max(a.next_deadline(), t)
         if due < next_tick[m]:
