@@ -223,6 +223,7 @@ class ViewPainter(threading.Thread):
             elif line.split(" ", 1)[0].upper() in ("HALT", "STOP"):
                 for arm in robot.tools:
                     robot.hide_jog(arm)
+        robot.expire_jogs(now)
         if ctrl is None:
             return
         body = hub.body.take()

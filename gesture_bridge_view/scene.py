@@ -18,6 +18,7 @@ import hashlib
 import logging
 import os
 import tempfile
+import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -41,6 +42,9 @@ TOOL_AXES = 0.08
 ARROW_SCALE = 2.5
 """Seconds of motion an observed-velocity arrow shows (0.05 m/s, a jog at 20 %: 0.125 m)."""
 JOG_ARROW = 0.15
+JOG_SHOWN_S = 0.3
+"""A commanded jog's arrow stays this long after its last refresh (the default ttl is 0.1 s
+and the controller refreshes every 33 ms)."""
 """Length of a commanded jog axis arrow, m."""
 ROBOT_COLOR = (0.62, 0.16, 0.14)
 """The robot's meshes, one colour (their own materials render near white under viser's
@@ -159,6 +163,7 @@ class RobotScene:
                                             position=(0.0, 0.0, 0.05))
                        for arm in config.arms}
         self.motion: dict[str, Any] = {}
+        self._jogs: dict[str, float] = {}
         self.targets: dict[str, Any] = {}
         self._frames = {name: (np.asarray(f.rotation), np.asarray(f.xyz, float))
                         for name, f in config.user_frames.items()}
@@ -240,6 +245,7 @@ class RobotScene:
             elif target.frame in self._frames:
                 d = self._frames[target.frame][0] @ d
             start = np.asarray(tool.position)
+            self._jogs[target.arm] = time.monotonic()
             scene.add_arrows(f"/base/jog_{target.arm}",
                              np.array([[start, start + d]], dtype=np.float32),
                              (255, 220, 0), shaft_radius=0.008, head_radius=0.018,
@@ -255,7 +261,14 @@ class RobotScene:
             f"/base/target_{target.arm}", radius=0.02, color=color, position=tuple(p))
 
     def hide_jog(self, arm: str) -> None:
-        self.server.scene.remove_by_name(f"/base/jog_{arm}")
+        if self._jogs.pop(arm, None) is not None:
+            self.server.scene.remove_by_name(f"/base/jog_{arm}")
+
+    def expire_jogs(self, now: float) -> None:
+        """A jog arrow goes when its jog is no longer refreshed (hold-to-run, ttl)."""
+        for arm, seen in list(self._jogs.items()):
+            if now - seen > JOG_SHOWN_S:
+                self.hide_jog(arm)
 
     def show_events(self, events: EventLog) -> None:
         lines = "  \n".join(f"`{line}`" for line in reversed(events.lines))
