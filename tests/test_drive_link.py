@@ -180,3 +180,30 @@ def test_can_scan_finds_the_drives_over_gblink() -> None:
         rack.close()
     assert [n.node_id for n in found] == [3, 4]
     assert all(n.identity is not None and n.nmt == "PRE_OPERATIONAL" for n in found), found
+
+
+@pytest.mark.e2e
+def test_frames_that_follow_the_hello_in_the_same_read_are_kept() -> None:
+    """A host already sending (the drives answer SYNCs) may put records right behind its
+    OK line; they are frames, not part of the answer."""
+    record = link.pack(can.Message(arbitration_id=0x181, data=b"\x37\x02\x00\x00\x00\x00",
+                                   is_extended_id=False), 1.0)
+    with socket.socket() as other:
+        other.bind(("127.0.0.1", 0))
+        other.listen()
+
+        def answer() -> None:
+            conn, _ = other.accept()
+            conn.recv(1024)
+            conn.sendall(link.HELLO + b" OK\n" + record + record[:5])
+            time.sleep(0.2)
+            conn.sendall(record[5:])
+            time.sleep(0.5)
+            conn.close()
+
+        threading.Thread(target=answer, daemon=True).start()
+        client = link.LinkBus(link.channel_for(other.getsockname()[1]))
+        try:
+            assert [client.recv(WAIT).arbitration_id for _ in range(2)] == [0x181, 0x181]
+        finally:
+            client.shutdown()

@@ -180,14 +180,15 @@ class LinkBus(can.BusABC):
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             sock.sendall(_hello_line(can_filters))
             reply = b""
-            while not reply.endswith(b"\n") and len(reply) < 256:
-                part = sock.recv(256 - len(reply))
+            while b"\n" not in reply and len(reply) < 256:
+                part = sock.recv(4096)
                 if not part:
                     break
                 reply += part
-            if reply.strip() != HELLO + b" OK":
+            line, _, rest = reply.partition(b"\n")  # records may follow in the same read
+            if line.strip() != HELLO + b" OK":
                 raise can.CanInitializationError(
-                    f"gblink: {channel} is not a gblink drive bus (answered {reply[:40]!r})")
+                    f"gblink: {channel} is not a gblink drive bus (answered {line[:40]!r})")
             sock.settimeout(None)
         except (OSError, can.CanInitializationError) as exc:
             sock.close()
@@ -197,7 +198,8 @@ class LinkBus(can.BusABC):
                 from exc
         self._sock = sock
         self._stream = _Stream()
-        self._pending: deque[can.Message] = deque()
+        self._pending: deque[can.Message] = deque(
+            _message(*r[:5]) for r in self._stream.records(rest))
         self._send_lock = threading.Lock()
         self._own = receive_own_messages
         self.channel = channel
