@@ -4,7 +4,11 @@
 each arm's commanded twist and joint velocities). It never reads a clock, a bus or a socket:
 the caller passes ``now`` to :meth:`ServoLoop.step` once per period ``T = 1/servo_rate_hz``
 and sends the returned setpoint to the drives. Measured positions enter only at
-:meth:`ServoLoop.reset`.
+:meth:`ServoLoop.reset`. Below, T is the time a tick covers: the period, or for jogs and
+SERVO targets the time since the last tick when the caller's ``now`` says it came late
+(a slot withheld for the drives), up to 4 periods, so those arms keep their speeds in wall
+time rather than stretch (the setpoints sample a motion that respects every limit, less
+often). Planned motions always advance by the period.
 
 Per arm and tick (B = base frame, n = arm joints, T = period, o = speed override):
 
@@ -14,10 +18,16 @@ Per arm and tick (B = base frame, n = arm joints, T = period, o = speed override
    gives 0. Angular jogs rotate about the TCP. A live SERVO target (position ``p*``,
    optionally orientation ``R*``) gives, from the pose error ``e_p = p* − p`` and
    ``e_R = log(R* Rᵀ)`` (a rotation vector in B; 0 without ``R*``), each part along its
-   error with the speed ``min(cap, brake(0.8 a, |e|))``: the cap is ``speed · o · v_max``
-   (linear, angular), ``brake`` the discrete stopping speed of step 4 at 80 % of the
-   Cartesian acceleration, so the ramp of step 2 (at the full acceleration) always stops
-   it on the target without overshoot. Everything after step 1 treats it as a jog: a jump
+   error with the speed ``brake(0.8 a, |e|)`` plus the stream's velocity ``v̂`` (fed
+   forward), at most the cap ``speed · o · v_max`` (linear, angular). ``v̂`` is the
+   least-squares slope of the targets of the last 60 ms over their arrival times (a fit,
+   so arrival jitter and bursts do not make spikes; capped), and between targets ``p*``,
+   ``R*`` are the latest target extrapolated along ``v̂`` for up to 1.5 update intervals
+   (at least 30 ms: a stall of the stream is bridged), after which neither is extrapolated
+   nor fed forward, so a stream that stops leaves the arm on the last target sent.
+   ``brake`` is the discrete stopping speed of step 4 at 80 % of the Cartesian
+   acceleration, so the ramp of step 2 (at the full acceleration) always stops it on the
+   target without overshoot. Everything after step 1 treats it as a jog: a jump
    in the target is a ramp in the twist.
 2. Ramp: ``t = t_prev + clip(t* − t_prev)``, the linear and angular parts each moved by at most
    ``a_lin·T`` and ``a_ang·T`` (a HALT decelerates with ``max(a_lin, |v|²/(2·0.8·d_halt))``
@@ -74,6 +84,7 @@ short, ``stop`` after :meth:`ServoLoop.reset`).
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -136,14 +147,30 @@ _ZERO6 = np.zeros(6)
 _ZERO6.flags.writeable = False
 _REST = 1e-12
 """Joint speeds (rad/s) and twists below this count as rest."""
-_SERVO_FF_MIN_DT = 1e-3
-_SERVO_FF_MAX_DT = 0.25
-"""Two SERVO targets this far apart in time (s) are a stream: their motion is fed forward."""
-_SERVO_FF_TAU = 0.02
-"""Time constant (s) of the low-pass on the fed-forward target velocity."""
+_SERVO_FF_WINDOW = 0.06
+"""The target velocity fed forward is the least-squares slope of the SERVO targets of the
+last this many seconds (servo time, see :meth:`ServoLoop.set_servo`): a line fit over a
+few targets, not a difference of two, so the stream's arrival jitter (two targets a
+millisecond apart after a stall) does not become a velocity spike."""
+_SERVO_FF_MAX_GAP = 0.25
+"""Two SERVO targets further apart than this (s) are not a stream: nothing is fed forward."""
+_SERVO_FF_MIN_SPAN = 4e-3
+"""The targets of the window must span at least this (s) for a slope."""
 _SERVO_FF_HOLD = 1.5
-"""The fed-forward velocity holds for this many update intervals after the latest target:
-a stream that pauses stops being extrapolated."""
+"""Between targets the tracked pose is the latest target extrapolated along the fed-forward
+velocity, for at most this many mean update intervals (then the latest target itself: a
+stream that pauses stops being extrapolated, and the arm comes to rest on what was sent)."""
+_SERVO_FF_HOLD_MIN = 0.03
+"""... and at least this long (s): a burst of targets must not shorten it to nothing, and
+a stall of the stream this long is bridged (the tool keeps moving with the target)."""
+_SERVO_FF_HISTORY = 32
+"""At most this many targets are kept for the slope."""
+_MIN_TICK = 0.25
+_MAX_TICK = 4.0
+"""A jog or SERVO tick covers the time since the last tick (the caller's ``now``), within
+these many periods: one that comes late (a slot withheld for the drives, an overrun)
+catches up, so its arm moves in wall time at the speeds and accelerations the limits
+allow (sampled less often, never faster); a longer gap stretches the motion in time."""
 _SERVO_BRAKE = 0.8
 """A SERVO target is approached at this fraction of the Cartesian acceleration, so that the
 ramp (at the full acceleration) can always stop the arm on it."""
@@ -187,8 +214,9 @@ class ServoTarget:
     ``position`` (3,) m and ``rotation`` (3×3, or None: the orientation is left as it is)
     in the base frame; ``speed`` in (0, 1], the fraction of (max speed × override);
     ``deadline`` as :class:`JogCommand`'s: past it, the arm decelerates (SERVO_EXPIRED).
-    ``sent`` (s, the same clock): when the target was given; successive targets' motion
-    over their ``sent`` times is the target velocity the loop feeds forward.
+    ``sent`` (s, the same clock): when the target was given (NaN: at the last tick). The
+    loop fits the target velocity it feeds forward to the recent targets over their times
+    of arrival in servo time (:meth:`ServoLoop.set_servo`).
     """
 
     arm: str
@@ -239,7 +267,7 @@ class _Arm:
         "q_idx",
         "qd",
         "servo",
-        "servo_ff",
+        "stream",
         "status",
         "twist",
         "upper",
@@ -264,9 +292,7 @@ class _Arm:
         self.qd = np.zeros(len(self.idx))
         self.jog: JogCommand | None = None
         self.servo: ServoTarget | None = None
-        self.servo_ff = (np.zeros(3), np.zeros(3), math.inf)
-        """The SERVO target's velocity (linear, angular; base frame) and until when it
-        holds (the next update is due by then)."""
+        self.stream = _TargetStream()
         self.jog_rows = np.zeros((2, 3))
         self.jog_in_tool = False
         self.halting = False
@@ -279,12 +305,85 @@ class _Arm:
         self.qd[:] = 0.0
         self.jog = None
         self.servo = None
+        self.stream.clear()
         self.halting = False
         self.status = NO_WARNING
 
     @property
     def at_rest(self) -> bool:
         return not (self.twist.any() or self.qd.any())
+
+
+class _TargetStream:
+    """The recent SERVO targets of one arm and the velocity fitted to them (base frame).
+
+    :meth:`add` takes a target at its servo time τ (s); the velocity is the least-squares
+    slope of the positions (and of the rotation vectors ``log(R_i R_lastᵀ)``, when every
+    target has an orientation) over the targets of the last :data:`_SERVO_FF_WINDOW`,
+    each part capped at the arm's speed cap. :meth:`ahead` says how far (s) to
+    extrapolate the latest target at τ: 0 (no velocity) once the stream is older than
+    its hold, :data:`_SERVO_FF_HOLD` mean update intervals.
+    """
+
+    __slots__ = ("ang", "hold", "last", "lin", "p", "r", "t")
+
+    def __init__(self) -> None:
+        self.t: deque[float] = deque(maxlen=_SERVO_FF_HISTORY)
+        self.p: deque[np.ndarray] = deque(maxlen=_SERVO_FF_HISTORY)
+        self.r: deque[np.ndarray | None] = deque(maxlen=_SERVO_FF_HISTORY)
+        self.lin = np.zeros(3)
+        self.ang = np.zeros(3)
+        self.last = -math.inf
+        self.hold = 0.0
+
+    def clear(self) -> None:
+        self.t.clear()
+        self.p.clear()
+        self.r.clear()
+        self.lin = np.zeros(3)
+        self.ang = np.zeros(3)
+        self.last = -math.inf
+        self.hold = 0.0
+
+    def add(self, tau: float, position: np.ndarray, rotation: np.ndarray | None,
+            lin_cap: float, ang_cap: float) -> None:
+        if self.t and not tau - self.t[-1] <= _SERVO_FF_MAX_GAP:
+            self.clear()  # not a stream (or a clock that went back): start again
+        tau = max(tau, self.t[-1]) if self.t else tau
+        self.t.append(tau)
+        self.p.append(np.asarray(position, dtype=float))
+        self.r.append(rotation)
+        while len(self.t) > 2 and tau - self.t[0] > _SERVO_FF_WINDOW:
+            self.t.popleft()
+            self.p.popleft()
+            self.r.popleft()
+        self.last = tau
+        n = len(self.t)
+        span = tau - self.t[0]
+        self.lin = np.zeros(3)
+        self.ang = np.zeros(3)
+        self.hold = 0.0
+        if n < 2 or span < _SERVO_FF_MIN_SPAN:
+            return
+        tc = np.fromiter(self.t, float, n)
+        tc -= tc.mean()
+        den = float(tc @ tc)
+        self.lin = _capped(tc @ (np.array(self.p) - position) / den, lin_cap)
+        if rotation is not None and all(r is not None for r in self.r):
+            rv = np.array([pin.log3(r @ rotation.T) for r in self.r])
+            self.ang = _capped(tc @ rv / den, ang_cap)
+        self.hold = max(_SERVO_FF_HOLD * span / (n - 1), _SERVO_FF_HOLD_MIN)
+
+    def ahead(self, tau: float) -> float | None:
+        """How far (s) past the latest target to extrapolate at ``tau``; None once the
+        stream is older than its hold (or has no velocity): then nothing is fed forward."""
+        dt = tau - self.last
+        return max(dt, 0.0) if dt <= self.hold else None
+
+
+def _capped(v: np.ndarray, cap: float) -> np.ndarray:
+    n = math.sqrt(float(v @ v))
+    return v * (cap / n) if n > cap else v
 
 
 class _Grip:
@@ -359,6 +458,12 @@ class ServoLoop:
         self._busy: dict[str, _PlanRun] = {}
         self._pending: list[ServoEvent] = []
         self._now = -math.inf  # the time of the tick being computed (step's ``now``)
+        self._tau = 0.0
+        self._dt = self.period
+        """The time the tick being computed covers (s): the period, unless it came late."""
+        """Servo time (s): the period times the ticks so far. Motion is planned in it, so a
+        late or withheld tick stretches motion in time; a SERVO stream's velocity is fitted
+        in it too (:meth:`set_servo`), so it stretches with it."""
         self.version = 0
         """Bumped by every call that changes the commanded state (a cache key for STATE)."""
 
@@ -395,6 +500,7 @@ class ServoLoop:
             )
         self._q_cmd[:] = q_drive
         self._qd[:] = 0.0
+        self._now = -math.inf  # the next tick covers one period
         for run in self._runs:
             self._pending.append(run.event(ABORTED, reason="stop"))
         self._runs.clear()
@@ -475,22 +581,17 @@ class ServoLoop:
         self.validate_servo(target)
         self.version += 1
         arm = self._arms[target.arm]
-        prev = arm.servo
-        lin, ang, until = np.zeros(3), np.zeros(3), -math.inf
-        if prev is not None:
-            dt = target.sent - prev.sent
-            if _SERVO_FF_MIN_DT <= dt <= _SERVO_FF_MAX_DT:  # a stream, not a new target
-                # The target's velocity, low-passed (time constant _SERVO_FF_TAU): the
-                # times are when the requests were handled, which jitter by milliseconds.
-                k = dt / (dt + _SERVO_FF_TAU)
-                lin_prev, ang_prev, _ = arm.servo_ff
-                lin = lin_prev + k * ((np.asarray(target.position) - prev.position) / dt
-                                      - lin_prev)
-                if target.rotation is not None and prev.rotation is not None:
-                    ang = ang_prev + k * (pin.log3(target.rotation @ prev.rotation.T) / dt
-                                          - ang_prev)
-                until = target.sent + _SERVO_FF_HOLD * dt
-        arm.servo_ff = (lin, ang, until)
+        if arm.servo is None:
+            arm.stream.clear()  # a new stream (after a jog, a halt, an expiry)
+        # Its servo time: the last tick's, plus the time since that tick (at most a period)
+        since = target.sent - self._now
+        tau = self._tau + (min(max(since, 0.0), _MAX_TICK * self.period)
+                           if math.isfinite(since) else 0.0)
+        scale = target.speed * self._override
+        rotation = (None if target.rotation is None
+                    else np.asarray(target.rotation, dtype=float))
+        arm.stream.add(tau, np.asarray(target.position, dtype=float), rotation,
+                       self._v_max_rows[0, 0] * scale, self._v_max_rows[1, 0] * scale)
         arm.jog = None
         arm.servo = target
         arm.halting = False
@@ -654,7 +755,13 @@ class ServoLoop:
 
     def step(self, now: float) -> ServoStep:
         """Advance one period: returns the new setpoint, velocities and events."""
+        # The time this tick covers: since the last one, within [_MIN_TICK, _MAX_TICK] periods
+        # (exactly one when the caller keeps the period)
+        elapsed = now - self._now
+        self._dt = (self.period if not math.isfinite(elapsed)
+                    else min(max(elapsed, _MIN_TICK * self.period), _MAX_TICK * self.period))
         self._now = now
+        self._tau += self._dt
         self.version += 1
         events: list[ServoEvent] = self._pending
         self._pending = []
@@ -701,10 +808,10 @@ class ServoLoop:
                 if grip.arm not in self._busy:
                     self._qd[grip.idx] = 0.0
                 continue
-            reach = grip.vmax * (self._override * self.period)
+            reach = grip.vmax * (self._override * self._dt)
             step_q = np.clip(grip.target - self._q_cmd[grip.idx], -reach, reach)
             self._q_cmd[grip.idx] += step_q
-            self._qd[grip.idx] = step_q / self.period
+            self._qd[grip.idx] = step_q / self._dt
             moving = moving or bool(step_q.any())
         for run in ended:
             self._runs.remove(run)
@@ -735,13 +842,17 @@ class ServoLoop:
         out = np.zeros(6)
         scale = target.speed * self._override
         lin_cap, ang_cap = self._v_max_rows[0, 0] * scale, self._v_max_rows[1, 0] * scale
-        ff_lin, ff_ang, until = arm.servo_ff
-        fresh = self._now <= until
-        out[:3] = self._toward(target.position - pos, lin_cap, self._a_lin,
-                               ff_lin if fresh else None)
+        stream = arm.stream
+        ahead = stream.ahead(self._tau)
+        fresh = ahead is not None
+        goal = target.position + stream.lin * ahead if fresh else target.position
+        out[:3] = self._toward(goal - pos, lin_cap, self._a_lin,
+                               stream.lin if fresh else None)
         if target.rotation is not None:
-            out[3:] = self._toward(pin.log3(target.rotation @ rot.T), ang_cap, self._a_ang,
-                                   ff_ang if fresh else None)
+            goal_r = (pin.exp3(stream.ang * ahead) @ target.rotation if fresh
+                      else target.rotation)
+            out[3:] = self._toward(pin.log3(goal_r @ rot.T), ang_cap, self._a_ang,
+                                   stream.ang if fresh else None)
         return out
 
     def _toward(self, error: np.ndarray, cap: float, accel: float,
@@ -752,13 +863,13 @@ class ServoLoop:
         out = np.zeros(3) if feed is None else feed.copy()
         if d >= _REST:
             a = _SERVO_BRAKE * accel
-            c = 0.5 * a * self.period
+            c = 0.5 * a * self._dt
             out += error * ((math.sqrt(c * c + 2.0 * a * d) - c) / d)
         n = math.sqrt(float(out @ out))
         return out * (cap / n) if n > cap else out
 
     def _step_arm(self, arm: _Arm, events: list[ServoEvent]) -> None:
-        dt = self.period
+        dt = self._dt
         # 1-2: target twist and Cartesian ramp
         target = self._target(arm)
         delta = target - arm.twist
@@ -895,8 +1006,8 @@ class ServoLoop:
         path_speed = math.sqrt(float(qd_des @ qd_des))
         if path_speed * path_speed > 2.0 * arm.amin * room:
             a_path = float((arm.amax * path_speed / np.maximum(speed, _REST)).min())
-            c = 0.5 * a_path * self.period
-            cap = min(math.sqrt(c * c + 2.0 * a_path * room) - c, room / self.period)
+            c = 0.5 * a_path * self._dt
+            cap = min(math.sqrt(c * c + 2.0 * a_path * room) - c, room / self._dt)
             g = min(g, cap / path_speed)
         return 0.0 if g < _SINGULAR_HALT_SCALE else g
 

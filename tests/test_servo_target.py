@@ -164,3 +164,84 @@ def test_a_streamed_moving_target_is_followed_with_its_velocity_fed_forward(name
         if now > 1.0:
             lag.append(float(np.linalg.norm(p0 + u * now - p)) / 0.1)
     assert max(lag) < 0.02, f"tool {max(lag) * 1e3:.0f} ms behind the target"
+
+
+@pytest.mark.parametrize("name, arm", ARMS)
+def test_a_bursty_stream_feeds_forward_its_velocity_without_spikes(name, arm):
+    """Targets made at 110 Hz but handled in bursts (a stall, then several within a
+    millisecond, as a loaded decoder handles them): the tool keeps the target's speed,
+    with no spike from two targets a fraction of a millisecond apart."""
+    servo = servo_for(name)
+    p0, r0 = tool(servo, servo.q_setpoint, arm)
+    u = np.array([0.0, 0.1, 0.0])
+    rng = np.random.default_rng(3)
+    made = np.arange(0.0, 1.5, 1 / 110)
+    delay = 0.001 + rng.exponential(0.004, made.size)
+    delay[rng.random(made.size) < 0.1] += 0.04
+    arrival = np.maximum.accumulate(made + delay) + np.arange(made.size) * 1e-5
+    now, k, prev, fastest, behind = 0.0, 0, p0, 0.0, []
+    while now < 1.5:
+        while k < made.size and arrival[k] <= now:
+            servo.set_servo(ServoTarget(arm, p0 + u * made[k], r0, 1.0,
+                                        deadline=arrival[k] + 0.2, sent=arrival[k]))
+            k += 1
+        now += servo.period
+        p, _ = tool(servo, servo.step(now).q_setpoint, arm)
+        if now > 0.5:
+            fastest = max(fastest, float(np.linalg.norm(p - prev)) / servo.period)
+            behind.append(float(np.linalg.norm(p0 + u * now - p)) / 0.1)
+        prev = p
+    assert fastest < 0.15, f"tool at {fastest * 1e3:.0f} mm/s for a 100 mm/s target"
+    assert np.median(behind) < 0.03, f"tool {np.median(behind) * 1e3:.0f} ms behind"
+
+
+@pytest.mark.parametrize("name, arm", ARMS)
+def test_late_ticks_keep_the_speed_in_wall_time_and_never_pass_the_cap(name, arm):
+    """Every other slot withheld (the loop stepped every 2 periods): a streamed target is
+    followed in wall time; and with ticks early, on time and late, a target a metre away
+    moves the tool no faster than the cap over any tick in wall time."""
+    servo = servo_for(name, 0.5)
+    cap = servo.config.limits.max_linear_speed * 0.5
+    p0, r0 = tool(servo, servo.q_setpoint, arm)
+    wall = 2 * servo.period
+    u = np.array([0.0, 0.08, 0.0])
+    now, behind = 0.0, []
+    while now < 1.0:
+        servo.set_servo(ServoTarget(arm, p0 + u * now, r0, 1.0, deadline=now + 0.2,
+                                    sent=now))
+        now += wall
+        p, _ = tool(servo, servo.step(now).q_setpoint, arm)
+        if now > 0.6:
+            behind.append(float(np.linalg.norm(p0 + u * now - p)) / 0.08)
+    assert max(behind) < 0.03, f"tool {max(behind) * 1e3:.0f} ms behind in wall time"
+    far = p + np.array([0.0, 0.0, 1.0]) * (1 if name == "ur5" else -1)
+    servo.set_servo(ServoTarget(arm, far, None, 1.0, deadline=now + 10.0))
+    prev, fastest = p, 0.0
+    for i in range(int(0.8 / wall)):
+        gap = servo.period * (0.5, 1.5, 2.0)[i % 3]  # a woken tick, its slot, a late one
+        now += gap
+        p, _ = tool(servo, servo.step(now).q_setpoint, arm)
+        fastest = max(fastest, float(np.linalg.norm(p - prev)) / gap)
+        prev = p
+    assert fastest <= cap * 1.01, (fastest, cap)
+    assert fastest > 0.9 * cap
+
+
+def test_a_stream_that_stops_leaves_the_arm_on_the_last_target_sent():
+    """The target is extrapolated between updates, never past the stream's end: once it
+    stops coming, the tool comes to rest on the last target sent."""
+    servo = servo_for("ur5")
+    p0, r0 = tool(servo, servo.q_setpoint, "arm")
+    u = np.array([0.1, 0.0, 0.0])
+    now, every, next_send, last = 0.0, 1 / 110, 0.0, p0
+    while now < 0.6:
+        if now >= next_send:
+            last = p0 + u * now
+            servo.set_servo(ServoTarget("arm", last, r0, 1.0, deadline=now + 1.0, sent=now))
+            next_send += every
+        now += servo.period
+        servo.step(now)
+    for _ in range(int(0.5 / servo.period)):
+        now += servo.period
+        p, _ = tool(servo, servo.step(now).q_setpoint, "arm")
+    assert float(np.linalg.norm(p - last)) < 1e-4, f"{np.linalg.norm(p - last) * 1e3:.2f} mm off"
