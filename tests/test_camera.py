@@ -260,6 +260,15 @@ def test_the_video_source_tracks_the_astronaut_and_drives_a_decoder(tmp_path):
     dx = bodies[-1].joint("neck")[0] - bodies[0].joint("neck")[0]
     # 72 px to the image's right is to her left (−x): ~ 72 px × 0.9 m / 513 px ≈ 0.13 m
     assert -0.3 < dx < -0.04
+    # read at the video's own pace on the source's worker thread (stream()): the same frames
+    live = tmp_path / "live.jsonl"
+    r = cam(CAMERA_VENV / "bin" / "gesture-bridge", "record", "--live", "--source",
+            f"video:{video}", "-o", live)
+    assert r.returncode == 0, (r.stdout, r.stderr)
+    paced = [f for f in open_source(f"replay:{live}").iter_frames() if f.kind == "body"]
+    assert [f.timestamp for f in paced] == [f.timestamp for f in bodies]
+    for a, b in zip(paced, bodies, strict=True):
+        assert np.allclose(a.joints, b.joints, equal_nan=True)
 
     decoder = subprocess.Popen(
         [sys.executable, "-m", "gesture_bridge_cli", "decoder", "--port", "0"],
