@@ -171,6 +171,24 @@ def test_mirrored_video_and_two_hands_of_one_side():
         LandmarkMapper(CAM).side("left")
 
 
+def test_options_in_the_spec():
+    from gesture_bridge.sources.camera import spec_options
+
+    assert spec_options("camera:0") == {}
+    assert spec_options("camera:0?track=hands&fov=70&mirrored=yes") == {
+        "track": "hands", "fov": 70.0, "mirrored": True}
+    with pytest.raises(SourceSpecError, match="unknown option 'zoom'"):
+        open_source("camera:0?zoom=2")
+    with pytest.raises(SourceSpecError, match="fov='wide'"):
+        open_source("camera:0?fov=wide")
+    with pytest.raises(SourceSpecError, match="'fov' given twice"):
+        open_source("camera:0?fov=60&fov=70")
+    with pytest.raises(SourceSpecError, match="fov given in the spec and as options"):
+        open_source("camera:0?fov=60", fov=70)
+    with pytest.raises(SourceSpecError, match="track must be both, hands or body"):
+        open_source("camera:0?track=feet")
+
+
 def test_bad_specs_and_options_are_named():
     with pytest.raises(SourceSpecError, match="expected camera:N"):
         open_source("camera:front")
@@ -263,9 +281,10 @@ def test_the_video_source_tracks_the_astronaut_and_drives_a_decoder(tmp_path):
     # read at the video's own pace on the source's worker thread (stream()): the same frames
     live = tmp_path / "live.jsonl"
     r = cam(CAMERA_VENV / "bin" / "gesture-bridge", "record", "--live", "--source",
-            f"video:{video}", "-o", live)
+            f"video:{video}?track=body", "-o", live)
     assert r.returncode == 0, (r.stdout, r.stderr)
-    paced = [f for f in open_source(f"replay:{live}").iter_frames() if f.kind == "body"]
+    paced = list(open_source(f"replay:{live}").iter_frames())
+    assert all(f.kind == "body" for f in paced)  # track=body: no hand model, no hand frames
     assert [f.timestamp for f in paced] == [f.timestamp for f in bodies]
     for a, b in zip(paced, bodies, strict=True):
         assert np.allclose(a.joints, b.joints, equal_nan=True)

@@ -34,7 +34,8 @@ from the previous frame that had that side. MediaPipe labels handedness as if th
 were mirrored (a selfie view); the images here are not (``mirrored=True`` for a video
 that was), so its label is swapped.
 
-Options (``open_source("camera:0", fov=70, ...)``): ``fov`` (deg, default 60),
+Options (``open_source("camera:0", fov=70, ...)``, or in the spec itself, as the command
+line gives it: ``camera:0?track=hands&fov=70``): ``fov`` (deg, default 60),
 ``mirrored`` (False), ``track`` (``"both"``, ``"hands"`` or ``"body"``), ``max_hands`` (2),
 ``min_detection`` (0.5), ``min_tracking`` (0.5), ``min_visibility`` (0.5), ``hand_model``
 (0 lite or 1 full, default 1; the pose model is the bundled full one), ``limit`` (frames),
@@ -332,6 +333,7 @@ class CameraSource(Source):
                  width: int | None = None, height: int | None = None) -> None:
         super().__init__(spec, frame=frame, calibration=calibration)
         scheme, _, target = spec.partition(":")
+        target = target.partition("?")[0]
         if scheme == "camera":
             if not target.isdigit():
                 raise SourceSpecError(f"{spec!r}: expected camera:N, N the camera's index "
@@ -496,6 +498,51 @@ class CameraSource(Source):
         self._closed.set()
 
 
+def _flag(text: str) -> bool:
+    if text.lower() in ("1", "true", "yes", "on"):
+        return True
+    if text.lower() in ("0", "false", "no", "off"):
+        return False
+    raise ValueError(f"{text!r} is not true or false")
+
+
+#: Options a spec may carry after ``?`` (``camera:0?track=hands&fov=70``), and their types.
+SPEC_OPTIONS: dict[str, Callable[[str], Any]] = {
+    "fov": float, "mirrored": _flag, "track": str, "max_hands": int,
+    "min_detection": float, "min_tracking": float, "min_visibility": float,
+    "hand_model": int, "limit": int, "width": int, "height": int,
+}
+
+
+def spec_options(spec: str) -> dict[str, Any]:
+    """The options in a spec's ``?key=value&...`` part (:data:`SPEC_OPTIONS`); a
+    SourceSpecError names an unknown key or a bad value."""
+    from urllib.parse import parse_qsl
+
+    _, _, query = spec.partition("?")
+    out: dict[str, Any] = {}
+    try:
+        pairs = parse_qsl(query, keep_blank_values=True, strict_parsing=bool(query))
+    except ValueError:
+        raise SourceSpecError(f"{spec!r}: options after '?' must be key=value&...") from None
+    for key, value in pairs:
+        if key not in SPEC_OPTIONS:
+            raise SourceSpecError(f"{spec!r}: unknown option {key!r} (known: "
+                                  f"{', '.join(SPEC_OPTIONS)})")
+        if key in out:
+            raise SourceSpecError(f"{spec!r}: option {key!r} given twice")
+        try:
+            out[key] = SPEC_OPTIONS[key](value)
+        except ValueError as exc:
+            raise SourceSpecError(f"{spec!r}: option {key}={value!r}: {exc}") from None
+    return out
+
+
 def open_camera(spec: str, **options: Any) -> CameraSource:
-    """Factory for ``camera:N`` and ``video:FILE``."""
-    return CameraSource(spec, **options)
+    """Factory for ``camera:N[?options]`` and ``video:FILE[?options]``; an option both in
+    the spec and in ``options`` is refused."""
+    from_spec = spec_options(spec)
+    both = sorted(set(from_spec) & set(options))
+    if both:
+        raise SourceSpecError(f"{spec!r}: {', '.join(both)} given in the spec and as options")
+    return CameraSource(spec, **from_spec, **options)
