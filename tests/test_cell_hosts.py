@@ -36,8 +36,8 @@ from gesture_bridge_cli.demo_cell import KinectSource, cell_performance
 pytestmark = pytest.mark.e2e
 
 ROBOTS = ("r1", "r2", "r3")
-LEASE = 1.0
-EXCLUDE = 2.5
+LEASE = 2.0  # the default: a loaded 2-core machine stalls a process for a second
+EXCLUDE = 5.0
 NS_WHY = namespaces_unavailable()
 LINE = re.compile(r"cell (r\d): (holds|released) the selection @([0-9.]+)")
 
@@ -153,11 +153,13 @@ def test_agents_on_separate_hosts_never_select_two_robots_under_faults(bed, tmp_
                 + "\n".join(hosts[r].lines[-20:])
             hosts[r].lines.clear()
         kinects = [Kinect(r, (x, 2.0, 0.7), 0.0, noise=0.01, acquisition_failure=0.0)
-                   .facing((0.0, 0.0, 1.1)) for r, x in zip(ROBOTS, (-1.5, 0.0, 1.5),
+                   .facing((0.0, 0.0, 1.1)) for r, x in zip(ROBOTS, (-2.0, 0.0, 2.0),
                                                              strict=True)]
-        story = [[Act("reach", 1.0, target="r1", arm="right")],
+        # the robots 2 m apart, as the paper's at the user; the arm on the target's side
+        # (the person faces +y: r1 is on their left)
+        story = [[Act("reach", 1.0, target="r1", arm="left")],
                  [Act("reach", 1.0, target="r2", arm="right"), Act("point_left", 1.0)],
-                 [Act("reach", 1.0, target="r3", arm="left")]]
+                 [Act("reach", 1.0, target="r3", arm="right")]]
         # the agents start and meet before the person begins: a few seconds on an idle
         # machine, tens on a loaded one (python's imports), so the lead follows the load
         t0 = time.monotonic() + _lead()
