@@ -370,14 +370,16 @@ def build_parser() -> argparse.ArgumentParser:
                                    "vocabularies; print commands, acks, displacements, "
                                    "recognition and latency.")
     p.add_argument("scenario", nargs="?", default="jog",
-                   choices=["jog", "dashboard", "pointing", "teleop", "cell"],
+                   choices=["jog", "dashboard", "pointing", "teleop", "cell", "fusion"],
                    help="jog (default, what make demo runs): scripted jogs, then every body "
                         "and hand gesture; dashboard: teach Table 1's four tasks by gesture, "
                         "save the program and replay it; pointing: point at the pointing "
                         "paper's 9 markers and confirm each with the pistol; teleop: the "
                         "performer teleoperates an arm (figure-eight, wrist roll, reach and "
                         "grasp, hand lost); cell: a UR5 and a Baxter, each with its own "
-                        "Kinect and agent, elect by reach over Zenoh")
+                        "Kinect and agent, elect by reach over Zenoh; fusion: two simulated Leaps "
+                        "self-calibrated, Table 2 single vs fused, the fused hand jogging "
+                        "Baxter")
     p.add_argument("--robot", choices=["baxter", "ur10"], default=None,
                    help="teleop: the robot (default baxter; ur10 is the paper's)")
     p.add_argument("--filter", default=None, metavar="PRESET",

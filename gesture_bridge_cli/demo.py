@@ -496,8 +496,15 @@ def run_cell_demo():
     return run()
 
 
+def run_fusion_demo():
+    """Two simulated Leaps calibrated, fused and jogging (:mod:`gesture_bridge_cli.demo_fusion`)."""
+    from gesture_bridge_cli.demo_fusion import run_fusion_demo as run
+
+    return run()
+
+
 SCENARIOS = {"jog": run_demo, "dashboard": run_dashboard_demo, "pointing": run_pointing_demo,
-             "teleop": run_teleop_demo, "cell": run_cell_demo}
+             "teleop": run_teleop_demo, "cell": run_cell_demo, "fusion": run_fusion_demo}
 
 
 def main(args=None) -> int:

@@ -168,13 +168,14 @@ def test_each_named_source_gets_its_own_transform_and_two_hands_are_fused_into_o
              if isinstance(f, HandFrame)]
     out = list(src.iter_frames())
     fused = [f for f in out if isinstance(f, HandFrame)]
-    assert len(fused) == 2 * len(truth) and {f.frame_id for f in out} == {"G"}
+    # one fused hand per frame of the bottom sensor (the paper's B)
+    assert len(fused) == len(truth) and {f.frame_id for f in out} == {"G"}
     assert len(out) - len(fused) == 2 * (300 - len(truth))   # the bodies pass through
     assert all(len(f.hands) <= 1 for f in fused)
     # one hand stream: the fused palm is the truth's, within the performer's noise
-    err = [np.linalg.norm(f.hands[0].palm_position - truth[k // 2].hands[0].palm_position)
-           for k, f in enumerate(fused) if f.hands and truth[k // 2].hands]
-    assert len(err) > 400 and max(err) < 0.01
+    err = [np.linalg.norm(f.hands[0].palm_position - truth[k].hands[0].palm_position)
+           for k, f in enumerate(fused) if f.hands and truth[k].hands]
+    assert len(err) > 200 and max(err) < 0.01
     assert {h.hand_id for f in fused for h in f.hands} == {1}
 
 
@@ -219,3 +220,19 @@ async def test_a_sensor_that_cannot_be_reached_leaves_the_other_running(tmp_path
                for line in out)
     hands = [f for f in frames if isinstance(f, HandFrame)]
     assert len(frames) == 120 and all(len(f.hands) == 1 for f in hands)  # the bottom's alone
+
+
+def test_a_stalled_bottom_sensor_leaves_the_fused_hand_to_the_side_one(tmp_path):
+    rec = _sensor_recordings(tmp_path, limit=300)
+    short = tmp_path / "short.jsonl"
+    record(open_source(f"replay:{rec['bottom']}", frame="sensor"), short, limit=100)
+    cell = Cell.from_yaml(_cell(tmp_path, SENSORS))
+    out: list[str] = []
+    src = open_sources([f"bottom=replay:{short}", f"side=replay:{rec['side']}"], cell=cell,
+                       out=out.append)
+    frames = [f for f in src.iter_frames() if isinstance(f, HandFrame)]
+    last_bottom = max(f.timestamp for f in open_source(f"replay:{short}", frame="sensor")
+                      .iter_frames())
+    after = [f for f in frames if f.timestamp > last_bottom + 0.1]
+    assert len(after) > 100 and all(len(f.hands) == 1 for f in after)   # the side's alone
+    assert any("sensor bottom stalled" in line for line in out)

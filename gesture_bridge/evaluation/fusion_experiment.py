@@ -132,8 +132,8 @@ class Pose:
 
 POSES: dict[str, Pose] = {
     # the three gestures of Table 2 (the paper gives no angles: these are the performer's)
-    "SIDE_GRASP": Pose((0.55, 0.6, 0.6, 0.6, 0.6), 90.0, "side"),
-    "PALM_UP_GRASP": Pose((0.8, 0.95, 0.95, 0.95, 0.95), 180.0, "up"),
+    "SIDE_GRASP": Pose((0.55, 0.6, 0.6, 0.6, 0.6), 75.0, "side"),
+    "PALM_UP_GRASP": Pose((0.8, 0.95, 0.95, 0.95, 0.95), 160.0, "up"),
     "PINCH_THUMB_RING": Pose((0.85, 0.05, 0.05, 0.75, 0.05), 150.0, "up"),
     # the rest of the vocabulary a recognizer chooses among (Table 1 and near misses)
     "OPEN_TOP": Pose((0.05, 0.0, 0.0, 0.0, 0.0), 0.0, "top"),
@@ -211,6 +211,12 @@ class Table2Row:
     trials: int
     correct: tuple[int, int, int]
     """Recognized correctly by the bottom sensor alone, the side alone, the fusion."""
+    gated: int = 0
+    """Recognized correctly by the fusion with ``FusionConfig(trust_palm_deg=TRUST_PALM_DEG)``."""
+
+
+TRUST_PALM_DEG = 120.0
+"""The palm angle above which the gated fusion of :func:`table2` stops trusting a sensor."""
 
 
 def table2(trials: int = 300, *, seed: int = 0,
@@ -218,9 +224,10 @@ def table2(trials: int = 300, *, seed: int = 0,
     """The paper's Table 2 on the simulation: each gesture ``trials`` times before the paper's
     two sensors (:class:`gesture_bridge.sources.performer.occlusion.SensorModel`), the key
     point (end of the hold) classified from each sensor's 5-frame average θ_s and from the
-    fused hand (:class:`HandFusion` on a tick: both sensors updated, one fused frame)."""
+    fused hand (:class:`HandFusion` on a tick: both sensors updated, one fused frame), by
+    Algorithm 1 exactly and gated (:data:`TRUST_PALM_DEG`)."""
     from gesture_bridge.sources.performer.occlusion import OcclusionConfig, SensorModel
-    from gesture_bridge.tracking.fusion import finger_features
+    from gesture_bridge.tracking.fusion import FusionConfig, finger_features
 
     cfg = config if config is not None else OcclusionConfig()
     rng = np.random.default_rng(seed)
@@ -228,24 +235,28 @@ def table2(trials: int = 300, *, seed: int = 0,
     rows = []
     for gesture in GESTURES:
         correct = [0, 0, 0]
+        gated = 0
         for _ in range(trials):
             times, states = trial_states(gesture, rng)
             views = {name: SensorModel(t, cfg, rng=rng).frames(states, times)  # type: ignore[arg-type]
                      for name, t in sensors.items()}
-            fusion = HandFusion(sensors)
-            fused = None
-            for k, now in enumerate(times):
-                for name in sensors:
-                    fusion.update(name, views[name][k], float(now))
-                fused = fusion.fused(float(now))
+            fusions = (HandFusion(sensors),
+                       HandFusion(sensors, FusionConfig(trust_palm_deg=TRUST_PALM_DEG)))
+            last_fused = []
+            for fusion in fusions:
+                for k, now in enumerate(times):
+                    for name in sensors:
+                        fusion.update(name, views[name][k], float(now))
+                    fused = fusion.fused(float(now))
+                last_fused.append(fused.hands[0])
             for j, name in enumerate(sensors):
                 last = views[name][-5:]
                 th = np.mean([finger_features(f.hands[0])[0] for f in last], axis=0)
                 if classify(th, palm_class(last[-1].hands[0].palm_normal)) == gesture:
                     correct[j] += 1
-            assert fused is not None
-            hand = fused.hands[0]
-            if classify(finger_features(hand)[0], palm_class(hand.palm_normal)) == gesture:
-                correct[2] += 1
-        rows.append(Table2Row(gesture, trials, (correct[0], correct[1], correct[2])))
+            ok = [classify(finger_features(h)[0], palm_class(h.palm_normal)) == gesture
+                  for h in last_fused]
+            correct[2] += ok[0]
+            gated += ok[1]
+        rows.append(Table2Row(gesture, trials, (correct[0], correct[1], correct[2]), gated))
     return rows

@@ -8,7 +8,10 @@ and its ``name``, so its frames are labelled with that name and reach G through 
 run on their own clocks, each paced by its own stream.
 
 Two hand sources are fused (:class:`gesture_bridge.tracking.fusion.HandFusion`, the first
-named being the paper's B) into one hand stream before recognition; ``fuse`` names them
+named being the paper's B) into one hand stream before recognition: every frame of either
+updates the fusion, and a fused frame comes out on each frame of B (on the other's while B
+is stale), one fused hand per B frame as on the reading notes' tick, at half the cost of
+one per sensor frame; ``fuse`` names them
 when there are more, or ``none`` for no fusion. Body frames pass through, a fused source's
 too (the performer, and recordings of it, give both).
 A sensor that stalls is dropped by the fusion and taken back when it returns; one whose
@@ -168,8 +171,9 @@ class MultiSource(Source):
     def labels(self, value: list[GroundTruth]) -> None:
         pass  # Source.__init__ assigns []; the sources hold the labels
 
-    def _through(self, name: str, frame: TrackingFrame, now: float) -> TrackingFrame:
-        """``frame`` of source ``name`` as this source yields it: fused, or as it is."""
+    def _through(self, name: str, frame: TrackingFrame, now: float) -> TrackingFrame | None:
+        """``frame`` of source ``name`` as this source yields it: fused, as it is, or None
+        (taken into the fusion, the fused frame comes with B's)."""
         if self.fusion is None or name not in self.fusion.names:
             return frame
         if isinstance(frame, BodyFrame):
@@ -184,21 +188,30 @@ class MultiSource(Source):
                         "--fuse A,B, or --fuse none)")
             return frame
         self._bodies[name] = -1
-        out = self.fusion.push(name, frame, now)
-        for ev in self.fusion.events:
+        fusion = self.fusion
+        t = fusion.update(name, frame, now)
+        b = fusion.names[0]
+        out = (fusion.fused(t, arrival_ns=frame.arrival_ns)
+               if name == b or b not in fusion.live(t) else None)
+        for ev in fusion.events:
             what = ("stalled: fused hands come from the other sensor alone"
                     if ev.kind == "stale" else "is back in the fusion")
             self.out(f"[{ev.t:9.3f}] sensor {ev.sensor} {what}")
-        self.fusion.events.clear()
+        fusion.events.clear()
         return out
 
     def iter_frames(self) -> Iterator[TrackingFrame]:
         """Every source's frames merged by timestamp (the sensors' clocks taken as one, as
         for recordings made together), fused on those timestamps."""
-        iters = [((f.timestamp, k, name, f) for f in src.iter_frames())
-                 for k, (name, src) in enumerate(self.sources.items())]
+        def tagged(k: int, name: str, src: Source) -> Iterator[tuple]:
+            for f in src.iter_frames():
+                yield f.timestamp, k, name, f
+
+        iters = [tagged(k, name, src) for k, (name, src) in enumerate(self.sources.items())]
         for t, _, name, frame in heapq.merge(*iters, key=lambda x: (x[0], x[1])):
-            yield self._through(name, frame, t)
+            out = self._through(name, frame, t)
+            if out is not None:
+                yield out
 
     async def stream(
         self,
@@ -208,9 +221,11 @@ class MultiSource(Source):
         sleep: Callable[[float], Awaitable[object]] = asyncio.sleep,
     ) -> AsyncIterator[TrackingFrame]:
         """Each source's own stream (its own pace and clock) in a task; frames handed out as
-        they come, fused on their arrival times (on their timestamps when ``fast``: arrival
-        times then say nothing). A source that ends or fails is a feedback line; the
-        stream ends when all have."""
+        they come, the loop given a turn after each (so the recognizer and the link keep up
+        with two sensors' frames). Fused on their arrival times, read as seconds after the
+        first frame's timestamp, so that fused hands and passing bodies share one time
+        scale (on their own timestamps when ``fast``: arrival times then say nothing). A
+        source that ends or fails is a feedback line; the stream ends when all have."""
         queue: asyncio.Queue[tuple[str, TrackingFrame | None, str]] = asyncio.Queue(256)
 
         async def pump(name: str, src: Source) -> None:
@@ -225,6 +240,7 @@ class MultiSource(Source):
         tasks = [asyncio.create_task(pump(n, s), name=f"source {n}")
                  for n, s in self.sources.items()]
         live = len(tasks)
+        t0: tuple[float, int] | None = None
         try:
             while live:
                 name, frame, how = await queue.get()
@@ -235,8 +251,13 @@ class MultiSource(Source):
                         self.out(f"source {name} {how}; going on with "
                                  f"{', '.join(n for n in self.sources if n not in self.ended)}")
                     continue
-                now = frame.timestamp if fast else frame.arrival_ns * 1e-9
-                yield self._through(name, frame, now)
+                if t0 is None:
+                    t0 = (frame.timestamp, frame.arrival_ns)
+                now = frame.timestamp if fast else t0[0] + (frame.arrival_ns - t0[1]) * 1e-9
+                out = self._through(name, frame, now)
+                if out is not None:
+                    yield out
+                await asyncio.sleep(0)
         finally:
             for t in tasks:
                 t.cancel()

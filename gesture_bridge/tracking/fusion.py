@@ -138,10 +138,19 @@ class FusionConfig:
     stale_after: float = 0.1
     """A sensor silent for longer than this (s, caller's clock) is dropped until it returns."""
     extended_chord_deg: float = 40.0
+    trust_palm_deg: float | None = None
+    """None: Algorithm 1 exactly. A number: a sensor whose θ_p is above it (the palm turned
+    away: the paper's §2.1 has one sensor working well below 60°, finger occlusion near 90°,
+    palm occlusion near 180°) counts as STABLE for Algorithm 1 and the element actions, so
+    that a finger it flickers on or guesses cannot take the fused value from the sensor that
+    sees it (an extension of the paper, not its rule)."""
 
     def __post_init__(self) -> None:
         if self.window < 2:
             raise FusionError(f"FusionConfig.window must be >= 2, got {self.window}")
+        if self.trust_palm_deg is not None and not (0.0 < self.trust_palm_deg <= 180.0):
+            raise FusionError("FusionConfig.trust_palm_deg must be in (0, 180] or None, got "
+                              f"{self.trust_palm_deg!r}")
         for name in ("energy_threshold", "direction_hysteresis", "palm_hysteresis_deg",
                      "stale_after", "extended_chord_deg"):
             v = getattr(self, name)
@@ -597,6 +606,12 @@ class HandFusion:
         stat_s = ts.status if ts is not None else _NO_STATUS
         avg_b = tb.avg if tb is not None else _NO_VALUE
         avg_s = ts.avg if ts is not None else _NO_VALUE
+        limit = self.config.trust_palm_deg
+        if limit is not None:
+            if angles[b] > math.radians(limit):
+                stat_b = _NO_STATUS
+            if angles[s] > math.radians(limit):
+                stat_s = _NO_STATUS
         first = avg_b if palm == b else avg_s
         second = avg_s if palm == b else avg_b
         fallback = _finite_or(first, _finite_or(second, raw))

@@ -15,7 +15,8 @@ curled fingers). Its Fig. 8 shows what the SDK then reports: a thumb extended th
 2. **The SDK's guess** (:class:`SensorModel`, per finger): a tracked finger's reported curl
    follows the true one; an untracked one drifts from its last tracked value toward the
    SDK's prior pose (``prior_curl``, a relaxed open hand: thumb out) with time constant
-   ``tau`` (0.3 s), as the Leap's model fills in what it cannot see.
+   ``tau`` (1 s), as the Leap's model fills in what it cannot see; a finger on the edge of
+   visibility flickers between the two.
 3. **Noise**: a per-joint angle error growing with the palm angle θ_p, ``noise_deg`` at 0°
    to ``noise_deg_90`` at 90° and beyond (``occluded_noise_factor`` times that on an
    untracked finger), a *bias* drawn per finger for each :meth:`SensorModel.observe`
@@ -55,11 +56,15 @@ class OcclusionConfig:
     palm_forward: float = 0.005
     """The slab's centre ahead of the palm centre along d, m."""
     seen_fraction: float = 0.5
-    tau: float = 0.3
+    tau: float = 1.0
+    """s; the reading notes suggest 0.3 s, but a guess that fast is itself an element action
+    (its 5-frame variance above 0.0008 rad²) that Algorithm 1 trusts over the sensor that
+    sees the finger: the SDK's guess is slow and smooth."""
     prior_curl: tuple[float, ...] = (0.05, 0.35, 0.35, 0.35, 0.35)
     noise_deg: float = 1.0
     noise_deg_90: float = 5.0
-    occluded_noise_factor: float = 2.0
+    occluded_noise_factor: float = 1.0
+    """> 1 makes the error step when a finger is lost: a false element action (see tau)."""
     jitter_deg: float = 0.3
     joint_noise: float = 0.0001
     rate: float = 110.0
