@@ -840,8 +840,9 @@ class Plan:
     """Stop samples taken with the bus observer (the rest: STOP's reply only)."""
     fast_rate_hz: float = 1000.0
     """The servo loop's second run, on a config copy with this ``servo_rate_hz``."""
-    with_view: bool = False
-    """Also the load with the browser view attached (gesture_bridge_cli.bench.view_load)."""
+    with_view: str | None = None
+    """Also the load with the browser view attached (gesture_bridge_cli.bench.view_load):
+    ``browser`` with a headless Chromium showing it, ``nobrowser`` the view alone."""
 
 
 def parse_args(argv: Sequence[str] | None) -> Plan:
@@ -876,10 +877,10 @@ def parse_args(argv: Sequence[str] | None) -> Plan:
     ap.add_argument("--quick", action="store_true",
                     help="smoke run with few samples (fails only if nothing measured)")
     ap.add_argument("--json", metavar="FILE", help="also write the figures to FILE as JSON")
-    ap.add_argument("--with-view", action="store_true",
+    ap.add_argument("--with-view", nargs="?", const="browser", choices=["browser", "nobrowser"],
                     help="also run the load with gesture-bridge view attached (and a headless "
-                         "Chromium on it where installed): servo jitter with and without it, "
-                         "and the view's update rate")
+                         "Chromium on it where installed, unless nobrowser): servo jitter with "
+                         "and without it, and the view's update rate")
     a = ap.parse_args(argv)
     samples = a.samples if a.samples is not None else (500 if a.quick else REQUIRED_SAMPLES)
     other = a.other_samples if a.other_samples is not None else (200 if a.quick else 1000)
@@ -1001,7 +1002,8 @@ def run_mode(plan: Plan, mode: str, echo_port: int, workdir: str) -> ModeResult:
 
             print("load with the view attached", file=sys.stderr, flush=True)
             loaded, fig = measure_with_view(lambda label: measure_load(
-                rig, LOAD_CLIENTS, LOAD_RATE_HZ, plan.load_seconds, label), rig.port)
+                rig, LOAD_CLIENTS, LOAD_RATE_HZ, plan.load_seconds, label), rig.port,
+                browser=plan.with_view == "browser")
             res.loads.append(loaded)
             res.view_lines = view_lines(res.loads[0], loaded, fig)
     except Exception as e:  # noqa: BLE001 - reported in the table

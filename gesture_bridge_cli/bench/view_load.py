@@ -47,6 +47,8 @@ class ViewFigures:
     painted: int = 0
     browser: bool = False
     """A headless Chromium showed the page meanwhile."""
+    cpu_share: float = float("nan")
+    """The view process's CPU seconds per second over the window (1.0: one core)."""
     last_stats: str = ""
     """The view's own line (its drop counts) at the end of the window."""
     lines: list[tuple[float, str]] = field(default_factory=list)
@@ -143,15 +145,29 @@ class ViewLoad:
         return None
 
 
-def measure_with_view(measure: Callable[[str], Any], port: int) -> tuple[Any, ViewFigures]:
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process so far (Linux /proc)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return float("nan")
+
+
+def measure_with_view(measure: Callable[[str], Any], port: int, *,
+                      browser: bool = True) -> tuple[Any, ViewFigures]:
     """``measure(label)`` (one load window) with the view attached; its result, and the
     view's figures over that window."""
-    with ViewLoad(port) as view:
+    with ViewLoad(port, browser=browser) as view:
         time.sleep(2.0)  # a stats print before the window
         a = view.painted_at()
+        assert view._proc is not None
+        cpu0, w0 = _cpu_s(view._proc.pid), time.monotonic()
         result = measure("with the view attached"
                          + (" and a headless Chromium showing it" if view.figures.browser
-                            else " (no browser: Chromium not installed)"))
+                            else " (no browser)"))
+        view.figures.cpu_share = (_cpu_s(view._proc.pid) - cpu0) / (time.monotonic() - w0)
         time.sleep(1.5)  # and one after it
         b = view.painted_at()
         fig = view.figures
@@ -178,7 +194,8 @@ def view_lines(without: Any, with_view: Any, fig: ViewFigures) -> list[str]:
                    f"({change * 100:+.1f} %; goal within {JITTER_GOAL * 100:.0f} %: {ok})")
     rate_ok = "yes" if fig.rate_hz >= VIEW_RATE_GOAL_HZ else "no"
     out.append(f"  view updates: {fig.rate_hz:.1f} /s over the load window ({fig.painted} "
-               f"painted; goal >= {VIEW_RATE_GOAL_HZ:g} /s: {rate_ok}); browser attached: "
+               f"painted; goal >= {VIEW_RATE_GOAL_HZ:g} /s: {rate_ok}); view process CPU "
+               f"{fig.cpu_share * 100:.1f} % of a core; browser attached: "
                f"{'yes' if fig.browser else 'no'}")
     if fig.last_stats:
         out.append(f"  view's own counts: {fig.last_stats.removeprefix('view: ')}")
