@@ -9,6 +9,7 @@ wall time is noisy). foxglove-sdk compresses on its own threads, so its process 
 counts those too.
 
     python tools/bench_mcap_write.py --messages 60000
+    python tools/bench_mcap_write.py --recorder     # gesture-bridge's recorder, per frame
 
 Only the standard library and the two writers are imported, so it runs in any venv that has
 them (foxglove-sdk is not a dependency of gesture-bridge: ``pip install foxglove-sdk`` in a
@@ -72,12 +73,50 @@ def bench_foxglove(path: str, payloads: list[bytes]) -> None:
             ch.log(data, log_time=i * 9_090_909)
 
 
+def bench_recorder(repeat: int) -> int:
+    from pathlib import Path
+
+    from gesture_bridge.frames import HandFrame
+    from gesture_bridge.recording import McapRecorder
+    from gesture_bridge.sources import open_source
+    from gesture_bridge.sources.replay import _Writer
+
+    script = Path(__file__).resolve().parents[1] / "vocabularies" / "scripts" / "demo_all.yaml"
+    src = open_source(f"synthetic:{script}")
+    frames = list(src.iter_frames())
+    hands = [f for f in frames if isinstance(f, HandFrame) and f.hands]
+    bodies = [f for f in frames if not isinstance(f, HandFrame)]
+    print(f"{len(hands)} hand frames with a hand, {len(bodies)} body frames (demo_all)")
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, sample in (("hand frame", hands), ("body frame", bodies)):
+            for name in ("McapRecorder", "JSON Lines"):
+                best = float("inf")
+                for _ in range(repeat):
+                    path = Path(tmp) / ("x.mcap" if name == "McapRecorder" else "x.jsonl")
+                    c0 = time.process_time()
+                    w = (McapRecorder(path, block=True) if name == "McapRecorder"
+                         else _Writer(path, src, None))
+                    for f in sample:
+                        w.frame(f)
+                    w.close()
+                    best = min(best, time.process_time() - c0)
+                print(f"{name:13s} {label}: {best / len(sample) * 1e6:6.1f} us CPU each "
+                      f"(both threads), {os.path.getsize(path) / len(sample):6.0f} B each")
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--messages", type=int, default=60_000,
                     help="messages per writer (default 60000: 9 min of Leap frames)")
     ap.add_argument("--repeat", type=int, default=3, help="runs per writer; the best is shown")
+    ap.add_argument("--recorder", action="store_true",
+                    help="instead: CPU per frame of gesture-bridge's McapRecorder (raw frame "
+                         "+ scene entities, encoded, chunked, compressed) and of the JSON "
+                         "Lines writer, on the synthetic performer's frames (needs the project)")
     args = ap.parse_args()
+    if args.recorder:
+        return bench_recorder(args.repeat)
     rng = random.Random(1)
     payloads = [hand_frame_payload(i, rng) for i in range(args.messages)]
     mb = sum(map(len, payloads)) / 1e6

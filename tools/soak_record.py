@@ -3,16 +3,18 @@
 A synthetic performer (body at 30 Hz as a Kinect, hands at ~110 Hz as a Leap, both for the
 whole session) does body postures and hand swipes over and over for ``--minutes``, paced at
 the sensor timestamps, through a real controller (body and hand vocabularies) against a
-real decoder started in this process, with ``controller --record``: frames, gesture events,
-commands and their replies, feedback, and the decoder's STATE stream (a monitor session at
-``--state-rate``). Then:
+real decoder in its own process (``gesture-bridge decoder``), with ``controller --record``:
+frames, gesture events, commands and their replies, feedback, and the decoder's STATE
+stream (a monitor session at ``--state-rate``). Then:
 
 - the file through the mcap library's reader (chunk CRCs checked): messages per topic, no
   gap in any channel's sequence numbers, the recorder's own drop count 0;
 - every frame the source made is in the file, bit for bit (``replay:FILE.mcap`` against a
   fresh pass of the performer), and every command the controller sent;
 - with ``--replay-commands``, the recording replayed through the controller again (as fast
-  as possible) gives the live run's commands.
+  as possible) gives the live run's commands (judged when neither run dropped frames: the
+  controller's frame topics are lossy, and a controller that falls behind the sensors on a
+  loaded host recognizes from fewer frames than the file holds).
 
     python tools/soak_record.py --minutes 10
     python tools/soak_record.py --minutes 2 --replay-commands
@@ -29,6 +31,7 @@ import itertools
 import json
 import math
 import os
+import socket
 import sys
 import tempfile
 import time
@@ -66,8 +69,13 @@ def session_script(minutes: float, seed: int = 7) -> str:
     return "\n".join(head + one * rounds) + "\n"
 
 
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
 async def soak(args: argparse.Namespace, work: Path) -> int:
-    from decoder.daemon import DecoderDaemon, DecoderOptions
     from gesture_bridge.controller import ControllerDaemon, ControllerOptions
     from gesture_bridge.frames import frame_to_dict
     from gesture_bridge.recording import check_recording
@@ -76,19 +84,28 @@ async def soak(args: argparse.Namespace, work: Path) -> int:
     script = work / "session.yaml"
     script.write_text(session_script(args.minutes))
     out = Path(args.output) if args.output else work / "session.mcap"
-    decoder = DecoderDaemon(DecoderOptions(robot="baxter", port=0,
-                                           can_channel=f"soak-record-{os.getpid()}"))
-    await decoder.start()
+    port = _free_port()
+    decoder = await asyncio.create_subprocess_exec(  # its own process, as deployed
+        sys.executable, "-m", "gesture_bridge_cli", "decoder", "--port", str(port),
+        stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.STDOUT,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"})
     try:
+        banner = await asyncio.wait_for(decoder.stdout.readline(), 120)
+        if b"listening on" not in banner:
+            print(f"the decoder did not start: {banner.decode(errors='replace')}")
+            return 1
         options = ControllerOptions(vocabularies=[str(v) for v in VOCABULARIES],
                                     source=f"synthetic:{script}",
-                                    decoder=f"127.0.0.1:{decoder.port}", enable=True,
+                                    decoder=f"127.0.0.1:{port}", enable=True,
                                     record=None if args.without_recorder else str(out))
         ctl = ControllerDaemon(options, out=lambda line: None)
         if args.without_recorder:  # the baseline: the controller's own drops, unrecorded
+            w0, c0 = time.perf_counter(), time.process_time()
             live = await ctl.run()
-            print(f"without the recorder: {live.frames} frames, frames dropped by the "
-                  f"controller {live.dropped_frames}, {live.commands_seen} commands")
+            print(f"without the recorder: wall {time.perf_counter() - w0:.1f} s, CPU "
+                  f"{time.process_time() - c0:.1f} s of this process; {live.frames} frames, "
+                  f"frames dropped by the controller {live.dropped_frames}, "
+                  f"{live.commands_seen} commands")
             return 0
         ctl.observers[0].monitor.rate = args.state_rate
         recorder = ctl.observers[0].recorder
@@ -104,7 +121,8 @@ async def soak(args: argparse.Namespace, work: Path) -> int:
                                   decoder=options.decoder, enable=True, fast=True),
                 out=lambda line: None).run()
     finally:
-        await decoder.close()
+        decoder.terminate()
+        await decoder.wait()
 
     c1 = time.process_time()
     check = check_recording(out)
@@ -118,8 +136,8 @@ async def soak(args: argparse.Namespace, work: Path) -> int:
                if a is not None and b is not None and frame_to_dict(a) == frame_to_dict(b))
     replay_cpu = time.process_time() - c2
     size = out.stat().st_size
-    print(f"\nlive run: wall {wall:.1f} s, CPU {cpu:.1f} s of this process (decoder, "
-          f"controller and recorder); {live.frames} frames, {live.events_seen} gesture "
+    print(f"\nlive run: wall {wall:.1f} s, CPU {cpu:.1f} s of this process (controller "
+          f"and recorder); {live.frames} frames, {live.events_seen} gesture "
           f"events, {live.commands_seen} commands, frames dropped by the controller "
           f"{live.dropped_frames}")
     print(f"file: {size / 1e6:.1f} MB, {sum(counts.values())} messages; read back with CRCs "
@@ -139,8 +157,15 @@ async def soak(args: argparse.Namespace, work: Path) -> int:
             return [(round(x.command.t, 6), x.command.line) for x in r.commands]
         same_cmds = cmds(replay_report) == cmds(live)
         print(f"replayed through the controller: {replay_report.commands_seen} commands, "
-              f"{'the same as' if same_cmds else 'DIFFERENT from'} the live run's")
-        ok = ok and same_cmds
+              f"{'the same as' if same_cmds else 'different from'} the live run's")
+        if live.dropped_frames or replay_report.dropped_frames:
+            # the controller's own frame topics are lossy: a run that fell behind the
+            # sensors (a loaded host) recognized from fewer frames than the file holds
+            print(f"  not comparable: the controller dropped {live.dropped_frames} frames "
+                  f"live and {replay_report.dropped_frames} on replay (it fell behind the "
+                  "sensors; the recording holds every frame)")
+        else:
+            ok = ok and same_cmds
     print(json.dumps({"soak_record": {
         "minutes": args.minutes, "wall_s": round(wall, 1), "cpu_s": round(cpu, 1),
         "frames": live.frames, "messages": sum(counts.values()), "bytes": size,
