@@ -442,3 +442,22 @@ def test_eval_fusion_bench_prints_the_cost_per_pair_with_its_command(capsys):
     assert report["command"] == "python tools/eval_fusion.py --bench --pairs 40 --json"
     assert report["cpu_us_per_pair"]["push"]["p50"] > 0.0
     assert report["cpu_us_per_pair"]["tick"]["p50"] > 0.0
+
+
+def test_the_palm_gate_keeps_a_sensor_facing_away_from_taking_the_fused_value():
+    # the bottom sensor (palm turned 150 deg away) sees the index "close" while the side
+    # sensor (facing the palm) sees it still: Algorithm 1 takes the moving one, the gate not
+    t, curl = _close_and_open()
+    n = 90
+    moving = sim.hand_frames(_states(curl[:n], 150.0), t[:n])
+    still = sim.hand_frames(_states(np.zeros(n), 150.0), t[:n])
+    index = FEATURES.index("theta_s_index")
+    out = {}
+    for gate in (None, 120.0):
+        fusion = HandFusion(SENSORS, FusionConfig(trust_palm_deg=gate))
+        fused, _ = _feed(fusion, {"bottom": moving, "side": still})
+        out[gate] = math.degrees(finger_features(fused[-1].hands[0])[0][index])
+    assert out[None] > 100.0                       # the paper's rule: B moving, S stable -> B
+    assert out[120.0] == pytest.approx(0.0, abs=1e-6)
+    with pytest.raises(FusionError, match="trust_palm_deg"):
+        FusionConfig(trust_palm_deg=0.0)
