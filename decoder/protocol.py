@@ -159,9 +159,12 @@ class Jog(Request):
 
 @dataclass(frozen=True, slots=True)
 class Halt(Request):
-    """Category 2 stop: decelerate and hold, drives stay on."""
+    """Category 2 stop: decelerate and hold, drives stay on. ``arm``: that arm only (its
+    jog or servo target, its gripper, a plan it takes part in); None (or ``arm=both``):
+    every arm."""
 
     VERB: ClassVar[str] = "HALT"
+    arm: str | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -537,6 +540,20 @@ def _p_hello(a: _Args) -> Request:
     return Hello(seq=a.seq, role=role, token=token, proto=proto)
 
 
+def _p_halt(a: _Args) -> Request:
+    raw = a.pop("arm")
+    arm = None if raw is None else a.name("arm=", raw)
+    a.done()
+    return Halt(seq=a.seq, arm=None if arm == ARMS_BOTH else arm)
+
+
+def touches_arm(req: Request, arm: str | None) -> bool:
+    """Whether ``req`` concerns ``arm`` (None: every arm): a request of no arm, of both
+    arms (``arm=both``, a bimanual primitive) or of that one."""
+    own = getattr(req, "arm", None)
+    return arm is None or own in (None, ARMS_BOTH) or own == arm
+
+
 def _p_jog(a: _Args) -> Request:
     arm = a.name("arm=", a.pop("arm"))
     axis = a.choice("axis", AXES)
@@ -669,7 +686,7 @@ _PARSERS = {
     "PING": _p_simple(Ping),
     "STATE": _p_simple(State),
     "JOG": _p_jog,
-    "HALT": _p_simple(Halt),
+    "HALT": _p_halt,
     "STOP": _p_simple(Stop),
     "ENABLE": _p_simple(Enable),
     "SPEED": _p_speed,
@@ -696,6 +713,9 @@ def format_request(req: Request) -> str:
         parts.append(f"role={req.role}")
         if req.token is not None:
             parts.append(f"token={req.token}")
+    elif isinstance(req, Halt):
+        if req.arm is not None:
+            parts.append(f"arm={req.arm}")
     elif isinstance(req, Jog):
         parts += [f"arm={req.arm}", f"axis={req.axis}"]
         if req.frame is not None:

@@ -387,15 +387,19 @@ class Robot:
         self._start_streamed("SERVO", apply)
         return clamped
 
-    def halt(self) -> None:
-        """Category 2 stop: decelerate within the configured distance and hold, drives on.
-
-        A plan being planned when HALT comes is void (:meth:`run_plan` refuses it).
-        """
+    def halt(self, arm: str | None = None) -> None:
+        """Category 2 stop: decelerate within the configured distance and hold, drives on
+        (``arm``: that arm only). A plan being planned when HALT comes is void
+        (:meth:`run_plan` refuses it). An unknown ``arm`` halts every arm, then raises
+        RobotError(BAD_ARG)."""
+        known = arm is None or arm in self.config.arms
         with self._lock:
             self._epoch += 1
-            self.servo.halt()
+            self.servo.halt(arm if known else None)
             self._halting = self.servo.is_moving()
+        if not known:
+            raise RobotError(ErrorCode.BAD_ARG, f"HALT: unknown arm {arm!r} (this robot has "
+                             f"{'|'.join(self.arm_names)}); every arm halted")
 
     def stop(self) -> None:
         """Category 0 stop: "disable voltage" to every drive, sent from this thread, now.

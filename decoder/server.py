@@ -269,8 +269,10 @@ class Connection:
         self.queue.append(item)
         self.queued.set()
 
-    def cancel(self, kinds: tuple[type, ...], why: str, *, in_place: bool) -> list[p.Err]:
-        """Cancel every waiting request of these kinds (``ERR STATE why``). ``in_place``
+    def cancel(self, kinds: tuple[type, ...], why: str, *, in_place: bool,
+               arm: str | None = None) -> list[p.Err]:
+        """Cancel every waiting request of these kinds (``ERR STATE why``; ``arm``: only
+        those that concern it, :func:`decoder.protocol.touches_arm`). ``in_place``
         (another connection's STOP or HALT): each reply takes its request's place in the
         queue, so this connection's replies keep their order and none is lost when it
         closes before that STOP is confirmed; returns nothing. Otherwise (the preempting
@@ -281,7 +283,7 @@ class Connection:
         keep: deque[p.Request | p.Err] = deque()
         cancelled = []
         for item in self.queue:
-            if isinstance(item, kinds):
+            if isinstance(item, kinds) and p.touches_arm(item, arm):
                 err = p.Err(item.seq, p.ErrorCode.STATE, f"{item.VERB}: {why}")
                 if in_place:
                     keep.append(err)
@@ -621,11 +623,15 @@ class DecoderServer:
         stop = isinstance(req, p.Stop)
         why = f"cancelled by {req.VERB} from session {conn.session.session_id}"
         kinds = _CANCELLED_BY_STOP if stop else _CANCELLED_BY_HALT
-        cancelled = [(other, other.cancel(kinds, why, in_place=other is not conn))
+        arm = None if stop else req.arm
+        cancelled = [(other, other.cancel(kinds, why, in_place=other is not conn, arm=arm))
                      for other in list(self.connections.values())]
         if not stop:
-            self.robot.halt()
-            conn.send(p.Ok(req.seq))
+            try:
+                self.robot.halt(arm)
+                conn.send(p.Ok(req.seq))
+            except RobotError as e:  # an unknown arm: every arm halted
+                conn.send(p.Err(req.seq, e.code, e.message))
             _send_all(cancelled)
             return None
         try:

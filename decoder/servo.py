@@ -615,26 +615,31 @@ class ServoLoop:
         grip.target = q.copy()
         grip.deadline = deadline
 
-    def halt(self) -> None:
-        """Category 2 stop of every arm: end the jogs and decelerate so that each TCP stops
-        within ``limits.halt_distance``, then hold. Running plans decelerate along their path
-        (module docstring) and end with ``ABORTED reason=halt`` once still."""
+    def halt(self, arm: str | None = None) -> None:
+        """Category 2 stop of every arm (or of ``arm`` alone: a plan it takes part in
+        halts with it): end the jogs and decelerate so that each TCP stops within
+        ``limits.halt_distance``, then hold. Running plans decelerate along their path
+        (module docstring) and end with ``ABORTED reason=halt`` once still. JogError for
+        an unknown ``arm`` (nothing halted)."""
+        if arm is not None and arm not in self._arms:
+            raise JogError(f"unknown arm {arm!r} (arms: {', '.join(self._arms)})")
         self.version += 1
         for run in self._runs:
-            if not run.halting:
+            if not run.halting and (arm is None or arm in run.plan.arms):
                 self._halt_plan(run)
         for grip in self._grips.values():
-            grip.target = None  # fingers stop where they are (no inertia in the model)
-        for arm in self._arms.values():
-            if arm.name in self._busy:
+            if arm is None or grip.arm == arm:
+                grip.target = None  # fingers stop where they are (no inertia in the model)
+        for a in self._arms.values():
+            if a.name in self._busy or (arm is not None and a.name != arm):
                 continue
-            arm.jog = None
-            arm.servo = None
-            if arm.at_rest:
+            a.jog = None
+            a.servo = None
+            if a.at_rest:
                 continue
-            arm.halting = True
-            v = float(np.linalg.norm(arm.twist[:3]))
-            arm.halt_lin_accel = max(
+            a.halting = True
+            v = float(np.linalg.norm(a.twist[:3]))
+            a.halt_lin_accel = max(
                 self._a_lin, v * v / (2.0 * _HALT_DISTANCE_SAFETY * self._halt_distance)
             )
 

@@ -34,6 +34,8 @@ def err(line: bytes | str) -> p.ProtocolError:
      p.Jog(seq=7, arm="both", axis="-rz", frame="tool", speed=0.5, ttl=0.2)),
     ("JOG   axis=+y    arm=right  ", p.Jog(arm="right", axis="+y")),
     ("HALT", p.Halt()),
+    ("3 halt arm=Left", p.Halt(seq=3, arm="left")),
+    ("HALT arm=both", p.Halt()),
     ("STOP", p.Stop()),
     ("ENABLE", p.Enable()),
     ("SPEED 0.2", p.Speed(value=0.2)),
@@ -98,6 +100,11 @@ def test_verbs_are_the_v1_core_set():
     ("HELLO proto=2", ErrorCode.BAD_ARG, "proto='2'", None),
     ("HELLO role=control role=monitor", ErrorCode.BAD_ARG, "role= given twice", None),
     ("HELLO extra", ErrorCode.BAD_ARG, "unexpected argument 'extra'", None),
+    ("4 HALT left", ErrorCode.BAD_ARG, "HALT: unexpected argument 'left'", 4),
+    ("HALT arm=", ErrorCode.BAD_ARG, "HALT: arm= '' is not a name", None),
+    ("HALT arm=l-eft", ErrorCode.BAD_ARG, "arm= 'l-eft' is not a name", None),
+    ("HALT arm=left arm=right", ErrorCode.BAD_ARG, "HALT: arm= given twice", None),
+    ("HALT arm=left now=1", ErrorCode.BAD_ARG, "HALT: unknown option now=", None),
     ("PING now", ErrorCode.BAD_ARG, "unexpected argument 'now'", None),
     ("STOP please=1", ErrorCode.BAD_ARG, "unknown option please=", None),
     ("4 JOG axis=+x", ErrorCode.BAD_ARG, "missing arm=", 4),
@@ -242,7 +249,8 @@ def frames(draw):
 requests = st.one_of(
     st.builds(p.Hello, seq=seqs, role=st.sampled_from(p.ROLES),
               token=st.none() | st.from_regex(r"[!-~]{1,40}", fullmatch=True)),
-    st.builds(p.Ping, seq=seqs), st.builds(p.State, seq=seqs), st.builds(p.Halt, seq=seqs),
+    st.builds(p.Ping, seq=seqs), st.builds(p.State, seq=seqs),
+    st.builds(p.Halt, seq=seqs, arm=st.none() | names.filter(lambda n: n != "both")),
     st.builds(p.Stop, seq=seqs), st.builds(p.Enable, seq=seqs), st.builds(p.Quit, seq=seqs),
     st.builds(p.Jog, seq=seqs, arm=names, axis=st.sampled_from(p.AXES),
               frame=st.none() | names, speed=unit,
@@ -361,3 +369,12 @@ def test_peek_verb_never_raises_and_agrees_with_the_parser_on_stop(data):
         return
     if isinstance(req, p.Stop):
         assert verb == "STOP"  # a STOP is never taken for something the rate limiter drops
+
+
+def test_touches_arm_says_which_requests_a_per_arm_halt_cancels():
+    assert p.touches_arm(p.Servo(arm="left", grip=0.0), "left")
+    assert not p.touches_arm(p.Servo(arm="right", grip=0.0), "left")
+    assert p.touches_arm(p.Jog(arm="both", axis="+x"), "left")
+    assert p.touches_arm(p.BiApproach(), "right")  # bimanual: both arms
+    assert not p.touches_arm(p.Move(arm="left"), "right")
+    assert p.touches_arm(p.Move(arm="left"), None)  # a plain HALT: every arm

@@ -334,6 +334,27 @@ def test_halt_stops_within_the_halt_distance_and_holds(halt_distance: float) -> 
     assert servo.step(10.5).moving  # a jog resumes motion after a halt
 
 
+def test_halt_of_one_arm_stops_it_within_the_halt_distance_and_leaves_the_other_going(
+) -> None:
+    model = robot("baxter")
+    servo = servo_for("baxter", 1.0)
+    servo.set_jog(JogCommand("left", axis("+x"), "base", 1.0, 10.0))
+    servo.set_jog(JogCommand("right", axis("-x"), "base", 1.0, 10.0))
+    steps = [servo.step(k * servo.period) for k in range(1, 181)]
+    q_halt = steps[-1].q_setpoint
+    servo.halt("left")
+    tail = [servo.step((180 + k) * servo.period) for k in range(1, 251)]
+    left = np.linalg.norm(pose(model, tail[-1].q_setpoint, "left")[0]
+                          - pose(model, q_halt, "left")[0])
+    assert left <= model.config.limits.halt_distance
+    assert [e.arm for e in events(tail, HALT_COMPLETE)] == ["left"]
+    right = np.linalg.norm(pose(model, tail[-1].q_setpoint, "right")[0]
+                           - pose(model, tail[-2].q_setpoint, "right")[0]) / servo.period
+    assert right == pytest.approx(0.25, rel=1e-3)  # still jogging at full speed
+    with pytest.raises(JogError, match="unknown arm 'middle'"):
+        servo.halt("middle")
+
+
 def test_halt_at_rest_emits_nothing() -> None:
     servo = servo_for("ur5")
     servo.halt()

@@ -1,6 +1,8 @@
 """Teleoperation end to end: the performer's hand → filter → teleop machine → SERVO over the
 link → a real decoder (Baxter, simulated drives). The tool follows the mapped path; a hand
-lost past the grace time halts; the STOP gesture during teleop switches the drives off."""
+lost past the grace time halts; the STOP gesture during teleop switches the drives off;
+``HALT arm=A`` halts that arm alone. One decoder serves the module (each test starts by
+enabling it, halting it and setting the override to 1)."""
 
 from __future__ import annotations
 
@@ -9,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import LineClient, tcp
+import pytest_asyncio
+from conftest import LineClient, tcp, unique_channel
 
 from decoder import protocol as p
 from gesture_bridge.control.teleop import LEAP_TO_ROBOT, fit_map
@@ -19,7 +22,8 @@ from gesture_bridge.sources.performer import Performer
 from gesture_bridge.sources.performer.script import load_script
 from gesture_bridge.tracking.calibration import LEAP_TO_G
 
-pytestmark = pytest.mark.e2e  # real sockets, a whole decoder
+pytestmark = [pytest.mark.e2e,  # real sockets, a whole decoder
+              pytest.mark.asyncio(loop_scope="module")]
 
 ROOT = Path(__file__).resolve().parents[1]
 TELEOP = ROOT / "vocabularies" / "teleop.yaml"
@@ -33,10 +37,24 @@ def script(tmp_path: Path, steps: str) -> Path:
     return path
 
 
+@pytest_asyncio.fixture(scope="module", loop_scope="module")
+async def decoder():
+    """One decoder (Baxter) for the module: starting one costs more than a test."""
+    from decoder.daemon import DecoderDaemon, DecoderOptions
+
+    d = DecoderDaemon(DecoderOptions(robot="baxter", port=0, can_channel=unique_channel()))
+    await d.start()
+    yield d
+    await d.close()
+
+
 async def full_speed(port: int) -> None:
-    """Override 1: the cap is 250 mm/s (the default 20 % would hold the tool back)."""
+    """Drives on, every arm halted, override 1: the cap is 250 mm/s (the default 20 % would
+    hold the tool back)."""
     c = await LineClient.connect(port)
     await c.ok("HELLO role=control")
+    await c.ok("ENABLE")
+    await c.ok("HALT")
     await c.ok("SPEED 1")
     await c.request("QUIT")
     await c.close()
@@ -101,7 +119,7 @@ async def test_losing_the_hand_halts_the_arm(decoder, tmp_path):
     lines: list[str] = []
     ctl, report = await run(decoder.port, path, lines)
     away = next(lab for lab in ctl.source.labels if lab.gesture == "away")
-    halts = [r for r in report.commands if r.teleop and r.command.line == "HALT"]
+    halts = [r for r in report.commands if r.teleop and r.command.line == "HALT arm=left"]
     assert halts and halts[0].ok, lines
     # out of view at away.start: the HALT 300 ms (the grace) after the last frame of the hand,
     # within a few frames
@@ -124,3 +142,37 @@ async def test_stop_during_teleop_switches_the_drives_off(decoder, tmp_path):
     await mon.ok("HELLO role=monitor")
     assert (await mon.ok("STATE"))["drives"] == "disabled"
     await mon.close()
+
+
+async def test_halt_of_one_arm_leaves_the_other_arm_servoing(decoder):
+    """Two arms servoed; ``HALT arm=left``: the left arm comes to rest, the right one goes on
+    (its SERVO is not cancelled: it reaches its target); a plain HALT halts both."""
+    await full_speed(decoder.port)
+    c = await LineClient.connect(decoder.port)
+    await c.ok("HELLO role=control")
+    st = await settled(c)
+    left, right = np.array(tcp(st)[:3]), np.array(tcp(st, "right")[:3])
+    goal_l, goal_r = left + [0.0, 0.0, 0.08], right + [0.0, 0.0, 0.08]
+
+    def servo(arm: str, goal: np.ndarray) -> str:
+        return f"SERVO arm={arm} {goal[0]:.6f} {goal[1]:.6f} {goal[2]:.6f} ttl=2"
+
+    await c.ok(servo("left", goal_l))
+    await c.ok(servo("right", goal_r))
+    await asyncio.sleep(0.1)
+    await c.ok("HALT arm=left")
+    halted = np.array(tcp(await settled(c))[:3])
+    st = await c.ok(servo("right", goal_r))  # still servoing: a refresh is no new start
+    for _ in range(100):
+        st = await c.ok("STATE")
+        if np.linalg.norm(np.array(tcp(st, "right")[:3]) - goal_r) < 1e-3:
+            break
+        await asyncio.sleep(0.05)
+    assert np.linalg.norm(np.array(tcp(st, "right")[:3]) - goal_r) < 1e-3
+    now_l = np.array(tcp(st)[:3])
+    assert np.linalg.norm(now_l - halted) < 1e-4   # the left arm held where it halted
+    assert np.linalg.norm(halted - goal_l) > 0.02  # ... short of its target
+    reply = await c.request("HALT arm=middle")
+    assert reply.startswith("- ERR BAD_ARG") and "'middle'" in reply, reply
+    await c.request("QUIT")
+    await c.close()

@@ -97,7 +97,7 @@ def test_releasing_the_clutch_halts_at_once():
     m = engaged()
     m.on_frame(frame(0.02, hand(x=0.01)))
     [halt] = m.on_event(clutch(0.03, "end"))
-    assert (halt.line, halt.kind) == ("HALT", "halt") and m.state("left") == "idle"
+    assert (halt.line, halt.kind) == ("HALT arm=left", "halt") and m.state("left") == "idle"
     assert m.on_frame(frame(0.04, hand(x=0.02))) == []
 
 
@@ -108,7 +108,7 @@ def test_a_hand_lost_longer_than_the_grace_time_halts():
     assert m.on_frame(frame(0.30, )) == []       # 0.28 s without the hand: within grace
     assert m.state("left") == "engaged"
     [halt] = m.on_frame(frame(0.33, ))           # 0.31 s: halt, once
-    assert halt.line == "HALT" and m.state("left") == "idle"
+    assert halt.line == "HALT arm=left" and m.state("left") == "idle"
     assert m.on_frame(frame(0.34, )) == []
     assert m.on_frame(frame(0.35, hand(x=0.01))) == []  # back: nothing without a new clutch
 
@@ -129,11 +129,11 @@ def test_a_refused_servo_or_a_lost_one_halts():
     m = engaged()
     [cmd] = m.on_frame(frame(0.02, hand(x=0.01)))
     [halt] = m.on_reply(cmd, p.Err(2, p.ErrorCode.LIMIT, "SERVO: no"))
-    assert halt.line == "HALT" and m.state("left") == "idle"
+    assert halt.line == "HALT arm=left" and m.state("left") == "idle"
     m = engaged()
     [cmd] = m.on_frame(frame(0.02, hand(x=0.01)))
     [halt] = m.on_lost(cmd, "no reply within 0.5 s")
-    assert halt.line == "HALT" and m.state("left") == "idle"
+    assert halt.line == "HALT arm=left" and m.state("left") == "idle"
     m = Teleop([TeleopSpec("TELEOP", "CLUTCH")], arm="left")   # the STATE lost: not engaged
     [ask] = m.on_event(clutch(0.0))
     assert m.on_lost(ask, "connection lost") == [] and m.state("left") == "idle"
@@ -162,11 +162,14 @@ def test_two_hands_drive_the_two_arms_at_once():
     assert by_arm["right"].xyz[2] == pytest.approx(0.1 - 10 / 150, abs=1e-6)
     right_cmd = next(c for c in cmds if servo(c).arm == "right")
     [halt] = m.on_event(clutch(0.03, "end", side="left"))
-    assert halt.line == "HALT" and m.state("left") == "idle" and m.state("right") == "engaged"
-    # the HALT cancels the right arm's SERVO in flight (ERR STATE): that ends nothing
-    assert m.on_reply(right_cmd, p.Err(3, p.ErrorCode.STATE, "SERVO: halted")) == []
+    assert halt.line == "HALT arm=left" and m.state("left") == "idle"
+    assert m.state("right") == "engaged"  # the left arm's HALT leaves the right arm going
+    assert m.on_reply(right_cmd, p.Ok(3)) == []
     [cmd] = m.on_frame(frame(0.04, hand("right", x=0.1, z=0.24)))
     assert servo(cmd).arm == "right"
+    # a SERVO refused (someone else's HALT cancelled it) ends that arm's teleop too
+    [halt] = m.on_reply(cmd, p.Err(4, p.ErrorCode.STATE, "SERVO: cancelled by HALT"))
+    assert halt.line == "HALT arm=right" and m.state("right") == "idle"
 
 
 def test_one_arm_is_driven_by_one_hand():

@@ -109,20 +109,21 @@ MUTANTS: tuple[Mutant, ...] = (
            (f"{PREEMPTS}::test_a_halt_while_a_move_is_planned_discards_the_plan_and_nothing_moves",)),
     # --- HALT: decelerate within the halt distance and hold, drives on ------------------
     Mutant("halt_noop", "decoder/robot.py",
-           "            self.servo.halt()\n            self._halting = self.servo.is_moving()\n",
+           "            self.servo.halt(arm if known else None)\n"
+           "            self._halting = self.servo.is_moving()\n",
            "            self._halting = self.servo.is_moving()\n",
            "HALT brings a jogging arm to rest at once, not when its ttl expires",
            pins("test_halt_stops_a_long_jog_within_the_halt_distance_and_at_once")),
     Mutant("preempt_skips_halt", "decoder/server.py",
-           "        if not stop:\n            self.robot.halt()\n",
-           "        if not stop:\n            pass\n",
+           "            try:\n                self.robot.halt(arm)\n",
+           "            try:\n                pass\n",
            "the server acts on a framed HALT at once (robot.halt from the reader)",
            pins("test_halt_stops_a_long_jog_within_the_halt_distance_and_at_once")),
     Mutant("servo_halt_keeps_jog", "decoder/servo.py",
-           "            arm.jog = None\n            arm.servo = None\n"
-           "            if arm.at_rest:\n                continue\n",
-           "            arm.servo = None\n"
-           "            if arm.at_rest:\n                continue\n",
+           "            a.jog = None\n            a.servo = None\n"
+           "            if a.at_rest:\n                continue\n",
+           "            a.servo = None\n"
+           "            if a.at_rest:\n                continue\n",
            "HALT ends the running jogs",
            pins("test_halt_stops_a_long_jog_within_the_halt_distance_and_at_once")),
     Mutant("halt_decel_halved", "decoder/servo.py",

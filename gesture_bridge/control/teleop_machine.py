@@ -28,8 +28,8 @@ vocabulary says which hand drives which arm)::
   computed while one is in flight waits, the newest replacing an unsent one, and goes out
   with the reply. So a slow decoder never builds a queue, and what it gets is the freshest.
 - **halt at once**: the clutch's ``end``, the hand lost for longer than the spec's
-  ``grace``, a SERVO the decoder refuses or a reply lost end it with a ``HALT`` (protocol v1
-  has no per-arm HALT: it halts every arm; another engaged arm's next SERVO resumes it).
+  ``grace``, a SERVO the decoder refuses or a reply lost end it with a ``HALT arm=A``: that
+  arm only, so the other hand's arm goes on (and its SERVO in flight is not cancelled).
   A stop gesture ends every arm's teleop without a command of its own: the shell hands
   stop events to GestureControl first, whose STOP switches the drives off.
 - Two hands may drive two arms at once (a spec each, ``hand: left``/``right``); a hand that
@@ -121,8 +121,6 @@ class TeleopArm:
     """The commanded opening (m), rate-limited; None: no gripper streamed."""
     grip_t: float = 0.0
     sent: int = 0
-    sent_halts: int = 0
-    """:attr:`Teleop.halts` when the SERVO in flight was sent."""
     last_target: np.ndarray | None = None
 
 
@@ -147,9 +145,6 @@ class Teleop:
     feedback: list[str] = field(default_factory=list)
     arms: dict[str, TeleopArm] = field(default_factory=dict)
     """Arm name → its teleop, while anchoring or engaged."""
-    halts: int = 0
-    """HALTs sent so far: a SERVO in flight when one went is cancelled by the decoder
-    (``ERR STATE``), which ends nothing."""
 
     def __post_init__(self) -> None:
         self.clutches = frozenset(s.clutch for s in self.specs)
@@ -245,9 +240,6 @@ class Teleop:
         if a is None or a.state != "engaged":
             return []
         a.outstanding = False
-        if (isinstance(reply, p.Err) and reply.code is p.ErrorCode.STATE
-                and a.sent_halts != self.halts):
-            reply = p.Ok(reply.seq)  # cancelled by our HALT for another arm: carry on
         if isinstance(reply, p.Err):
             return self._end(a, cmd.t, cmd.origin_ns,
                              f"SERVO refused: {reply.code.value} {reply.message}")
@@ -365,7 +357,6 @@ class Teleop:
     def _send(self, a: TeleopArm, req: p.Servo, t: float, origin: int) -> list[Command]:
         a.outstanding = True
         a.sent += 1
-        a.sent_halts = self.halts
         kind = "motion" if a.sent == 1 else "refresh"
         return [Command(p.format_request(req), kind, a.spec.name, t, origin)]
 
@@ -375,5 +366,4 @@ class Teleop:
             self.say(t, f"{a.spec.name}: {why} before arm {a.arm} engaged")
             return []
         self.say(t, f"{a.spec.name}: {why}: HALT arm {a.arm}")
-        self.halts += 1
-        return [Command(p.format_request(p.Halt()), "halt", a.spec.name, t, origin)]
+        return [Command(p.format_request(p.Halt(arm=a.arm)), "halt", a.spec.name, t, origin)]
