@@ -290,6 +290,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="record the run to MCAP: frames as sourced, gesture events, commands "
                         "and their replies with rtts, feedback, and the decoder's state (its "
                         "own monitor session); replay:FILE.mcap replays the frames")
+    p.add_argument("--view", metavar="[HOST:]PORT",
+                   help="serve the live 3D view (gesture-bridge view) there, with this run's "
+                        "skeleton or hands, gestures, pointing and the cell (e.g. 8080: "
+                        "http://127.0.0.1:8080/)")
     p.set_defaults(func=_controller)
 
     p = sub.add_parser("view", help="a live 3D view of the robot in the browser (viser)",
