@@ -94,12 +94,13 @@ def table_ii_text(tab: dict[str, SelectionTally], title: str) -> list[str]:
                    f">= {g:.0%} {_goal_mark(t.retried, t.trials, g)}")
     for name, t in tab.items():
         lat = Summary.of([x * 1e3 for x in t.latencies])
+        latency = (f"; a robot's reach recognized -> it is selected p50 {lat.p50:.1f} ms p99 "
+                   f"{lat.p99:.1f} ms (in-memory broadcast, 0.5-3 ms a message)"
+                   if t.latencies else "")
         out.append(f"  {name}: first attempts without the robot reached for's skeleton "
                    f"{t.no_skeleton_first}/{t.trials}; fidgeting (no reach) trials that selected "
                    f"a robot {t.false_selections}/{t.none_trials}; double selections "
-                   f"{t.double_selections}; a robot's reach recognized -> it is selected p50 "
-                   f"{lat.p50:.1f} ms p99 {lat.p99:.1f} ms (in-memory broadcast, 0.5-3 ms a "
-                   "message)")
+                   f"{t.double_selections}{latency}")
     return out
 
 
