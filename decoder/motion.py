@@ -59,7 +59,7 @@ import pinocchio as pin
 
 from decoder.errors import DecoderError
 from decoder.kinematics import RobotModel
-from decoder.robot_config import LinearPrimitive
+from decoder.robot_config import LinearPrimitive, RobotConfig
 
 __all__ = [
     "BIMANUAL_VERBS",
@@ -514,6 +514,13 @@ def _pct(s: float) -> str:
 # --------------------------------------------------------------------------- gripper plans
 
 
+def gripper_open_width(config: RobotConfig, arm: str) -> float:
+    """The full opening (m) of ``arm``'s gripper: the sum of its finger travels from closed
+    to open (what SERVO ``grip=`` and GRIP ``width=`` range over; HELLO reports it)."""
+    g = config.grippers[arm]
+    return float(np.abs(np.asarray(g.open) - np.asarray(g.closed)).sum())
+
+
 def gripper_positions(model: RobotModel, arm: str, width: float) -> np.ndarray:
     """The finger positions (rad or m, ``model.gripper_drive_indices(arm)`` order) of an
     opening of ``width`` m: the fingers move proportionally between the config's closed
@@ -521,7 +528,7 @@ def gripper_positions(model: RobotModel, arm: str, width: float) -> np.ndarray:
     the sum of the finger travels). MotionError LIMIT outside 0..open_width."""
     g = model.config.grippers[arm]
     opened, closed = np.asarray(g.open), np.asarray(g.closed)
-    open_width = float(np.abs(opened - closed).sum())
+    open_width = gripper_open_width(model.config, arm)
     if not (math.isfinite(width) and 0.0 <= width <= open_width + 1e-12):
         raise MotionError("LIMIT", f"{arm}: gripper width {width:g} m outside "
                                    f"0..{open_width:g} m")

@@ -49,6 +49,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 from decoder import protocol as p
+from decoder.motion import gripper_open_width
 from decoder.robot import Robot, RobotError
 from decoder.session import Ownership, RateLimiter, Session, SessionState
 
@@ -204,6 +205,14 @@ def state_fields(robot: Robot) -> p.Fields:
     fields = _format_state(snap)
     _FIELDS_CACHE[0], _FIELDS_CACHE[1] = snap, fields
     return fields
+
+
+def _grip_max(config) -> p.Fields:
+    """HELLO's ``grip_max=ARM:M,...``: each gripper's full opening (m); none without one."""
+    if not config.grippers:
+        return ()
+    return (("grip_max", ",".join(f"{a}:{gripper_open_width(config, a):.6g}"
+                                  for a in config.grippers)),)
 
 
 def _format_state(snap) -> p.Fields:
@@ -777,7 +786,7 @@ class DecoderServer:
         conn.send(p.Ok(req.seq, (
             ("proto", str(p.PROTOCOL_VERSION)), ("session", str(session.session_id)),
             ("role", session.state.value), ("robot", self.robot_name),
-            ("arms", ",".join(self.robot.arm_names)),
+            ("arms", ",".join(self.robot.arm_names)), *_grip_max(self.robot.config),
         )))
         return False
 

@@ -45,7 +45,7 @@ from gesture_bridge import topics
 from gesture_bridge.control.gesture import Command, GestureControl
 from gesture_bridge.control.point_and_go import PointAndGo
 from gesture_bridge.control.teaching import SaveProgram, Teaching
-from gesture_bridge.control.teleop_machine import Teleop
+from gesture_bridge.control.teleop_machine import Teleop, open_widths
 from gesture_bridge.frames import BodyFrame, HandFrame, TrackingFrame
 from gesture_bridge.link import DecoderLink, LinkError
 from gesture_bridge.recognizers.events import GestureEvent
@@ -103,9 +103,9 @@ class ControllerOptions:
     report_keep: int = REPORT_KEEP
     """How many recent events and commands the report holds (the counts cover all)."""
     grip_width: float = 0.041666
-    """Teleop: the grippers' full opening (m), Baxter's electric gripper
-    (decoder/robots/baxter.yaml; the protocol does not report it). An arm whose STATE has
-    no gripper streams no grip."""
+    """Teleop: the grippers' full opening (m) assumed when the decoder's HELLO reply does
+    not report it (``grip_max``): Baxter's electric gripper (decoder/robots/baxter.yaml).
+    An arm without a gripper streams no grip."""
     record: str | None = None
     """Record the run to this MCAP file (:mod:`gesture_bridge.recording`): frames, gesture
     events, commands, replies, feedback, and the decoder's state through a monitor session."""
@@ -357,7 +357,8 @@ class ControllerDaemon:
     def _connected(self, generation: int) -> None:
         self.control.arms = tuple(self.link.session_info.get("arms", "left,right").split(","))
         if self.teleop is not None:
-            self.teleop.open_width = {a: self.options.grip_width for a in self.control.arms}
+            self.teleop.open_width = open_widths(self.link.session_info, self.control.arms,
+                                                 self.options.grip_width)
         self._dispatch(self.control.on_link_up(generation, self._last_t))
         if self._pending_enable:
             self._pending_enable = False
@@ -580,7 +581,8 @@ class ControllerDaemon:
             self._dispatch([Command("HALT", "halt", "-", self._last_t, time.monotonic_ns())])
         self.teleop = self._make_teleop(vocab)
         if self.teleop is not None:
-            self.teleop.open_width = {a: self.options.grip_width for a in self.control.arms}
+            self.teleop.open_width = open_widths(self.link.session_info, self.control.arms,
+                                                 self.options.grip_width)
         self._dispatch(self.control.set_binder(self._binder(vocab), self._discrete(vocab),
                                                self._last_t,
                                                f"vocabulary reloaded ({len(vocab.gestures)} "

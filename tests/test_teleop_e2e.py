@@ -149,7 +149,8 @@ async def test_halt_of_one_arm_leaves_the_other_arm_servoing(decoder):
     (its SERVO is not cancelled: it reaches its target); a plain HALT halts both."""
     await full_speed(decoder.port)
     c = await LineClient.connect(decoder.port)
-    await c.ok("HELLO role=control")
+    hello = await c.ok("HELLO role=control")
+    assert hello["grip_max"] == "left:0.041666,right:0.041666"  # baxter.yaml's finger travel
     st = await settled(c)
     left, right = np.array(tcp(st)[:3]), np.array(tcp(st, "right")[:3])
     goal_l, goal_r = left + [0.0, 0.0, 0.08], right + [0.0, 0.0, 0.08]

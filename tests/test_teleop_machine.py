@@ -204,3 +204,13 @@ def test_tool_pose_and_quaternions():
         q = -q if q[3] < 0 else q
         assert np.allclose(matrix_to_quat(quat_to_matrix(q)), q, atol=1e-9)
     assert paper_map().scale == pytest.approx(1 / 150)
+
+
+def test_the_grippers_opening_comes_from_hello_or_is_assumed():
+    from gesture_bridge.control.teleop_machine import open_widths
+    hello = {"arms": "left,right", "grip_max": "left:0.05,right:0.08"}
+    assert open_widths(hello, ("left", "right"), 0.04) == {"left": 0.05, "right": 0.08}
+    assert open_widths({"arms": "arm"}, ("arm",), 0.04) == {"arm": 0.04}  # an older decoder
+    # an arm HELLO leaves out has no gripper; a malformed entry is skipped
+    assert open_widths({"grip_max": "left:x,right:0.08"}, ("left", "right"), 0.04) == {
+        "right": 0.08}

@@ -65,7 +65,7 @@ from gesture_bridge.recognizers.events import GestureEvent
 from gesture_bridge.tracking.calibration import LEAP_TO_G
 from gesture_bridge.vocabulary.kinds.teleop import TeleopSpec
 
-__all__ = ["DEFAULT_FIT_BOX", "ArmState", "Teleop", "TeleopArm", "tool_pose"]
+__all__ = ["DEFAULT_FIT_BOX", "ArmState", "Teleop", "TeleopArm", "open_widths", "tool_pose"]
 
 ArmState = Literal["idle", "anchoring", "engaged"]
 
@@ -87,6 +87,27 @@ def tool_pose(reply: p.Ok, arm: str) -> tuple[np.ndarray, np.ndarray] | None:
     if v.shape != (7,) or not np.all(np.isfinite(v)) or np.linalg.norm(v[3:]) < 1e-6:
         return None
     return v[:3], quat_to_matrix(v[3:])
+
+
+def open_widths(hello: dict[str, str], arms: Sequence[str],
+                assumed: float) -> dict[str, float]:
+    """Each arm's gripper full opening (m) from HELLO's ``grip_max=ARM:M,...``: the arms it
+    names (an arm it leaves out has no gripper, and streams no grip). A decoder that does
+    not report it (no ``grip_max``): ``assumed`` for every arm. A malformed entry is
+    skipped (that arm streams no grip)."""
+    text = hello.get("grip_max")
+    if text is None:
+        return {a: assumed for a in arms}
+    out: dict[str, float] = {}
+    for entry in text.split(","):
+        arm, _, width = entry.partition(":")
+        try:
+            value = float(width)
+        except ValueError:
+            continue
+        if arm and math.isfinite(value) and value > 0.0:
+            out[arm] = value
+    return out
 
 
 def _grip_width(reply: p.Ok, arm: str) -> float | None:
