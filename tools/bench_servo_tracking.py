@@ -18,7 +18,8 @@ Per robot and phase: the lag, the shift of the tool path that best aligns it wit
 target path (least squares), over each 0.5 s window where the target moves (faster than
 20 mm/s for 80 % of it; p50 / p99) and over the whole phase; the RMS error at the
 phase's shift and at none; the highest tool speed against the cap (250 mm/s × override).
-Goal (issue 11): lag <= 50 ms.
+Goal (issue 11): lag <= 50 ms. Then the paper's cup grasp (reach, grasp, lift) by teleop
+with Baxter's gripper, one per performer seed (:func:`cup_grasp`).
 
     python tools/bench_servo_tracking.py                    # baxter and ur10, both arrivals
     python tools/bench_servo_tracking.py --robot ur10 --arrival loaded --stretch 0.6
@@ -55,6 +56,7 @@ MOVING = 0.02
 """m/s: a window counts for the lag when the target moves faster for 80 % of it."""
 LAG_WINDOW = 0.5
 MAX_LAG = 0.5
+CUP_WIDTH = 0.030
 
 
 @dataclass
@@ -66,13 +68,15 @@ class Stream:
     rotation: list[np.ndarray | None]
     arrival: np.ndarray
     phases: list[tuple[str, float, float]]
+    grab: np.ndarray | None = None
 
 
 def teleop_stream(model: RobotModel, arm: str, orientation: bool, phases: tuple[str, ...],
-                  filter: str) -> Stream:
-    """The performer's teleop phases, its hand frames filtered as the demo filters them,
-    mapped onto ``arm``."""
-    perf = Performer(load_script(SCRIPT))
+                  filter: str, *, performer: Performer | None = None,
+                  clean: bool = False) -> Stream:
+    """The performer's teleop phases, its hand frames filtered as the demo filters them
+    (``clean``: its noise-free frames), mapped onto ``arm``."""
+    perf = performer if performer is not None else Performer(load_script(SCRIPT))
     config = FrameFilterConfig.from_config(filter)
     # as the controller does when the hand's axes turn the tool
     flt = FrameFilter(dataclasses.replace(config, directions=config.directions or orientation))
@@ -83,8 +87,8 @@ def teleop_stream(model: RobotModel, arm: str, orientation: bool, phases: tuple[
     p0, q0 = model.tcp_pose_drive(model.home_drive, arm)
     r0 = pin.Quaternion(np.array(q0)).matrix()
     clutch = Clutch(ws, orientation=orientation)
-    made, pos, rot = [], [], []
-    for f in flt.apply(perf.iter_frames()):
+    made, pos, rot, grab = [], [], [], []
+    for f in flt.apply(perf.iter_frames(clean=clean)):
         if not isinstance(f, HandFrame) or not f.hands or not t0 <= f.timestamp <= t1:
             continue
         h = f.hands[0]
@@ -96,9 +100,11 @@ def teleop_stream(model: RobotModel, arm: str, orientation: bool, phases: tuple[
         made.append(f.timestamp - t0)
         pos.append(tg.position)
         rot.append(tg.rotation)
+        grab.append(h.grab_strength)
     m = np.array(made)
     return Stream(m, np.array(pos), rot, m.copy(),
-                  [(lab.gesture, lab.start - t0, lab.end - t0) for lab in labels])
+                  [(lab.gesture, lab.start - t0, lab.end - t0) for lab in labels],
+                  np.array(grab))
 
 
 def loaded_arrivals(made: np.ndarray, seed: int) -> np.ndarray:
@@ -178,6 +184,61 @@ def lag_figures(s: Stream, tr: Track, start: float, end: float) -> dict[str, flo
             "p50": float(p50), "p99": float(p99), "n": len(lags)}
 
 
+def cup_grasp(model: RobotModel, arm: str, seed: int, orientation: bool) -> dict[str, float]:
+    """The paper's cup grasp (§4: reach, grasp, lift) by teleop from the performer's
+    ``reach_grasp`` (seed ``seed``): the cup stands where the noise-free hand's mapped
+    target is when the hand starts to close; the gripper follows the grab strength as the
+    teleop machine streams it (``open × (1 − μ)``, dead band 0.3, at most 100 mm/s: the
+    teleop vocabulary's); arrivals loaded. The cup (the part gripped: a 30 mm wide handle,
+    80 mm tall, Baxter's fingers opening 41.7 mm) is grasped when, as the fingers close to
+    30 mm, the tool is within 10 mm of its axis horizontally and within its height
+    vertically (±40 mm); lifted: then it rises 40 mm with the fingers closed on it.
+    Placing is not in the performer's script."""
+    from decoder.motion import gripper_open_width, gripper_positions
+    from gesture_bridge.control.teleop import grip_opening
+
+    perf = Performer(load_script(SCRIPT), seed=seed)
+    lab = next(x for x in perf.labels if x.gesture == "reach_grasp")
+    t_close = lab.start + 0.4 * (lab.end - lab.start)  # the performer's reach ends here
+    s = teleop_stream(model, arm, orientation, ("reach_grasp",), "paper_leap_ur10",
+                      performer=perf)
+    s.arrival = loaded_arrivals(s.made, seed)
+    clean = teleop_stream(model, arm, orientation, ("reach_grasp",), "none", performer=perf,
+                          clean=True)
+    cup = np.array([np.interp(t_close - lab.start, clean.made, clean.position[:, i])
+                    for i in range(3)])
+    width = gripper_open_width(model.config, arm)
+    servo = ServoLoop(model, model.config)
+    servo.reset(model.home_drive)
+    servo.override = 1.0
+    gidx = model.gripper_drive_indices(arm)
+    k, now, grip, t_prev = 0, 0.0, width, 0.0
+    grasped_at, lift_from, lifted = None, None, 0.0
+    while now < float(s.arrival[-1]) + 0.3:
+        while k < s.made.size and s.arrival[k] <= now + 1e-12:
+            a = float(s.arrival[k])
+            want = grip_opening(float(s.grab[k]), width, 0.3)
+            step = 0.1 * max(0.0, float(s.made[k]) - t_prev)
+            t_prev = float(s.made[k])
+            grip = min(max(want, grip - step), grip + step)
+            servo.set_servo(ServoTarget(arm, s.position[k], s.rotation[k], 1.0,
+                                        deadline=a + 0.1, sent=a))
+            servo.set_grip(arm, gripper_positions(model, arm, grip), a + 0.1)
+            k += 1
+        now += servo.period
+        q = servo.step(now).q_setpoint
+        tool = np.asarray(model.tcp_pose_drive(q, arm)[0])
+        opening = float(np.abs(q[gidx] - np.asarray(model.config.grippers[arm].closed)).sum())
+        if grasped_at is None and opening <= CUP_WIDTH:
+            grasped_at = (float(np.linalg.norm(tool[:2] - cup[:2])), float(tool[2] - cup[2]))
+            lift_from = tool[2]
+        if lift_from is not None and opening <= CUP_WIDTH:
+            lifted = max(lifted, float(tool[2] - lift_from))
+    h, v = grasped_at if grasped_at is not None else (np.nan, np.nan)
+    ok = h <= 0.01 and abs(v) <= 0.04 and lifted >= 0.04
+    return {"miss": h, "vertical": v, "lift": lifted, "ok": float(ok)}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -194,11 +255,15 @@ def main(argv: list[str] | None = None) -> int:
                     help="the hand filter (default paper_leap_ur10, the demo's)")
     ap.add_argument("--override", type=float, default=1.0, help="speed override (default 1)")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--quick", action="store_true", help="the figure-eight only")
+    ap.add_argument("--cups", type=int, default=5,
+                    help="cup grasps with Baxter, one per performer seed (default 5; 0: none)")
+    ap.add_argument("--quick", action="store_true", help="the figure-eight only, 2 cups")
     args = ap.parse_args(argv)
     robots = args.robot or ["baxter", "ur10"]
     arrivals = ["exact", "loaded"] if args.arrival == "both" else [args.arrival]
     phases = ("figure_eight",) if args.quick else PHASES
+    if args.quick:
+        args.cups = min(args.cups, 2)
     print(f"bench_servo_tracking: pure ServoLoop, the performer's teleop phases at 110 Hz, "
           f"orientation {'off' if args.no_orientation else 'on'}, servo at "
           f"{args.stretch:g} x its rate, override {args.override:g}")
@@ -228,6 +293,19 @@ def main(argv: list[str] | None = None) -> int:
           "RMS at that shift and at none; v max: fastest tool speed over a tick (wall time); CPU: "
           "process time of the loop run (all phases)")
     print(f"worst lag p99 {worst * 1e3:.0f} ms (goal <= 50 ms)")
+    if args.cups and "baxter" in robots:
+        model = RobotModel(load_robot_config("baxter"))
+        runs = [cup_grasp(model, "left", args.seed + i, not args.no_orientation)
+                for i in range(args.cups)]
+        miss = np.array([r["miss"] for r in runs])
+        vert = np.array([abs(r["vertical"]) for r in runs])
+        print(f"\ncup grasp (baxter left, reach-grasp-lift, loaded arrivals, {args.cups} "
+              f"performer seeds): {int(sum(r['ok'] for r in runs))}/{args.cups} grasped and "
+              f"lifted; tool to the cup's axis as the fingers close on it: horizontally p50 "
+              f"{np.nanmedian(miss) * 1e3:.1f} mm, max {np.nanmax(miss) * 1e3:.1f} mm "
+              f"(<= 10), vertically max {np.nanmax(vert) * 1e3:.1f} mm (<= 40); lift min "
+              f"{min(r['lift'] for r in runs) * 1e3:.0f} mm (paper: five users grasped a cup, "
+              "no rate reported)")
     return 0
 
 
