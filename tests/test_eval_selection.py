@@ -86,6 +86,7 @@ def test_the_election_selects_the_robot_reached_for_when_both_spheres_are_met():
         won += ok_at == 1
         both += runs[0].reached == {"r1", "r2"}
         assert all(r.double_selections == 0 for r in runs)
+        assert all(0.0 <= x <= 1.0 for r in runs for x in r.latencies)
         assert runs[0].selected_end in ([intended], [])
     assert won >= 3 and both >= 1
 

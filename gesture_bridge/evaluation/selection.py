@@ -285,7 +285,7 @@ def run_cell(perf: CellPerformer, vocab: Vocabulary, agents: dict, *,
             run.ever_selected.add(m)
             if any(agents[o].selected(t) for o in names if o != m):
                 run.double_selections += 1
-            if t - recognized_at[m] <= 1.0:  # its own reach's election (not a later one)
+            if 0.0 <= t - recognized_at[m] <= 1.0:  # its own reach's election, not a later one
                 run.latencies.append(t - recognized_at[m])
             recognized_at[m] = math.inf
         was[m] = now_sel
