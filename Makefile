@@ -2,10 +2,11 @@
 #   make demo   run the main job on the embedded defaults
 #   make test   run the test suite
 # Both create .venv on demand and install the project into it with the extras they need
-# (decoder: Pinocchio and the CAN stack; view: viser; test). `make test` also builds the
-# controller-only venv (.venv-controller: `pip install gesture-bridge`, no extras) that
-# tests/test_install_split.py drives a decoder from; `make camera-venv` builds the
-# MediaPipe one (numpy < 2, so never beside Pinocchio) that tests/test_camera.py uses.
+# (decoder: Pinocchio and the CAN stack; view: viser; plots: matplotlib; test).
+# `make test` also builds the controller-only venv (.venv-controller: `pip install
+# gesture-bridge`, no extras) that tests/test_install_split.py drives a decoder from;
+# `make camera-venv` builds the MediaPipe one (numpy < 2, so never beside Pinocchio) that
+# tests/test_camera.py uses (its tests skip, saying so, where it is absent).
 
 PYTHON ?= python3
 VENV := .venv
@@ -19,7 +20,7 @@ CAMERA_VENV := .venv-camera
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[decoder,view,test]'
+	$(BIN)/python -m pip install --quiet -e '.[decoder,view,plots,test]'
 	touch $(STAMP)
 
 # a fresh venv (not --system-site-packages: it must not see Pinocchio) with the controller

@@ -20,7 +20,8 @@ EXTRAS: dict[str, tuple[tuple[str | None, str], ...]] = {
                 ("can", "python-can"), ("can_remote", "python-can-remote"),
                 ("canopen", "canopen")),
     "camera": (("mediapipe", "mediapipe"), ("cv2", "opencv-contrib-python")),
-    "view": (("viser", "viser"),),
+    "view": (("viser", "viser"), ("yourdfpy", "yourdfpy"), ("collada", "pycollada")),
+    "plots": (("matplotlib", "matplotlib"),),
 }
 
 #: Why an extra exists, said in the error line.
@@ -28,7 +29,8 @@ PURPOSE: dict[str, str] = {
     "decoder": "the robot side (Pinocchio kinematics, the CAN drive bus)",
     "camera": "the camera: and video: sources (MediaPipe; numpy < 2, so a venv without "
               "the decoder extra)",
-    "view": "the browser view (viser)",
+    "view": "the browser view (viser, and yourdfpy and pycollada for the robot's meshes)",
+    "plots": "PNG plots of the benchmarks and evaluations (matplotlib)",
 }
 
 

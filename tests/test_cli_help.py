@@ -57,7 +57,7 @@ def test_a_missing_extra_is_one_line_naming_it_and_the_pip_command(monkeypatch):
     assert "\n" not in message
     monkeypatch.setattr(importlib.util, "find_spec", real)
     assert missing_message("decoder", "x") is None  # this venv has the decoder extra
-    assert set(EXTRAS) == {"decoder", "camera", "view"}
+    assert set(EXTRAS) == {"decoder", "camera", "view", "plots"}
 
 
 def test_main_refuses_a_decoder_command_without_its_extra(monkeypatch, capsys):
