@@ -20,8 +20,8 @@ from gesture_bridge.evaluation.selection import (
     selection_trial,
     table_i,
     table_ii,
-    wilson,
 )
+from gesture_bridge.evaluation.stats import wilson
 from gesture_bridge.sources.performer.selection import Act, CellPerformer, Kinect, Person
 from gesture_bridge.vocabulary import load_vocabulary
 

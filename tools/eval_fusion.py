@@ -141,7 +141,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _table_row(row: Table2Row) -> dict:
-    from gesture_bridge.evaluation.selection import wilson
+    from gesture_bridge.evaluation.stats import wilson
 
     out: dict = {"gesture": row.gesture, "trials": row.trials}
     for k, name in enumerate(("bottom", "side", "fused")):

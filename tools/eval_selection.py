@@ -37,9 +37,8 @@ from gesture_bridge.evaluation.selection import (
     SelectionTally,
     table_i,
     table_ii,
-    wilson,
 )
-from gesture_bridge.evaluation.stats import Summary, json_plain
+from gesture_bridge.evaluation.stats import Summary, json_plain, wilson
 from gesture_bridge.vocabulary import VocabularyError, load_vocabulary
 
 

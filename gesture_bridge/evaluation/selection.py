@@ -64,7 +64,7 @@ from gesture_bridge.vocabulary.model import Vocabulary
 __all__ = [
     "GEOMETRIES", "GOALS", "PAPER_TABLE_I", "PAPER_TABLE_II", "SCRIPT", "VOCABULARY", "Geometry",
     "GestureTally", "SelectionTally", "gesture_trial", "none_trial", "run_cell",
-    "selection_trial", "table_i", "table_ii", "wilson",
+    "selection_trial", "table_i", "table_ii",
 ]
 
 VOCABULARY = Path(__file__).resolve().parents[2] / "vocabularies" / "select_robot.yaml"
@@ -77,17 +77,6 @@ GOALS: dict[str, float] = {"selection": 0.99, "reach": 0.99, "pointing": 0.99}
 """Issue 13's goals: selection at both geometries, reach and pointing recognition."""
 LATE = 0.6
 """A gesture's start may come this long (s) after its act's end (the release of a hold)."""
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score interval of a proportion ``k/n`` (95 % for z = 1.96); (nan, nan) for n = 0."""
-    if n == 0:
-        return math.nan, math.nan
-    p = k / n
-    d = 1.0 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return max(0.0, c - h), min(1.0, c + h)
 
 
 @dataclass(frozen=True, slots=True)

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 __all__ = ["Summary", "jitter", "json_plain", "percentile", "percentiles_text",
-           "period_stats"]
+           "period_stats", "wilson"]
 
 
 def percentile(values: Sequence[float], q: float) -> float:
@@ -78,3 +78,14 @@ def json_plain(obj: Any) -> Any:
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     return obj
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval of a proportion ``k/n`` (95 % for z = 1.96); (nan, nan) for n = 0."""
+    if n == 0:
+        return math.nan, math.nan
+    p = k / n
+    d = 1.0 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return max(0.0, c - h), min(1.0, c + h)
