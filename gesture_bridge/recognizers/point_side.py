@@ -44,7 +44,7 @@ from ..frames import BodyFrame
 from .debounce import PROGRESS, ExclusiveGroup, Timing
 from .events import GestureEvent, stop_first
 from .posture import Points
-from .reach import ArmJoints, _Layout, extended_and_raised, frame_points
+from .reach import ArmFrames, ArmJoints, extended_and_raised
 
 __all__ = ["ARM_RULES", "DEFAULT_POINT_TIMING", "REFERENCES", "PointSideRecognizer",
            "PointSideSpec", "person_left"]
@@ -111,8 +111,7 @@ class PointSideRecognizer:
 
     def reset(self) -> None:
         self._group = ExclusiveGroup([s.timing for s in self.specs], self._stops)
-        self._layouts: dict[str, _Layout] = {}
-        self._last_t = -math.inf
+        self._frames = ArmFrames()
         self._side: list[str | None] = [None] * len(self.specs)
 
     def arm_points(self, spec: PointSideSpec, left: np.ndarray | None, P: Points,
@@ -139,16 +138,11 @@ class PointSideRecognizer:
 
     def feed(self, frame: BodyFrame) -> list[GestureEvent]:
         """Consume one body frame; return its events, stop events first."""
-        t = frame.timestamp
-        if t < self._last_t:
+        taken = self._frames.take(frame)
+        if taken is None:
             return []
-        self._last_t = t
-        lay = self._layouts.get(frame.layout)
-        if lay is None:
-            lay = self._layouts[frame.layout] = _Layout(frame.layout)
-        P, conf = frame_points(frame, lay.slots)
-        lay.speeds.update(P, t)
-        lay.memory.fill(P, t)
+        lay, P, conf = taken
+        t = frame.timestamp
         raws: list[bool | None] = []
         lefts: dict[str, np.ndarray | None] = {}
         for i, spec in enumerate(self.specs):

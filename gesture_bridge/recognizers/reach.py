@@ -219,6 +219,38 @@ class _Layout:
         self.speeds = HandSpeeds([arm[2] for arm in self.joints.arms.values()])
 
 
+class ArmFrames:
+    """The frame intake of a recognizer of arm gestures (reach, point_side): frames in time
+    order only (an older one is dropped), per layout its joints, each frame's tracked
+    joints with dropouts filled from the memory, and the hands' speeds updated."""
+
+    __slots__ = ("_last_t", "_layouts")
+
+    def __init__(self) -> None:
+        self._layouts: dict[str, _Layout] = {}
+        self._last_t = -math.inf
+
+    @property
+    def last_t(self) -> float:
+        """The timestamp of the last frame taken (-inf before the first)."""
+        return self._last_t
+
+    def take(self, frame: BodyFrame) -> tuple[_Layout, Points, np.ndarray] | None:
+        """``(layout state, points, confidences)`` of ``frame``; None for a frame older
+        than the last one taken."""
+        t = frame.timestamp
+        if t < self._last_t:
+            return None
+        self._last_t = t
+        lay = self._layouts.get(frame.layout)
+        if lay is None:
+            lay = self._layouts[frame.layout] = _Layout(frame.layout)
+        P, conf = frame_points(frame, lay.slots)
+        lay.speeds.update(P, t)
+        lay.memory.fill(P, t)
+        return lay, P, conf
+
+
 def frame_points(frame: BodyFrame, slots: Sequence[int]) -> tuple[Points, np.ndarray]:
     """The tracked joints of ``frame`` at ``slots`` as lists (None: not tracked), and the
     confidences; other rows None."""
@@ -246,8 +278,7 @@ class ReachRecognizer:
 
     def reset(self) -> None:
         self._group = ExclusiveGroup([s.timing for s in self.specs], self._stops)
-        self._layouts: dict[str, _Layout] = {}
-        self._last_t = -math.inf
+        self._frames = ArmFrames()
         self._history: list[deque[tuple[float, float]]] = [deque() for _ in self.specs]
         self._scores: list[float | None] = [None] * len(self.specs)
         self._side: list[str | None] = [None] * len(self.specs)
@@ -264,7 +295,7 @@ class ReachRecognizer:
         (:meth:`gesture_bridge.cell.election.CellAgent.on_skeleton`)."""
         i = self.gestures.index(gesture)
         h = self._history[i]
-        if not h or h[-1][0] != self._last_t:
+        if not h or h[-1][0] != self._frames.last_t:
             return None
         return statistics.median(d for _, d in h)
 
@@ -292,16 +323,11 @@ class ReachRecognizer:
 
     def feed(self, frame: BodyFrame) -> list[GestureEvent]:
         """Consume one body frame; return its events, stop events first."""
-        t = frame.timestamp
-        if t < self._last_t:
+        taken = self._frames.take(frame)
+        if taken is None:
             return []
-        self._last_t = t
-        lay = self._layouts.get(frame.layout)
-        if lay is None:
-            lay = self._layouts[frame.layout] = _Layout(frame.layout)
-        P, conf = frame_points(frame, lay.slots)
-        lay.speeds.update(P, t)
-        lay.memory.fill(P, t)
+        lay, P, conf = taken
+        t = frame.timestamp
         raws: list[bool | None] = []
         for i, spec in enumerate(self.specs):
             best: tuple[float, str] | None = None
