@@ -3,10 +3,17 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import importlib
 import inspect
+import os
 import pkgutil
+import re
+import subprocess
+import sys
+import time
 import uuid
+from collections.abc import Iterator
 from pathlib import Path
 from types import ModuleType
 
@@ -26,6 +33,33 @@ def exceptions_of(package: ModuleType) -> dict[str, type[BaseException]]:
                     and obj.__module__ == info.name and not name.startswith("_")):
                 found[f"{info.name}.{name}"] = obj
     return found
+
+
+@contextlib.contextmanager
+def decoder_process(*args: str, start_s: float = 90.0) -> Iterator[str]:
+    """``gesture-bridge decoder --port 0 ARGS`` of this venv in a process of its own, as a
+    user starts it; yields its ``HOST:PORT`` once it says it listens, and ends it after."""
+    root = Path(__file__).resolve().parents[1]
+    decoder = subprocess.Popen(
+        [sys.executable, "-m", "gesture_bridge_cli", "decoder", "--port", "0", *args],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=root,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    try:
+        deadline = time.monotonic() + start_s
+        banner = ""
+        while "listening on" not in banner and time.monotonic() < deadline:
+            banner = decoder.stdout.readline()
+            assert banner or decoder.poll() is None, "the decoder exited before listening"
+        m = re.search(r"listening on ([\d.]+):(\d+)", banner)
+        assert m, banner
+        yield f"{m[1]}:{m[2]}"
+    finally:
+        decoder.terminate()
+        try:
+            decoder.wait(20)
+        except subprocess.TimeoutExpired:
+            decoder.kill()
+            decoder.wait()
 
 
 def unique_channel() -> str:

@@ -17,12 +17,11 @@ import importlib.util
 import os
 import re
 import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import decoder_process
 
 from gesture_bridge.frames import COCO18
 from gesture_bridge.sources import open_source
@@ -289,31 +288,13 @@ def test_the_video_source_tracks_the_astronaut_and_drives_a_decoder(tmp_path):
     for a, b in zip(paced, bodies, strict=True):
         assert np.allclose(a.joints, b.joints, equal_nan=True)
 
-    decoder = subprocess.Popen(
-        [sys.executable, "-m", "gesture_bridge_cli", "decoder", "--port", "0"],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"})
-    try:
-        deadline = time.monotonic() + 90
-        banner = ""
-        while "listening on" not in banner and time.monotonic() < deadline:
-            banner = decoder.stdout.readline()
-            assert banner or decoder.poll() is None, "the decoder exited before listening"
-        m = re.search(r"listening on ([\d.]+):(\d+)", banner)
-        assert m, banner
+    with decoder_process() as endpoint:
         r = cam(CAMERA_VENV / "bin" / "gesture-bridge", "controller",
-                "--decoder", f"{m[1]}:{m[2]}", "--vocabulary",
+                "--decoder", endpoint, "--vocabulary",
                 ROOT / "vocabularies" / "body_jog.yaml", "--source", f"video:{video}",
                 "--fast")
         assert r.returncode == 0, (r.stdout, r.stderr)
         assert "controller: 20 frames" in r.stdout, r.stdout
-    finally:
-        decoder.terminate()
-        try:
-            decoder.wait(20)
-        except subprocess.TimeoutExpired:
-            decoder.kill()
-            decoder.wait()
 
 
 # --- the webcam path for swipes: the performer's hand through the camera mapping ----------

@@ -12,11 +12,10 @@ from __future__ import annotations
 import os
 import re
 import subprocess
-import sys
-import time
 from pathlib import Path
 
 import pytest
+from conftest import decoder_process
 
 ROOT = Path(__file__).resolve().parents[1]
 CONTROLLER_VENV = ROOT / ".venv-controller"
@@ -82,33 +81,15 @@ def test_the_version_and_help_work_without_extras():
 def test_a_controller_only_venv_drives_a_decoder_in_the_full_venv(tmp_path):
     """The README's two-venv path: the decoder from this (full) venv, the controller from
     the controller-only one, over loopback TCP; the controller's jogs are acknowledged."""
-    decoder = subprocess.Popen(
-        [sys.executable, "-m", "gesture_bridge_cli", "decoder", "--port", "0"],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"})
-    try:
-        deadline = time.monotonic() + 90
-        banner = ""
-        while "listening on" not in banner and time.monotonic() < deadline:
-            banner = decoder.stdout.readline()
-            assert banner or decoder.poll() is None, "the decoder exited before listening"
-        m = re.search(r"listening on ([\d.]+):(\d+)", banner)
-        assert m, banner
+    with decoder_process() as endpoint:
         script = tmp_path / "up.yaml"
         script.write_text("performer: {height: 1.75, seed: 1, layout: coco18}\nsteps:\n"
                           "  - gesture: idle, for: 1.0s\n  - gesture: UP, for: 1.2s\n"
                           "  - gesture: idle, for: 0.5s\n")
-        r = run(CTL_CLI, "controller", "--decoder", f"{m[1]}:{m[2]}",
+        r = run(CTL_CLI, "controller", "--decoder", endpoint,
                 "--vocabulary", ROOT / "vocabularies" / "body_jog.yaml",
                 "--source", f"synthetic:{script}", "--fast", timeout=180)
         assert r.returncode == 0, (r.stdout, r.stderr)
         acked = [ln for ln in r.stdout.splitlines() if "JOG" in ln and "OK" in ln]
         assert acked, r.stdout
         assert re.search(r"controller: \d+ frames, [1-9]\d* gesture events", r.stdout), r.stdout
-    finally:
-        decoder.terminate()
-        try:
-            decoder.wait(20)
-        except subprocess.TimeoutExpired:
-            decoder.kill()
-            decoder.wait()
