@@ -31,12 +31,9 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from gesture_bridge.cell.election import CellAgent, ElectionConfig  # noqa: E402
-from gesture_bridge.cell.fabric import CellFabric, FabricConfig  # noqa: E402
-from gesture_bridge_cli.cell_testbed import NetnsCell, namespaces_unavailable  # noqa: E402
+from gesture_bridge.cell.election import CellAgent, ElectionConfig
+from gesture_bridge.cell.fabric import CellFabric, FabricConfig
+from gesture_bridge_cli.cell_testbed import NetnsCell, namespaces_unavailable
 
 GOAL_P99 = 0.050
 PERIOD = 0.4
