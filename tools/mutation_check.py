@@ -387,6 +387,38 @@ MUTANTS: tuple[Mutant, ...] = (
            "        if False:\n",
            "a client that does not read its replies is dropped, never waited for",
            pins("test_a_reader_that_does_not_read_is_dropped_and_others_are_served")),
+    # --- what another connection's STOP cancels keeps its place ---------------------------
+    Mutant("cancelled_replies_out_of_place", "decoder/server.py",
+           "in_place=other is not conn, arm=arm))",
+           "in_place=False, arm=arm))",
+           "requests cancelled by another connection's STOP are answered in their place, "
+           "none lost when that connection closes first",
+           (f"{HARDENING}::test_requests_cancelled_by_another_connections_stop_keep_"
+            "their_place",)),
+    # --- HALT arm=A halts that arm ------------------------------------------------------
+    Mutant("per_arm_halt_halts_the_other_arm", "decoder/servo.py",
+           "            if a.name in self._busy or (arm is not None and a.name != arm):\n",
+           "            if a.name in self._busy or (arm is not None and a.name == arm):\n",
+           "HALT arm=A stops arm A within the halt distance",
+           ("tests/test_servo.py::test_halt_of_one_arm_stops_it_within_the_halt_distance_"
+            "and_leaves_the_other_going",)),
+    # --- a cell of robots: at most one selected, never one behind the person ------------
+    Mutant("election_decides_on_partial_ballots", "gesture_bridge/cell/election.py",
+           "        if any(n not in e.ballots for n, _ in e.roster):\n            return\n"
+           "        e.decided = True\n"
+           "        ballots = [e.ballots[n] for n, _ in e.roster]\n",
+           "        if not e.ballots:\n            return\n"
+           "        e.decided = True\n"
+           "        ballots = [e.ballots[n] for n, _ in e.roster if n in e.ballots]\n",
+           "at most one robot of a cell is ever selected, under loss, delay, duplication and "
+           "crashes",
+           ("tests/test_cell_election.py::test_simulated_elections_with_faults_never_select_"
+            "two_robots",)),
+    Mutant("reach_behind_the_person", "gesture_bridge/cell/geometry.py",
+           "    if t < 0.0 or d > radius:\n",
+           "    if d > radius:\n",
+           "a robot behind the person is never chosen by a reach",
+           ("tests/test_reach.py::test_a_sensor_behind_the_person_is_never_reached_for",)),
 )
 
 
