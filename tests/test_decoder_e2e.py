@@ -218,13 +218,15 @@ async def test_jog_plus_x_for_one_second_moves_along_x_of_that_frame(decoder, fr
         axis = np.array([1 - 2 * (y * y + z * z), 2 * (x * y + z * w), 2 * (x * z - y * w)])
     along = float(d @ axis)
     off = float(np.linalg.norm(d - along * axis))
-    # The servo moves v·T per tick; a host short of CPU skips ticks (the loop never
-    # bursts to catch up), so the distance follows the ticks it ran, not the wall time.
+    # A jog tick covers the time since the last one, up to 4 periods (a late tick keeps
+    # the wall-time speed, the cap holding in wall time): the distance is v times the jog's
+    # wall time, never more; a host short of CPU that skips longer than that loses the
+    # excess, never less than the ticks it ran at one period each.
     window = ticks.starts[:ticks.count]
     ran = np.count_nonzero((window >= t0) & (window <= t0 + elapsed + ttl))
     share = min(1.0, ran * decoder.robot.period / (elapsed + ttl))
-    expected = _expected(decoder, elapsed, ttl) * share
-    assert along == pytest.approx(expected, rel=0.05), (along, expected, share)
+    wall = _expected(decoder, elapsed, ttl)
+    assert wall * share * 0.95 <= along <= wall * 1.05, (along, wall, share)
     assert off < 1e-3, off
     # the other arm did not move
     assert np.allclose(tcp(end, "right")[:3], tcp(start, "right")[:3], atol=1e-4)

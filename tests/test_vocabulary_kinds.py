@@ -14,6 +14,8 @@ from gesture_bridge.recognizers import (
     SwipeRecognizer,
     Timing,
 )
+from gesture_bridge.recognizers.point_side import PointSideRecognizer
+from gesture_bridge.recognizers.reach import ReachRecognizer
 from gesture_bridge.vocabulary import (
     KINDS,
     VocabularyError,
@@ -25,15 +27,16 @@ from gesture_bridge.vocabulary.kinds.base import parse_hand
 from gesture_bridge.vocabulary.kinds.teleop import TeleopRecognizer
 
 
-def test_the_five_kinds_are_registered_by_name_in_recognizer_order():
-    assert list(KINDS) == ["posture", "hand_pose", "pointing", "swipe", "teleop"]
+def test_the_kinds_are_registered_by_name_in_recognizer_order():
+    assert list(KINDS) == ["posture", "hand_pose", "pointing", "swipe", "teleop", "reach",
+                           "point_side"]
     assert all(kind.name == name for name, kind in KINDS.items())
     assert [k.recognizer for k in KINDS.values()] == [
         PostureRecognizer, HandPoseRecognizer, PointingRecognizer, SwipeRecognizer,
-        TeleopRecognizer]
+        TeleopRecognizer, ReachRecognizer, PointSideRecognizer]
     assert {k.name: k.modality for k in KINDS.values()} == {
         "posture": "body", "hand_pose": "hand", "pointing": "hand", "swipe": "hand",
-        "teleop": "hand"}
+        "teleop": "hand", "reach": "body", "point_side": "body"}
 
 
 # --- a throw-away kind: what a reach, fusion or teleop kind would bring ----------------
