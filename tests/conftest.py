@@ -6,6 +6,8 @@ import asyncio
 import contextlib
 import importlib
 import inspect
+import json
+import math
 import os
 import pkgutil
 import re
@@ -17,7 +19,11 @@ from collections.abc import Iterator
 from pathlib import Path
 from types import ModuleType
 
+import numpy as np
 import pytest
+
+from gesture_bridge.frames import COCO18, BodyFrame, GroundTruth, TrackingFrame, frame_to_dict
+from gesture_bridge.sources import Source
 
 SHARED_DATA = Path(__file__).resolve().parent / "data"
 """Real sensor recordings shipped with the tests (tests/data; provenance in its PROVENANCE.md)."""
@@ -163,3 +169,39 @@ async def client(decoder):
     c = await LineClient.connect(decoder.port)
     yield c
     await c.close()
+
+
+class ListSource(Source):
+    """Frames and labels given up front."""
+
+    def __init__(self, frames: list[TrackingFrame], labels: list[GroundTruth] = ()) -> None:
+        super().__init__("list:test")
+        self._frames = frames
+        self.labels = list(labels)
+
+    def iter_frames(self) -> Iterator[TrackingFrame]:
+        yield from self._frames
+
+
+def bodies(ts: list[float], seed: int = 0) -> list[BodyFrame]:
+    """Random COCO-18 body frames at ``ts``, joint 3 lost in each."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for t in ts:
+        joints = rng.normal(0.0, 0.5, (len(COCO18), 3))
+        conf = rng.uniform(0.2, 1.0, len(COCO18))
+        joints[3], conf[3] = math.nan, 0.0        # a lost joint
+        out.append(BodyFrame(timestamp=t, layout="coco18", joints=joints, confidence=conf))
+    return out
+
+
+def assert_same_frames(got: list[TrackingFrame], want: list[TrackingFrame]) -> None:
+    """The same frames, bit for bit (NaN where NaN)."""
+    assert len(got) == len(want)
+    for a, b in zip(got, want, strict=True):
+        assert type(a) is type(b) and a.timestamp == b.timestamp and a.frame_id == b.frame_id
+        assert json.dumps(frame_to_dict(a)) == json.dumps(frame_to_dict(b))
+        if isinstance(a, BodyFrame):
+            np.testing.assert_array_equal(a.joints, b.joints)
+            np.testing.assert_array_equal(a.confidence, b.confidence)
+            assert a.layout == b.layout and a.body_id == b.body_id

@@ -5,25 +5,21 @@ from __future__ import annotations
 
 import asyncio
 import json
-import math
 import threading
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
-import numpy as np
 import pytest
-from conftest import SHARED_DATA, LineClient
+from conftest import SHARED_DATA, LineClient, ListSource, assert_same_frames, bodies
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
 from gesture_bridge.controller import ControllerDaemon, ControllerOptions
-from gesture_bridge.frames import COCO18, BodyFrame, GroundTruth, TrackingFrame, frame_to_dict
+from gesture_bridge.frames import BodyFrame, GroundTruth, frame_to_dict
 from gesture_bridge.recording import McapRecorder, McapReplaySource, check_recording
 from gesture_bridge.recording import schemas as s
 from gesture_bridge.sources import (
     ReplaySource,
-    Source,
     SourceFormatError,
     SourceSpecError,
     open_source,
@@ -35,36 +31,6 @@ ROOT = Path(__file__).resolve().parents[1]
 BODY = ROOT / "vocabularies" / "body_jog.yaml"
 GRAB = SHARED_DATA / "leap_v6" / "grab.json"
 KINECT = SHARED_DATA / "kinect_v2" / "KinectReader_joints_sample.csv"
-
-
-class ListSource(Source):
-    def __init__(self, frames: list[TrackingFrame], labels: list[GroundTruth] = ()) -> None:
-        super().__init__("list:test")
-        self._frames = frames
-        self.labels = list(labels)
-
-    def iter_frames(self) -> Iterator[TrackingFrame]:
-        yield from self._frames
-
-
-def bodies(ts: list[float], seed: int = 0) -> list[BodyFrame]:
-    rng = np.random.default_rng(seed)
-    out = []
-    for t in ts:
-        joints = rng.normal(0.0, 0.5, (len(COCO18), 3))
-        conf = rng.uniform(0.2, 1.0, len(COCO18))
-        joints[3], conf[3] = math.nan, 0.0        # a lost joint
-        out.append(BodyFrame(timestamp=t, layout="coco18", joints=joints, confidence=conf))
-    return out
-
-
-def same_frames(got: list[TrackingFrame], want: list[TrackingFrame]) -> None:
-    assert len(got) == len(want)
-    for a, b in zip(got, want, strict=True):
-        assert type(a) is type(b) and a.timestamp == b.timestamp and a.frame_id == b.frame_id
-        assert json.dumps(frame_to_dict(a)) == json.dumps(frame_to_dict(b))  # bit for bit
-        if isinstance(a, BodyFrame):
-            np.testing.assert_array_equal(a.joints, b.joints)   # NaN where NaN
 
 
 def script(tmp_path: Path, body: str) -> Path:
@@ -155,12 +121,12 @@ def test_round_trip_gives_the_jsonl_replays_frames_and_labels(tmp_path):
     assert isinstance(js, ReplaySource)
     assert rep.header == js.header
     assert rep.labels == js.labels == LABELS
-    same_frames(list(rep.iter_frames()), frames)
-    same_frames(list(rep.iter_frames()), list(js.iter_frames()))   # every pass the same
+    assert_same_frames(list(rep.iter_frames()), frames)
+    assert_same_frames(list(rep.iter_frames()), list(js.iter_frames()))   # every pass the same
     # record -> replay -> record: the same frames again
     again = tmp_path / "again.mcap"
     record(rep, again)
-    same_frames(list(open_source(f"replay:{again}").iter_frames()), frames)
+    assert_same_frames(list(open_source(f"replay:{again}").iter_frames()), frames)
 
 
 async def test_replay_is_paced_as_the_jsonl_replay(tmp_path):
@@ -192,9 +158,9 @@ def test_real_leap_and_kinect_recordings_round_trip(tmp_path, spec):
         n = record(src, path)
         rep = open_source(f"replay:{path}", frame=frame)
         assert n == rep.frame_count > 100
-        same_frames(list(rep.iter_frames()), list(src.iter_frames()))
+        assert_same_frames(list(rep.iter_frames()), list(src.iter_frames()))
     # recorded in the sensor frame, replayed in G: the calibration is applied on replay
-    same_frames(list(open_source(f"replay:{tmp_path / 'sensor.mcap'}").iter_frames()),
+    assert_same_frames(list(open_source(f"replay:{tmp_path / 'sensor.mcap'}").iter_frames()),
                 list(open_source(spec).iter_frames()))
     # and /tf places the sensor in G, so the 3D panel draws its frames
     sensor = "leap" if spec.startswith("leap") else "kinect"
@@ -379,7 +345,7 @@ async def test_record_with_a_decoder_records_its_state_as_a_monitor(decoder, tmp
     assert c["/frames/body"] + c["/frames/hand"] == n > 10
     assert c["/decoder/state"] >= 5 and c["/robot"] == c["/decoder/state"]
     assert check.channels["/decoder/joint_states"].schema == "foxglove.JointStates"
-    assert same_frames(list(open_source(f"replay:{path}").iter_frames()),
+    assert assert_same_frames(list(open_source(f"replay:{path}").iter_frames()),
                        list(src.iter_frames())) is None
 
 

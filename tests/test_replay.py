@@ -3,24 +3,14 @@
 from __future__ import annotations
 
 import json
-import math
-from collections.abc import Iterator
 from pathlib import Path
 
-import numpy as np
 import pytest
-from conftest import SHARED_DATA
+from conftest import SHARED_DATA, ListSource, assert_same_frames, bodies
 
-from gesture_bridge.frames import (
-    COCO18,
-    BodyFrame,
-    GroundTruth,
-    TrackingFrame,
-    frame_to_dict,
-)
+from gesture_bridge.frames import GroundTruth
 from gesture_bridge.sources import (
     ReplaySource,
-    Source,
     SourceFormatError,
     SourceSpecError,
     open_source,
@@ -36,43 +26,8 @@ GRAB = DATA / "leap_v6" / "grab.json"
 KINECT = DATA / "kinect_v2" / "KinectReader_joints_sample.csv"
 
 
-class ListSource(Source):
-    """Frames and labels given up front."""
-
-    def __init__(self, frames: list[TrackingFrame], labels: list[GroundTruth] = ()) -> None:
-        super().__init__("list:test")
-        self._frames = frames
-        self.labels = list(labels)
-
-    def iter_frames(self) -> Iterator[TrackingFrame]:
-        yield from self._frames
-
-
-def bodies(ts: list[float], seed: int = 0) -> list[BodyFrame]:
-    rng = np.random.default_rng(seed)
-    out = []
-    for t in ts:
-        joints = rng.normal(0.0, 0.5, (len(COCO18), 3))
-        conf = rng.uniform(0.2, 1.0, len(COCO18))
-        joints[3], conf[3] = math.nan, 0.0        # a lost joint
-        out.append(BodyFrame(timestamp=t, layout="coco18", joints=joints, confidence=conf))
-    return out
-
-
 LABELS = [GroundTruth("UP", 0.0, 1.0), GroundTruth("idle", 1.0, 2.5, "body", {"note": "x"}),
           GroundTruth("SWIPE_UP", 2.5, 3.0, "hand")]
-
-
-def assert_frames_equal(got: list[TrackingFrame], want: list[TrackingFrame]) -> None:
-    assert len(got) == len(want)
-    for a, b in zip(got, want):
-        assert type(a) is type(b) and a.timestamp == b.timestamp and a.frame_id == b.frame_id
-        if isinstance(a, BodyFrame):
-            np.testing.assert_array_equal(a.joints, b.joints)      # NaN == NaN here
-            np.testing.assert_array_equal(a.confidence, b.confidence)
-            assert a.layout == b.layout and a.body_id == b.body_id
-        else:
-            assert json.dumps(frame_to_dict(a)) == json.dumps(frame_to_dict(b))
 
 
 def test_round_trip_is_exact_and_keeps_labels(tmp_path):
@@ -83,8 +38,8 @@ def test_round_trip_is_exact_and_keeps_labels(tmp_path):
     assert isinstance(rep, ReplaySource) and rep.frame_count == 90
     assert rep.header["source"] == "list:test" and rep.header["metadata"] == {"who": "test"}
     assert rep.labels == LABELS
-    assert_frames_equal(list(rep.iter_frames()), frames)
-    assert_frames_equal(list(rep.iter_frames()), frames)   # every pass is the same
+    assert_same_frames(list(rep.iter_frames()), frames)
+    assert_same_frames(list(rep.iter_frames()), frames)   # every pass is the same
     # record -> replay -> record gives the same bytes
     again = tmp_path / "again.jsonl"
     record(rep, again, metadata={"who": "test"})
@@ -100,9 +55,9 @@ def test_real_recordings_round_trip_exactly(tmp_path, spec):
         n = record(src, path)
         rep = open_source(f"replay:{path}", frame=frame)
         assert n == rep.frame_count > 100
-        assert_frames_equal(list(rep.iter_frames()), list(src.iter_frames()))
+        assert_same_frames(list(rep.iter_frames()), list(src.iter_frames()))
     # recorded in the sensor frame, replayed in G: the calibration is applied on replay
-    assert_frames_equal(list(open_source(f"replay:{tmp_path / 'sensor.jsonl'}").iter_frames()),
+    assert_same_frames(list(open_source(f"replay:{tmp_path / 'sensor.jsonl'}").iter_frames()),
                         list(open_source(spec).iter_frames()))
 
 
@@ -119,7 +74,7 @@ async def test_record_stream_from_an_async_source(tmp_path):
     src = open_source(f"leap:{GRAB}")
     path = tmp_path / "live.jsonl"
     assert await record_stream(src, path, limit=50, fast=True) == 50
-    assert_frames_equal(list(ReplaySource(path).iter_frames()),
+    assert_same_frames(list(ReplaySource(path).iter_frames()),
                         list(src.iter_frames())[:50])
 
 
@@ -232,10 +187,10 @@ def test_synthetic_source_records_and_replays_exactly(tmp_path):
     src = open_source(f"synthetic:{script}", seed=3)
     first = list(src.iter_frames())
     assert first and {f.frame_id for f in first} == {"G"}
-    assert_frames_equal(list(src.iter_frames()), first)          # seeded: every pass the same
+    assert_same_frames(list(src.iter_frames()), first)          # seeded: every pass the same
     assert src.labels
     path = tmp_path / "syn.jsonl"
     record(src, path)
     rep = ReplaySource(path)
     assert rep.labels == src.labels
-    assert_frames_equal(list(rep.iter_frames()), first)
+    assert_same_frames(list(rep.iter_frames()), first)
