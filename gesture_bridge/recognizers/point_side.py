@@ -128,13 +128,7 @@ class PointSideRecognizer:
             return False
         if point_side(e, h, spec.within, left) != spec.direction:
             return False
-        if spec.max_speed is not None:
-            v = speeds.speed[h_i]
-            if v is None:
-                return None
-            if v > spec.max_speed:
-                return False
-        return True
+        return speeds.still(h_i, spec.max_speed)
 
     def feed(self, frame: BodyFrame) -> list[GestureEvent]:
         """Consume one body frame; return its events, stop events first."""

@@ -205,6 +205,14 @@ class HandSpeeds:
             vx, vy, vz = n * sxt - st * sx, n * syt - st * sy, n * szt - st * sz
             self.speed[k] = math.sqrt(vx * vx + vy * vy + vz * vz) / den
 
+    def still(self, k: int, max_speed: float | None) -> bool | None:
+        """Joint ``k`` no faster than ``max_speed`` (True without one); None: its speed is
+        not known yet."""
+        if max_speed is None:
+            return True
+        v = self.speed[k]
+        return None if v is None else v <= max_speed
+
 
 class _Layout:
     """Per-layout joints, the stillness estimator over the hands and the dropout memory."""
@@ -313,13 +321,8 @@ class ReachRecognizer:
                         (hand[0] - sx, hand[1] - sy, hand[2] - sz), spec.radius)
         if d is None:
             return False
-        if spec.max_speed is not None:
-            v = speeds.speed[joints.arms[side][2]]
-            if v is None:
-                return None
-            if v > spec.max_speed:
-                return False
-        return d
+        still = speeds.still(joints.arms[side][2], spec.max_speed)
+        return d if still else still
 
     def feed(self, frame: BodyFrame) -> list[GestureEvent]:
         """Consume one body frame; return its events, stop events first."""
