@@ -156,11 +156,14 @@ def test_master_and_rack_over_gblink_enable_move_and_stop() -> None:
             m.enable(timeout=WAIT)
             assert m.all_enabled()
             target = m.actual_positions() + 0.001
-            for _ in range(50):
-                m.write_setpoints(target)
-                m.sync()
-                assert m.wait_feedback(WAIT)
-            assert until(lambda: abs(m.actual_positions() - target).max() < 1e-4)
+
+            def cycle() -> bool:  # one servo cycle; the drives move only on SYNC, by the
+                m.write_setpoints(target)  # time since the last one (50 back-to-back
+                m.sync()                   # SYNCs on an idle host can span less than
+                assert m.wait_feedback(WAIT)  # their 10 ms lag: keep cycling until there)
+                return abs(m.actual_positions() - target).max() < 1e-4
+
+            assert until(cycle)
             m.disable_all()
             assert m.wait_all_disabled(WAIT)
     finally:
