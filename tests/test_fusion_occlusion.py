@@ -11,12 +11,13 @@ import pytest
 
 from gesture_bridge.evaluation import fusion_experiment as fe
 from gesture_bridge.evaluation import two_sensors as sim
-from gesture_bridge.sources.performer.hand import hand_geometry
+from gesture_bridge.sources.performer.hand import FingerAngles, hand_geometry
 from gesture_bridge.sources.performer.occlusion import (
     OcclusionConfig,
     SensorModel,
     visible_fraction,
 )
+from gesture_bridge.sources.performer.paper_poses import PAPER_POSES, pose_state
 from gesture_bridge.tracking.fusion import finger_features
 
 SENSORS = sim.paper_sensors()
@@ -93,10 +94,49 @@ def test_the_sdk_reports_a_hidden_curled_thumb_extended_as_in_fig_8a():
     assert not side[-1].hands[0].fingers[0].extended
 
 
+def test_the_papers_palm_up_grasp_is_hidden_from_the_bottom_and_seen_from_the_side():
+    # the geometry of Fig. 8b: palm up (180 deg), the curled fingers lie above the palm,
+    # which stands between them and the bottom sensor; the side sensor, 120 deg round,
+    # looks into the palm at 60 deg and sees the little, ring and middle fingers past the
+    # thumb, the index behind them (finger occlusion: it is guessed from its neighbours)
+    pose = PAPER_POSES["PALM_UP_GRASP"]
+    geom = hand_geometry(pose_state(pose), "right", angles=pose.angles())
+    bottom = visible_fraction(geom, SENSORS["bottom"])[0]
+    side = visible_fraction(geom, SENSORS["side"])[0]
+    assert bottom[1:].tolist() == [0.0] * 4
+    assert side[2:].min() >= 0.5 and side[4] == 1.0
+    # the rays: from the bottom sensor every curled fingertip is behind the palm's plane
+    tips = geom.joints[0, 1:, 3]
+    origin = SENSORS["bottom"][:3, 3]
+    n = geom.normal[0]
+    assert np.all((tips - geom.palm[0]) @ n > 0.0) and (origin - geom.palm[0]) @ n < 0.0
+
+
+def test_the_sdk_guesses_every_joint_of_a_hidden_finger():
+    # per joint: the reported hand of a pinch seen from below has the hidden ring finger's
+    # three joints guessed from the straight fingers it sees (the four move together in
+    # the SDK's model): all three drift to ~0, not a curl spread over them
+    cfg = OcclusionConfig(noise_deg=0.0, noise_deg_90=0.0, jitter_deg=0.0, joint_noise=0.0)
+    pose = PAPER_POSES["PINCH_THUMB_RING"]
+    open_ = PAPER_POSES["OPEN_TOP"].angles().repeat(20)
+    n = 220
+    angles = FingerAngles(np.concatenate((open_.flexion, pose.angles().repeat(n - 20).flexion)),
+                          np.concatenate((open_.abduction,
+                                          pose.angles().repeat(n - 20).abduction)))
+    states = np.repeat(pose_state(pose), n, axis=0)
+    states[:20, 5] = 0.0
+    reported, tracked, _ = SensorModel(SENSORS["bottom"], cfg).observe_angles(states, angles)
+    assert tracked[0].all() and not tracked[-1, 3] and tracked[-1, 1]
+    assert np.degrees(np.abs(reported.flexion[-1, 3])).max() < 2.0
+    side, seen, _ = SensorModel(SENSORS["side"], cfg).observe_angles(states, angles)
+    assert seen[-1, 3]
+    assert side.flexion[-1, 3] == pytest.approx(angles.flexion[-1, 3], abs=1e-12)
+
+
 @pytest.mark.parametrize("name", list(fe.POSES))
 def test_each_pose_is_classified_as_itself_and_far_from_every_pose_is_rejected(name):
     pose = fe.POSES[name]
-    hand = sim.hand_frames(_state(pose.curls, pose.roll_deg), np.zeros(1))[0].hands[0]
+    hand = sim.hand_frames(pose_state(pose), np.zeros(1), angles=pose.angles())[0].hands[0]
     assert fe.palm_class(hand.palm_normal) == pose.palm
     assert fe.classify(finger_features(hand)[0], pose.palm) == name
     assert fe.classify(np.full(5, 6.0), pose.palm) is None

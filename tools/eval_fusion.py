@@ -33,11 +33,13 @@ import numpy as np
 
 from gesture_bridge.evaluation.fusion_experiment import (
     CALIBRATION_GOAL,
+    FINGER_TOL_DEG,
     FUSION_COST_GOAL_US,
     PAPER_TABLE_2,
     TABLE_2_GOAL,
     TRUST_PALM_DEG,
     Table2Row,
+    Table2Trial,
     calibration_trial,
     fusion_cost,
     numpy_floor_us,
@@ -61,6 +63,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="Table 2 trials per gesture (default 300, --quick 30; 0: skip)")
     ap.add_argument("--seed", type=int, default=0,
                     help="Table 2's random seed (default 0; others are held-out draws)")
+    ap.add_argument("--why", action="store_true",
+                    help="print every Table 2 trial that a sensor or the fusion got wrong: "
+                         "which fingers, each sensor's palm angle and line of sight")
     ap.add_argument("--json", action="store_true", help="one JSON document")
     ap.add_argument("--bench", action="store_true",
                     help="the fusion cost alone (default 5000 pairs), CPU us per pair")
@@ -79,7 +84,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     floor = numpy_floor_us(2000 if args.quick else 20000)
     warm = cost[min(20, len(cost) // 10):]
     n_table = args.table_trials if args.table_trials is not None else (30 if args.quick else 300)
-    table = table2(n_table, seed=args.seed) if n_table > 0 else []
+    table = table2(n_table, seed=args.seed, on_trial=_why if args.why else None) \
+        if n_table > 0 else []
     goal_mm, goal_deg = CALIBRATION_GOAL
     report = {
         "calibration": {
@@ -143,6 +149,25 @@ def main(argv: Sequence[str] | None = None) -> int:
               " as printed: FusionConfig(occlusion=False); printed+gate: with trust_palm_deg="
               f"{TRUST_PALM_DEG:g})")
     return 0
+
+
+def _why(trial: Table2Trial) -> None:
+    """One Table 2 trial that someone got wrong, on stderr (--why)."""
+    wrong = [w for w in ("bottom", "side", "fused", "printed") if trial.label[w] != trial.gesture]
+    if not wrong:
+        return
+    print(f"{trial.gesture} roll {trial.roll_deg:.0f} deg, palm angle bottom "
+          f"{trial.theta_p['bottom']:.0f} side {trial.theta_p['side']:.0f} deg, fused palm from "
+          f"{trial.palm_sensor}; wrong: {', '.join(wrong)}", file=sys.stderr)
+    print(f"  {'truth':8s} theta_s " + " ".join(f"{v:5.0f}" for v in np.degrees(trial.truth)),
+          file=sys.stderr)
+    for who in ("bottom", "side", "fused", "printed"):
+        sight = ("  tracks " + "".join("1" if x else "0" for x in trial.tracked[who])
+                 if who in trial.tracked else "")
+        print(f"  {who:8s} theta_s " + " ".join(f"{v:5.0f}" for v in np.degrees(
+            trial.theta_s[who])) + f"  -> {trial.label[who]}{sight}; fingers off by more "
+            f"than {FINGER_TOL_DEG:g} deg: {', '.join(trial.wrong(who, FINGER_TOL_DEG)) or '-'}",
+            file=sys.stderr)
 
 
 def _table_row(row: Table2Row) -> dict:

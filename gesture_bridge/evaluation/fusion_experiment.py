@@ -4,7 +4,9 @@ Table 2 (:func:`table2`).
 
 Calibration and cost run on :mod:`.two_sensors` (the paper's 120° set-up, Gaussian joint
 noise); Table 2 on :mod:`gesture_bridge.sources.performer.occlusion` (what each sensor sees
-of the hand as it turns), with the poses of :data:`POSES` classified by :func:`classify`.
+of the hand as it turns, joint by joint), with the paper's poses (:data:`POSES`, given by
+their joint angles) classified by :func:`classify`: a pose is recognized when every finger's
+θ_s is within :data:`FINGER_TOL_DEG` of it.
 
 - :func:`calibration_trial`: the paper's calibration motion (a flat hand moved and turned
   slowly for ``seconds``) seen by both sensors (:func:`.two_sensors.calibration_views`:
@@ -28,7 +30,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gesture_bridge.frames import HandFrame
+from gesture_bridge.frames import FINGER_NAMES, HandFrame
+from gesture_bridge.sources.performer.hand import FingerAngles
+from gesture_bridge.sources.performer.paper_poses import PAPER_POSES, PaperPose, pose_state
 from gesture_bridge.tracking.fusion import HandFusion
 from gesture_bridge.tracking.selfcal import SelfCalConfig, calibrate_pair, rotation_angle
 
@@ -120,37 +124,17 @@ TABLE_2_GOAL = 0.95
 """Issue 12: fused recognition >= 95 % for each of the three gestures."""
 
 
-@dataclass(frozen=True, slots=True)
-class Pose:
-    """A hand pose of the paper's Table 1/2: curls (thumb..pinky), roll (deg) and palm class
-    (``top``: roll < 45°, ``side``: 45–135°, ``up``: > 135°)."""
-
-    curls: tuple[float, float, float, float, float]
-    roll_deg: float
-    palm: str
-
-
-POSES: dict[str, Pose] = {
-    # the three gestures of Table 2; the paper gives no angles, so each roll is what the
-    # gesture's name says, not a calibration: a side grasp has the hand on its side (90 deg,
-    # thumb up), palm up is as far as a right forearm comfortably turns (170 deg), and the
-    # pinch is shown palm up too (Fig. 8c beside 8b); each trial draws its roll about these
-    "SIDE_GRASP": Pose((0.55, 0.6, 0.6, 0.6, 0.6), 90.0, "side"),
-    "PALM_UP_GRASP": Pose((0.8, 0.95, 0.95, 0.95, 0.95), 170.0, "up"),
-    "PINCH_THUMB_RING": Pose((0.85, 0.05, 0.05, 0.75, 0.05), 170.0, "up"),
-    # the rest of the vocabulary a recognizer chooses among (Table 1 and near misses)
-    "OPEN_TOP": Pose((0.05, 0.0, 0.0, 0.0, 0.0), 0.0, "top"),
-    "OPEN_SIDE": Pose((0.05, 0.0, 0.0, 0.0, 0.0), 90.0, "side"),
-    "OPEN_UP": Pose((0.05, 0.0, 0.0, 0.0, 0.0), 180.0, "up"),
-    "GRASP_TOP": Pose((0.55, 0.6, 0.6, 0.6, 0.6), 0.0, "top"),
-    "HALF_GRASP_SIDE": Pose((0.3, 0.35, 0.35, 0.35, 0.35), 90.0, "side"),
-    "HALF_GRASP_UP": Pose((0.3, 0.35, 0.35, 0.35, 0.35), 180.0, "up"),
-    "PINCH_THUMB_INDEX": Pose((0.85, 0.6, 0.05, 0.05, 0.05), 150.0, "up"),
-    "PINCH_THUMB_MIDDLE": Pose((0.85, 0.05, 0.6, 0.05, 0.05), 150.0, "up"),
-}
+Pose = PaperPose
+POSES: dict[str, PaperPose] = PAPER_POSES
+"""The poses a key point is classified among: the paper's Table 2 gestures, its Table 1
+locating and grasping gestures and near misses, each given joint by joint
+(:mod:`gesture_bridge.sources.performer.paper_poses`)."""
 GESTURES = tuple(PAPER_TABLE_2)
-REJECT_RAD = 0.45
-"""A key point farther than this (RMS over the five θ_s, rad) from every pose is rejected."""
+FINGER_TOL_DEG = 30.0
+"""A pose is recognized only when every finger's θ_s is within this (degrees) of the pose's:
+the paper counts a gesture with one finger misread as misrecognized (Fig. 8a: the side grasp
+seen with its thumb extended). 30° is half the smallest difference between two poses' fingers
+that tells them apart (the side and half grasps' fingers, ~60°)."""
 
 
 def palm_class(normal: np.ndarray) -> str:
@@ -164,11 +148,8 @@ def _templates() -> dict[str, np.ndarray]:
 
     out = {}
     for name, pose in POSES.items():
-        st = np.zeros((1, 11))
-        st[0, 2] = 0.2
-        st[0, 5] = math.radians(pose.roll_deg)
-        st[0, 6:11] = pose.curls
-        out[name] = finger_features(sim.hand_frames(st, np.zeros(1))[0].hands[0])[0]
+        out[name] = finger_features(sim.hand_frames(pose_state(pose), np.zeros(1),
+                                                    angles=pose.angles())[0].hands[0])[0]
     return out
 
 
@@ -176,36 +157,50 @@ _TEMPLATES: dict[str, np.ndarray] = {}
 
 
 def classify(theta_s: np.ndarray, palm: str) -> str | None:
-    """The nearest pose of :data:`POSES` of that palm class (RMS distance over θ_s), or None
-    when it is farther than :data:`REJECT_RAD` (a reject)."""
+    """The pose of :data:`POSES` of that palm class whose every finger is within
+    :data:`FINGER_TOL_DEG` of ``theta_s`` (the nearest by RMS distance over θ_s if several
+    are), or None (a reject: a finger no pose explains)."""
     if not _TEMPLATES:
         _TEMPLATES.update(_templates())
     best, dist = None, math.inf
+    tol = math.radians(FINGER_TOL_DEG)
+    x = np.nan_to_num(np.asarray(theta_s, dtype=float), nan=0.0)
     for name, th in _TEMPLATES.items():
-        if POSES[name].palm != palm:
+        if POSES[name].palm != palm or not np.all(np.abs(x - th) <= tol):
             continue
-        d = float(np.sqrt(np.mean((np.nan_to_num(theta_s, nan=0.0) - th) ** 2)))
+        d = float(np.sqrt(np.mean((x - th) ** 2)))
         if d < dist:
             best, dist = name, d
-    return best if dist <= REJECT_RAD else None
+    return best
+
+
+TRIAL_JOINT_SD_DEG = 4.0
+"""σ (deg) of each joint angle of a trial's pose about the gesture's (person to person, trial
+to trial: a hand never makes the same grasp twice)."""
 
 
 def trial_states(gesture: str, rng: np.random.Generator, rate: float = 110.0
-                 ) -> tuple[np.ndarray, np.ndarray]:
-    """(times, states (F, 11)) of one trial: the hand open and turned 30° short, then turning
-    into the pose while it closes (0.45 s), held (0.35 s); roll ±10°, curls ±0.05 and the
-    palm ±2 cm drawn per trial."""
+                 ) -> tuple[np.ndarray, np.ndarray, FingerAngles]:
+    """(times, states (F, 11), joint angles (F instants)) of one trial: the hand open and
+    turned 30° short, then turning into the pose while it closes (0.45 s), held (0.35 s);
+    roll ±10°, each joint angle ±:data:`TRIAL_JOINT_SD_DEG` and the palm ±2 cm drawn per
+    trial."""
     pose = POSES[gesture]
     roll = math.radians(pose.roll_deg + rng.normal(0.0, 10.0))
-    curls = np.clip(np.asarray(pose.curls) + rng.normal(0.0, 0.05, 5), 0.0, 1.0)
+    target = pose.angles()
+    sd = math.radians(TRIAL_JOINT_SD_DEG)
+    target = FingerAngles(np.clip(target.flexion + rng.normal(0.0, sd, (1, 5, 3)), 0.0, None),
+                          target.abduction + rng.normal(0.0, sd, (1, 5)))
+    start = POSES["OPEN_TOP"].angles()
     n0, n1, n2 = int(0.2 * rate), int(0.45 * rate), int(0.35 * rate)
     ramp = np.concatenate([np.zeros(n0), 0.5 - 0.5 * np.cos(np.linspace(0.0, math.pi, n1)),
                            np.ones(n2)])
+    angles = start.repeat(ramp.size).blend(target.repeat(ramp.size), ramp)
     states = np.zeros((ramp.size, 11))
     states[:, 0:3] = np.array([0.0, 0.0, 0.2]) + rng.uniform(-0.02, 0.02, 3)
     states[:, 5] = roll - math.radians(30.0) * (1.0 - ramp)
-    states[:, 6:11] = 0.05 + ramp[:, None] * (curls - 0.05)
-    return np.arange(ramp.size) / rate, states
+    states[:, 6:11] = np.clip(angles.curls(), 0.0, 1.0)
+    return np.arange(ramp.size) / rate, states, angles
 
 
 @dataclass(frozen=True, slots=True)
@@ -226,42 +221,109 @@ TRUST_PALM_DEG = 120.0
 """The palm angle above which the gated fusion of :func:`table2` stops trusting a sensor."""
 
 
-def table2(trials: int = 300, *, seed: int = 0,
-           config: object | None = None) -> list[Table2Row]:
-    """The paper's Table 2 on the simulation: each gesture ``trials`` times before the paper's
-    two sensors (:class:`gesture_bridge.sources.performer.occlusion.SensorModel`), the key
-    point (end of the hold) classified from each sensor's 5-frame average θ_s and from the
-    fused hand (:class:`HandFusion` on a tick: both sensors updated, one fused frame): by
-    the default fusion (Algorithm 1 consulting each sensor's line of sight), by Algorithm 1
-    as printed, and by that gated (:data:`TRUST_PALM_DEG`)."""
-    from gesture_bridge.sources.performer.occlusion import OcclusionConfig, SensorModel
-    from gesture_bridge.tracking.fusion import FusionConfig, finger_features
+@dataclass(frozen=True)
+class Table2Trial:
+    """One trial of :func:`table2`, as each sensor and each fusion saw its key point (for
+    finding out why a trial fails: ``tools/eval_fusion.py --why``)."""
+
+    gesture: str
+    roll_deg: float
+    """The trial's palm roll at the key point, degrees."""
+    truth: np.ndarray
+    """(5,) θ_s of the true hand, rad."""
+    theta_s: dict[str, np.ndarray]
+    """(5,) θ_s per sensor (5-frame average) and per fusion (``fused``, ``gated``,
+    ``printed``), rad."""
+    label: dict[str, str | None]
+    """The class each of them gave."""
+    theta_p: dict[str, float]
+    """Each sensor's palm angle at the key point, degrees."""
+    tracked: dict[str, np.ndarray]
+    """(5,) bool: each sensor tracked each finger at the key point (the occlusion model's
+    ray casting, the truth the fusion does not know)."""
+    palm_sensor: str | None
+    """The sensor the fused palm came from (default fusion)."""
+
+    def wrong(self, who: str, tol_deg: float = 20.0) -> list[str]:
+        """Fingers whose θ_s from ``who`` is more than ``tol_deg`` off the truth."""
+        err = np.degrees(np.abs(self.theta_s[who] - self.truth))
+        return [FINGER_NAMES[i] for i in np.flatnonzero(~(err <= tol_deg))]
+
+
+FUSIONS = ("fused", "gated", "printed")
+"""The fusions :func:`table2` runs: ``FusionConfig()`` (line of sight), Algorithm 1 as
+printed with the palm gate, Algorithm 1 as printed."""
+
+
+def table2_trials(gesture: str, trials: int, rng: np.random.Generator,
+                  config: object | None = None):
+    """Yield the :class:`Table2Trial` of ``trials`` trials of ``gesture`` (see :func:`table2`)."""
+    from gesture_bridge.sources.performer.hand import hand_geometry
+    from gesture_bridge.sources.performer.occlusion import (
+        OcclusionConfig,
+        SensorModel,
+        visible_fraction,
+    )
+    from gesture_bridge.tracking.fusion import FusionConfig, finger_features, palm_angle
 
     cfg = config if config is not None else OcclusionConfig()
-    rng = np.random.default_rng(seed)
     sensors = sim.paper_sensors()
     configs = (FusionConfig(), FusionConfig(occlusion=False, trust_palm_deg=TRUST_PALM_DEG),
                FusionConfig(occlusion=False))
+    for _ in range(trials):
+        times, states, angles = trial_states(gesture, rng)
+        end = hand_geometry(states[-1:], "right", angles=_last(angles))
+        theta_s, label, theta_p, tracked = {}, {}, {}, {}
+        views = {}
+        for name, t in sensors.items():
+            model = SensorModel(t, cfg, rng=rng)  # type: ignore[arg-type]
+            views[name] = model.frames(states, times, angles)
+            tracked[name] = visible_fraction(end, t, cfg)[0] >= cfg.seen_fraction
+            theta_p[name] = math.degrees(palm_angle(end.normal[0], t))
+            last = views[name][-5:]
+            theta_s[name] = np.mean([finger_features(f.hands[0])[0] for f in last], axis=0)
+            label[name] = classify(theta_s[name], palm_class(last[-1].hands[0].palm_normal))
+        palm_sensor = None
+        for who, fc in zip(FUSIONS, configs, strict=True):
+            fusion = HandFusion(sensors, fc)
+            for k, now in enumerate(times):
+                for name in sensors:
+                    fusion.update(name, views[name][k], float(now))
+                fused = fusion.fused(float(now))
+            h = fused.hands[0]
+            theta_s[who] = finger_features(h)[0]
+            label[who] = classify(theta_s[who], palm_class(h.palm_normal))
+            if who == "fused":
+                palm_sensor = fusion.palm_sensor("right")
+        truth = finger_features(sim.hand_frames(states[-1:], np.zeros(1),
+                                                angles=_last(angles))[0].hands[0])[0]
+        yield Table2Trial(gesture, math.degrees(float(states[-1, 5])), truth, theta_s, label,
+                          theta_p, tracked, palm_sensor)
+
+
+def _last(angles: FingerAngles) -> FingerAngles:
+    return FingerAngles(angles.flexion[-1:], angles.abduction[-1:])
+
+
+def table2(trials: int = 300, *, seed: int = 0, config: object | None = None,
+           on_trial=None) -> list[Table2Row]:
+    """The paper's Table 2 on the simulation: each gesture ``trials`` times before the paper's
+    two sensors (:class:`gesture_bridge.sources.performer.occlusion.SensorModel`, every joint
+    angle of the hand corrupted as the SDK's), the key point (end of the hold) classified
+    from each sensor's 5-frame average θ_s and from the fused hand (:class:`HandFusion` on a
+    tick: both sensors updated, one fused frame): by the default fusion (Algorithm 1
+    consulting each sensor's line of sight), by Algorithm 1 as printed, and by that gated
+    (:data:`TRUST_PALM_DEG`). ``on_trial`` is called with each :class:`Table2Trial`."""
+    rng = np.random.default_rng(seed)
     rows = []
     for gesture in GESTURES:
-        correct = [0, 0, 0, 0, 0]
-        for _ in range(trials):
-            times, states = trial_states(gesture, rng)
-            views = {name: SensorModel(t, cfg, rng=rng).frames(states, times)  # type: ignore[arg-type]
-                     for name, t in sensors.items()}
-            for j, name in enumerate(sensors):
-                last = views[name][-5:]
-                th = np.mean([finger_features(f.hands[0])[0] for f in last], axis=0)
-                if classify(th, palm_class(last[-1].hands[0].palm_normal)) == gesture:
-                    correct[j] += 1
-            for j, fc in enumerate(configs, start=2):
-                fusion = HandFusion(sensors, fc)
-                for k, now in enumerate(times):
-                    for name in sensors:
-                        fusion.update(name, views[name][k], float(now))
-                    fused = fusion.fused(float(now))
-                h = fused.hands[0]
-                correct[j] += classify(finger_features(h)[0], palm_class(h.palm_normal)) == gesture
-        rows.append(Table2Row(gesture, trials, (correct[0], correct[1], correct[2]),
-                              gated=correct[3], paper=correct[4]))
+        correct = dict.fromkeys(("bottom", "side", *FUSIONS), 0)
+        for trial in table2_trials(gesture, trials, rng, config):
+            for who in correct:
+                correct[who] += trial.label[who] == gesture
+            if on_trial is not None:
+                on_trial(trial)
+        rows.append(Table2Row(gesture, trials, (correct["bottom"], correct["side"],
+                                                correct["fused"]),
+                              gated=correct["gated"], paper=correct["printed"]))
     return rows

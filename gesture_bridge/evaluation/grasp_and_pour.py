@@ -2,8 +2,9 @@
 before the paper's two simulated sensors, and taught as a task program (issue 12 item 6).
 
 The performer's right hand (:func:`gesture_bridge.sources.performer.hand.hand_geometry`,
-state: palm position, yaw, pitch, roll, five curls) goes through :data:`KEYFRAMES`: from
-each pose to the next in ``move`` s (a cosine ease in position, roll and curls), then holds
+state: palm position, yaw, pitch, roll, and the fingers' joint angles: the paper's poses,
+:mod:`gesture_bridge.sources.performer.paper_poses`) goes through :data:`KEYFRAMES`: from
+each pose to the next in ``move`` s (a cosine ease in position, roll and joint angles), then holds
 it ``hold`` s (the paper's pause on a key point, "normally bigger than 0.1 s"). Each sensor
 sees it through the occlusion model (:class:`gesture_bridge.sources.performer.occlusion.
 SensorModel`, in G with its calibration applied; ``side_error``, a rigid error of the side
@@ -32,6 +33,8 @@ from gesture_bridge.control.demonstration import (
     program_from_key_points,
 )
 from gesture_bridge.control.program import Program
+from gesture_bridge.sources.performer.hand import FingerAngles
+from gesture_bridge.sources.performer.paper_poses import PAPER_POSES
 from gesture_bridge.tracking.calibration import transform_frame
 from gesture_bridge.tracking.cell import axis_rotation
 from gesture_bridge.tracking.fusion import HandFusion
@@ -41,9 +44,11 @@ from . import two_sensors as sim
 __all__ = ["BAXTER_MAP", "KEYFRAMES", "TASKS", "Keyframe", "Teaching", "demonstration",
            "teach"]
 
-OPEN = (0.05, 0.0, 0.0, 0.0, 0.0)
-SIDE = (0.55, 0.6, 0.6, 0.6, 0.6)
-"""The side grasp's curls (:data:`gesture_bridge.evaluation.fusion_experiment.POSES`)."""
+OPEN = PAPER_POSES["OPEN_SIDE"].angles()
+"""The open hand's joint angles (the paper's locating gesture)."""
+SIDE = PAPER_POSES["SIDE_GRASP"].angles()
+"""The side grasp's joint angles (:data:`gesture_bridge.sources.performer.paper_poses.
+PAPER_POSES`: the fingers wrap the cup)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,7 +58,8 @@ class Keyframe:
     task: str
     position: tuple[float, float, float]
     roll_deg: float
-    curls: tuple[float, float, float, float, float]
+    fingers: FingerAngles
+    """The fingers' joint angles (one instant)."""
     move: float
     hold: float
     gesture: str | None
@@ -101,16 +107,20 @@ demonstration workspace (:data:`KEYFRAMES`' locate point, G) laid onto a point i
 Baxter's right gripper (B)."""
 
 
-def _states(rate: float) -> tuple[np.ndarray, np.ndarray, list[tuple[float, Keyframe]]]:
-    """(times, states (F, 11), [(end of each hold, its keyframe)])."""
+def _states(rate: float) -> tuple[np.ndarray, np.ndarray, FingerAngles,
+                                   list[tuple[float, Keyframe]]]:
+    """(times, states (F, 11), the fingers' joint angles (F instants), [(end of each hold,
+    its keyframe)])."""
     rows: list[np.ndarray] = []
     ends: list[tuple[float, Keyframe]] = []
 
     def state(k: Keyframe) -> np.ndarray:
-        s = np.zeros(11)
+        s = np.zeros(11 + 20)
         s[0:3] = k.position
         s[5] = math.radians(k.roll_deg)
-        s[6:11] = k.curls
+        s[6:11] = np.clip(k.fingers.curls()[0], 0.0, 1.0)
+        s[11:26] = k.fingers.flexion[0].ravel()
+        s[26:31] = k.fingers.abduction[0]
         return s
 
     prev = state(KEYFRAMES[0])
@@ -123,8 +133,9 @@ def _states(rate: float) -> tuple[np.ndarray, np.ndarray, list[tuple[float, Keyf
         rows.extend(goal.copy() for _ in range(int(round(k.hold * rate))))
         ends.append((len(rows) / rate, k))
         prev = goal
-    states = np.array(rows)
-    return np.arange(len(rows)) / rate, states, ends
+    full = np.array(rows)
+    fingers = FingerAngles(full[:, 11:26].reshape(-1, 5, 3), full[:, 26:31])
+    return np.arange(len(rows)) / rate, full[:, :11], fingers, ends
 
 
 @dataclass(frozen=True)
@@ -154,10 +165,10 @@ def demonstration(seed: int = 0, rate: float = 110.0, side_error: np.ndarray | N
     """(times, {sensor: its frames in G}, [(end of hold, keyframe)]) of one demonstration."""
     from gesture_bridge.sources.performer.occlusion import OcclusionConfig, SensorModel
 
-    times, states, ends = _states(rate)
+    times, states, fingers, ends = _states(rate)
     rng = np.random.default_rng(seed)
     cfg = OcclusionConfig(rate=rate)
-    views = {name: SensorModel(t, cfg, rng=rng).frames(states, times)
+    views = {name: SensorModel(t, cfg, rng=rng).frames(states, times, fingers)
              for name, t in sim.paper_sensors().items()}
     if side_error is not None:
         views["side"] = [transform_frame(f, side_error, "G") for f in views["side"]]
@@ -176,8 +187,7 @@ def teach(seed: int = 0, *, side_error: np.ndarray | None = None,
         st = np.zeros((1, 11))
         st[0, 0:3] = k.position
         st[0, 5] = math.radians(k.roll_deg)
-        st[0, 6:11] = k.curls
-        hand = sim.hand_frames(st, np.zeros(1))[0].hands[0]
+        hand = sim.hand_frames(st, np.zeros(1), angles=k.fingers)[0].hands[0]
         truth.append(mapping.to_robot(np.asarray(k.position), hand_rotation(hand)))
     program = program_from_key_points(points, arm=arm, name="grasp_and_pour", robot="baxter",
                                       tasks=TASKS)

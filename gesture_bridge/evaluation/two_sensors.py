@@ -21,7 +21,7 @@ from collections.abc import Callable
 import numpy as np
 
 from gesture_bridge.frames import Finger, Hand, HandFrame
-from gesture_bridge.sources.performer.hand import FINGERS, hand_geometry
+from gesture_bridge.sources.performer.hand import FINGERS, FingerAngles, hand_geometry
 from gesture_bridge.tracking.calibration import LEAP_TO_G, transform_frame
 from gesture_bridge.tracking.cell import axis_rotation
 
@@ -47,9 +47,11 @@ def paper_sensors() -> dict[str, np.ndarray]:
     return {"bottom": LEAP_TO_G.copy(), "side": LEAP_TO_G @ PAPER_B_T_S}
 
 
-def hand_frames(states: np.ndarray, times: np.ndarray, side: str = "right") -> list[HandFrame]:
-    """Noise-free frames in G of the performer's hand in ``states`` (F, 11) at ``times``."""
-    geom = hand_geometry(np.atleast_2d(states), side)
+def hand_frames(states: np.ndarray, times: np.ndarray, side: str = "right",
+                angles: FingerAngles | None = None) -> list[HandFrame]:
+    """Noise-free frames in G of the performer's hand in ``states`` (F, 11) at ``times``
+    (its fingers from ``angles``, joint by joint, when given; else the states' curls)."""
+    geom = hand_geometry(np.atleast_2d(states), side, angles=angles)
     out = []
     for k, t in enumerate(times):
         joints = geom.joints[k]

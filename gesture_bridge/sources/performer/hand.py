@@ -4,23 +4,34 @@ Coordinates are G as hand recognizers see it (Leap frame rotated, origin at the
 device): +x the user's right, +y away from the user, +z up, metres.
 
 Hand state (11 numbers): palm position p (3, m), yaw ψ, pitch ϑ, roll ρ (rad), and a
-curl c ∈ [0, 1] per finger (thumb, index, middle, ring, pinky).
+curl c ∈ [0, 1] per finger (thumb, index, middle, ring, pinky). The curl is the one-number
+special case of the finger's joint angles (:class:`FingerAngles`): per finger a flexion at
+each of its three joints (MCP, PIP, DIP; for the thumb the three joints of its chain) and a
+lateral (abduction) angle at its MCP; curl c is the flexions c · F_j (:data:`FLEX_PER_CURL`)
+and no abduction. Given ``angles``, :func:`hand_geometry` takes the fingers from them
+instead of the state's curls.
 Orientation: the rest hand is palm down with the fingers pointing away from the
 user, direction d₀ = +y, palm normal n₀ = −z; the pose is R = R_z(ψ) R_x(ϑ) R_y(±ρ)
 (ρ > 0 turns the thumb up on either hand). Thumb-side axis t = ±(d × n), + for a
 right hand, so the right thumb is at −x when palm down.
 
 A finger starts at its MCP, offset (a, b, c) along (d, t, n) from the palm centre,
-with base direction u₀ = cos σ d + sin σ t (σ the splay; the thumb also tilts
-toward n). Its three segments (proximal, middle, distal, lengths ℓ₁..ℓ₃) point at
-cumulative flexion angles A_j = c · Σ_{i≤j} F_i toward the palm: segment j has
-direction cos A_j u₀ + sin A_j m, m = unit(n − (n·u₀)u₀) (for the thumb, toward
-0.55 n − 0.85 t, across the palm). Joint positions: MCP, PIP, DIP, tip.
+with base direction u₀ = cos(σ + α) d + sin(σ + α) t (σ the splay, α the abduction, + toward
+the thumb side; the thumb also tilts toward n). Its three segments (proximal, middle, distal,
+lengths ℓ₁..ℓ₃) point at cumulative flexion angles A_j = Σ_{i≤j} φ_i toward the palm (φ_i
+the joint flexions; with a curl, A_j = c · Σ_{i≤j} F_i): segment j has direction
+cos A_j u₀ + sin A_j m, m = unit(n − (n·u₀)u₀) (for the thumb, toward 0.55 n − 0.85 t,
+across the palm: with α < 0 it opposes, its tip swinging toward the little finger). Joint
+positions: MCP, PIP, DIP, tip. For fingers 2–5 the geometry gives the fusion's features back
+exactly (:func:`gesture_bridge.tracking.fusion.finger_features`): θ_s = φ₁ + φ₂ + φ₃ and
+θ_l = σ + α, as long as the MCP flexion stays below 90°; the thumb bends out of the plane
+those features measure in, so its θ_s and θ_l are its geometry's, not its φ's sum.
 
 Derived quantities, consistent with that geometry:
 - extended: the chord MCP→tip is within 40° of u₀ (``chord_deg``: that angle, so a
   finger near 40° is one whose sensor flag flickers, see ``PerformerSpec.flicker``);
-- grab strength = clip((mean curl of the four fingers − 0.05) / 0.85, 0, 1);
+- grab strength = clip((mean curl of the four fingers − 0.05) / 0.85, 0, 1), a finger's
+  curl being Σφ / Σ F (:meth:`FingerAngles.curls`) when it is given by its joints;
 - pinch strength = clip(1 − (d − 0.02 s) / (0.05 s), 0, 1), d the shortest thumb-tip to
   finger-tip distance, s the hand size.
 Segment lengths and MCP offsets are taken from a real Leap v6 recording
@@ -49,6 +60,8 @@ __all__ = [
     "CURL_THUMB_TUCKED",
     "EXTENDED_CHORD_DEG",
     "FINGERS",
+    "FLEX_PER_CURL",
+    "FingerAngles",
     "HandGeometry",
     "aim_orientation",
     "hand_geometry",
@@ -85,6 +98,9 @@ _FLEX = np.radians(np.array([
     [80.0, 100.0, 65.0],
 ]))
 _CUM_FLEX = np.cumsum(_FLEX, axis=1)
+FLEX_PER_CURL: np.ndarray = _FLEX.copy()
+"""(5, 3) rad: the flexion of each finger's MCP, PIP and DIP per unit curl."""
+FLEX_PER_CURL.flags.writeable = False
 
 #: A finger counts as extended when its MCP→tip chord is within this angle of u₀.
 EXTENDED_CHORD_DEG = 40.0
@@ -144,13 +160,81 @@ class HandGeometry:
     """(F, 5) angle (deg) between each finger's MCP→tip chord and its base direction u₀."""
 
 
-def hand_geometry(state: np.ndarray, side: str, size: float = 1.0) -> HandGeometry:
-    """Evaluate the hand model for states (F, 11) (see the module docstring)."""
+@dataclass(frozen=True)
+class FingerAngles:
+    """The fingers' joint angles for F instants (module docstring), rad."""
+
+    flexion: np.ndarray
+    """(F, 5, 3): flexion of each finger's MCP, PIP and DIP toward the palm, thumb to pinky."""
+    abduction: np.ndarray
+    """(F, 5): lateral angle at the MCP added to the finger's splay, + toward the thumb side."""
+
+    def __post_init__(self) -> None:
+        flex = np.asarray(self.flexion, dtype=float)
+        abd = np.asarray(self.abduction, dtype=float)
+        if flex.ndim == 2:
+            flex = flex[None]
+        if abd.ndim == 1:
+            abd = abd[None]
+        if flex.shape[1:] != (5, 3) or abd.shape[1:] != (5,) or (
+                flex.shape[0] != abd.shape[0] and abd.shape[0] != 1):
+            raise ValueError(f"FingerAngles: flexion must be (F, 5, 3) and abduction (F, 5) "
+                             f"or (1, 5), got {flex.shape} and {abd.shape}")
+        if not (np.isfinite(flex).all() and np.isfinite(abd).all()):
+            raise ValueError("FingerAngles: angles must be finite")
+        object.__setattr__(self, "flexion", flex)
+        object.__setattr__(self, "abduction", np.broadcast_to(abd, flex.shape[:2]).copy())
+
+    @classmethod
+    def from_curls(cls, curls: np.ndarray) -> FingerAngles:
+        """The one-curl special case: flexions c · :data:`FLEX_PER_CURL`, no abduction."""
+        c = np.clip(np.atleast_2d(np.asarray(curls, dtype=float)), 0.0, 1.0)
+        return cls(c[:, :, None] * _FLEX[None], np.zeros(c.shape))
+
+    @classmethod
+    def from_degrees(cls, flexion: object, abduction: object = (0.0,) * 5) -> FingerAngles:
+        """One instant from degrees: ``flexion`` (5, 3) MCP, PIP, DIP, ``abduction`` (5,)."""
+        return cls(np.radians(np.asarray(flexion, dtype=float)),
+                   np.radians(np.asarray(abduction, dtype=float)))
+
+    def __len__(self) -> int:
+        return int(self.flexion.shape[0])
+
+    def curls(self) -> np.ndarray:
+        """(F, 5): each finger's equivalent curl, its flexion sum over the full curl's."""
+        return self.flexion.sum(axis=2) / _CUM_FLEX[None, :, 2]
+
+    def repeat(self, n: int) -> FingerAngles:
+        """An instant (F = 1) held for ``n`` instants."""
+        return FingerAngles(np.repeat(self.flexion[:1], n, axis=0),
+                            np.repeat(self.abduction[:1], n, axis=0))
+
+    def blend(self, other: FingerAngles, w: np.ndarray) -> FingerAngles:
+        """(1 − w) self + w other, per instant (``w`` (F,)), joint by joint."""
+        w = np.asarray(w, dtype=float)
+        return FingerAngles(self.flexion + w[:, None, None] * (other.flexion - self.flexion),
+                            self.abduction + w[:, None] * (other.abduction - self.abduction))
+
+
+def hand_geometry(state: np.ndarray, side: str, size: float = 1.0,
+                  angles: FingerAngles | None = None) -> HandGeometry:
+    """Evaluate the hand model for states (F, 11) (see the module docstring); with
+    ``angles`` (F instants, or one held) the fingers come from their joint angles and the
+    state's curls are unused."""
     state = np.atleast_2d(state)
     p = state[:, 0:3]
     d, n, t = orientation(state[:, 3], state[:, 4], state[:, 5], side)
-    curls = np.clip(state[:, 6:11], 0.0, 1.0)
     nf = state.shape[0]
+    if angles is None:
+        curls = np.clip(state[:, 6:11], 0.0, 1.0)
+        cum = None
+        splay = None
+    else:
+        if len(angles) not in (1, nf):
+            raise ValueError(f"hand_geometry: {len(angles)} instants of angles for {nf} states")
+        cum = np.broadcast_to(np.cumsum(angles.flexion, axis=2), (nf, 5, 3))
+        curls = np.clip(np.broadcast_to(angles.curls(), (nf, 5)), 0.0, 1.0)
+        splay = _SPLAY[None, :] + np.broadcast_to(angles.abduction, (nf, 5))
     joints = np.empty((nf, 5, 4, 3))
     extended = np.empty((nf, 5), dtype=bool)
     chord_deg = np.empty((nf, 5))
@@ -158,7 +242,10 @@ def hand_geometry(state: np.ndarray, side: str, size: float = 1.0) -> HandGeomet
     for i in range(5):
         a, b, c = _MCP[i] * size
         base = p + a * d + b * t + c * n
-        u0 = np.cos(_SPLAY[i]) * d + np.sin(_SPLAY[i]) * t
+        if splay is None:
+            u0 = np.cos(_SPLAY[i]) * d + np.sin(_SPLAY[i]) * t
+        else:
+            u0 = np.cos(splay[:, i])[:, None] * d + np.sin(splay[:, i])[:, None] * t
         if i == 0:
             u0 = np.cos(_THUMB_TILT) * u0 + np.sin(_THUMB_TILT) * n
             toward = 0.55 * n - 0.85 * t
@@ -169,7 +256,7 @@ def hand_geometry(state: np.ndarray, side: str, size: float = 1.0) -> HandGeomet
         joints[:, i, 0] = base
         pos = base
         for j in range(3):
-            ang = curls[:, i] * _CUM_FLEX[i, j]
+            ang = curls[:, i] * _CUM_FLEX[i, j] if cum is None else cum[:, i, j]
             seg = np.cos(ang)[:, None] * u0 + np.sin(ang)[:, None] * m
             pos = pos + _SEG[i, j] * size * seg
             joints[:, i, j + 1] = pos

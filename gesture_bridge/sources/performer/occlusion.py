@@ -12,23 +12,29 @@ curled fingers). Its Fig. 8 shows what the SDK then reports: a thumb extended th
    a rectangle ``palm_half`` about the palm centre in the plane of d and t) and the bones
    of the other fingers (capsules of radius ``finger_radius``). A finger is *tracked* when
    at least ``seen_fraction`` of its three joints are seen.
-2. **The SDK's guess** (:class:`SensorModel`, per finger): a tracked finger's reported curl
-   follows the true one; an untracked one drifts from its last tracked value, with time
-   constant ``tau`` (0.3 s), toward what the SDK's hand model makes of it: for fingers 2-5,
-   the mean curl of those of them it does see (``coupled_fingers``: the model moves the four
-   fingers together, so a fist seen by its little finger is guessed a fist), else, and for
-   the thumb always, the prior pose (``prior_curl``, a relaxed open hand, thumb out: the
+2. **The SDK's guess** (:class:`SensorModel`, per finger and per joint: the MCP, PIP and
+   DIP flexions and the MCP abduction of :class:`.hand.FingerAngles`): a tracked finger's
+   reported angles follow the true ones; an untracked one's drift from their last tracked
+   values, with time constant ``tau`` (0.3 s), toward what the SDK's hand model makes of
+   them: for fingers 2-5, the mean angles, joint by joint, of those of them it does see
+   (``coupled_fingers``: the model moves the four fingers together, so a fist seen by its
+   little finger is guessed a fist), else, and for the thumb always, the prior pose
+   (``prior_curl`` spread over the joints as a curl, a relaxed open hand, thumb out: the
    extended thumb of Fig. 8a, the half grasp of Fig. 8b); a finger on the edge of
    visibility flickers between the two.
-3. **Noise**: a per-joint angle error growing with the palm angle θ_p, ``noise_deg`` at 0°
-   to ``noise_deg_90`` at 90° and beyond (``occluded_noise_factor`` times that on an
-   untracked finger), a *bias* drawn per finger for each :meth:`SensorModel.observe`
+3. **Noise**: every joint angle's own error, growing with the palm angle θ_p, ``noise_deg``
+   at 0° to ``noise_deg_90`` at 90° and beyond (``occluded_noise_factor`` times that on an
+   untracked finger), a *bias* drawn per joint for each :meth:`SensorModel.observe_angles`
    (an accuracy error, not jitter: the SDK's estimate is filtered, and a white error of a
    few degrees per frame would never let a held pose be STABLE by the paper's energy
    test, 0.0008 rad² ≈ σ 1.6°), plus a white ``jitter_deg`` per joint; the reported hand is
-   rebuilt from the reported curls (:func:`.hand.hand_geometry`), so its extended flags,
-   grab and pinch come from the corrupted geometry, as the SDK's do; plus ``joint_noise``
-   (m) on every joint and the palm.
+   rebuilt from the reported joint angles (:func:`.hand.hand_geometry`), so its extended
+   flags, grab and pinch come from the corrupted geometry, as the SDK's do; plus
+   ``joint_noise`` (m) on every joint and the palm.
+
+The palm and finger dimensions are the fusion's own (:class:`gesture_bridge.tracking.fusion.
+FusionConfig` ``palm_half``, ``finger_radius``: an adult hand, a palm 90 × 80 mm, fingers
+18 mm thick), so that what the fusion's line of sight assumes is the hand the sensor sees.
 
 The sensor reports the whole hand in G (its calibration applied): a simulated *calibrated*
 sensor, what :class:`gesture_bridge.tracking.fusion.HandFusion` takes.
@@ -43,7 +49,7 @@ import numpy as np
 
 from gesture_bridge.frames import Finger, Hand, HandFrame
 
-from .hand import _CUM_FLEX, FINGERS, HandGeometry, hand_geometry
+from .hand import FINGERS, FLEX_PER_CURL, FingerAngles, HandGeometry, hand_geometry
 
 __all__ = ["OcclusionConfig", "SensorModel", "visible_fraction"]
 
@@ -53,12 +59,17 @@ class OcclusionConfig:
     """Parameters of the occlusion model (module docstring)."""
 
     baseline: float = 0.040
-    finger_radius: float = 0.008
-    palm_half: tuple[float, float] = (0.045, 0.042)
+    finger_radius: float = 0.009
+    palm_half: tuple[float, float] = (0.045, 0.040)
     """Half length (along d) and half width (along t) of the palm slab, m."""
-    palm_forward: float = 0.005
+    palm_forward: float = 0.0
     """The slab's centre ahead of the palm centre along d, m."""
-    seen_fraction: float = 0.5
+    seen_fraction: float = 0.3
+    """A finger is tracked when at least this fraction of its PIP, DIP and tip are seen: one
+    of the three (the SDK fits a whole hand to what it sees, so a knuckle in view holds its
+    finger; the paper's §2.1 has the side sensor track the palm-up fist whose index the
+    other curled fingers half hide from it). 0.5 (two of three) lost that index in most
+    palm-up trials, contrary to §2.1."""
     tau: float = 0.3
     """s, the reading notes' 0.3 s. (A guess this fast is itself an element action, its
     5-frame variance above 0.0008 rad², that Algorithm 1 as printed trusts over the sensor
@@ -68,11 +79,12 @@ class OcclusionConfig:
     coupled_fingers: bool = True
     """The SDK's hand model couples fingers 2-5: a hidden one is guessed from those it
     sees (toward their mean curl, with ``tau``); False: toward ``prior_curl`` always."""
-    noise_deg: float = 2.0
-    """Per-joint angle error (σ, degrees) with the palm facing the sensor; published Leap
-    comparisons against goniometers find errors of several degrees at best."""
-    noise_deg_90: float = 8.0
-    """The same at a palm angle of 90° and beyond (an oblique, self-occluded view)."""
+    noise_deg: float = 1.0
+    """Per-joint angle error (σ, degrees, each of MCP, PIP, DIP and the abduction drawn on
+    its own) with the palm facing the sensor: the reading notes' 1° (1.4 e, simulation)."""
+    noise_deg_90: float = 5.0
+    """The same at a palm angle of 90° and beyond (an oblique, self-occluded view): the
+    reading notes' 5°."""
     occluded_noise_factor: float = 1.0
     """> 1 makes the error step when a finger is lost: a false element action (see tau)."""
     jitter_deg: float = 0.3
@@ -152,8 +164,8 @@ def _palm_angle(normal: np.ndarray, t_g_sensor: np.ndarray) -> np.ndarray:
 
 
 class SensorModel:
-    """One simulated calibrated hand sensor (module docstring): performer states in, the hand
-    frames this sensor reports out, in G."""
+    """One simulated calibrated hand sensor (module docstring): performer states (and, when
+    given, the fingers' joint angles) in, the hand frames this sensor reports out, in G."""
 
     def __init__(self, t_g_sensor: np.ndarray, config: OcclusionConfig | None = None,
                  *, rng: np.random.Generator | None = None, side: str = "right") -> None:
@@ -162,47 +174,66 @@ class SensorModel:
         self.rng = rng if rng is not None else np.random.default_rng()
         self.side = side
 
-    def observe(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(reported states (F, 11), tracked (F, 5) bool, θ_p (F,) rad) for the true
-        ``states`` (F, 11) at the config's rate, starting from a hand seen as it is."""
+    def observe_angles(self, states: np.ndarray, angles: FingerAngles | None = None
+                       ) -> tuple[FingerAngles, np.ndarray, np.ndarray]:
+        """(reported joint angles, tracked (F, 5) bool, θ_p (F,) rad) for the true hand
+        ``states`` (F, 11) with ``angles`` (default: the states' curls) at the config's rate,
+        starting from a hand seen as it is. Every joint angle (MCP, PIP, DIP flexion and the
+        MCP abduction) is the SDK's own: followed while the finger is tracked, guessed (the
+        module docstring, step 2) while it is not, each with its own error (step 3)."""
         cfg = self.config
-        geom = hand_geometry(states, self.side)
+        states = np.atleast_2d(states)
+        nf = states.shape[0]
+        if angles is None:
+            angles = FingerAngles.from_curls(states[:, 6:11])
+        elif len(angles) == 1 and nf > 1:
+            angles = angles.repeat(nf)
+        geom = hand_geometry(states, self.side, angles=angles)
         tracked = visible_fraction(geom, self.t_g_sensor, cfg) >= cfg.seen_fraction
         theta_p = _palm_angle(geom.normal, self.t_g_sensor)
-        sigma_deg = cfg.noise_deg + (cfg.noise_deg_90 - cfg.noise_deg) * np.clip(
-            theta_p / (math.pi / 2), 0.0, 1.0)                          # (F,)
-        # a joint's angle noise as curl: per finger, σ / its mean flexion per unit curl
-        per_curl = np.radians(sigma_deg)[:, None] / (_CUM_FLEX[:, 2] / 3.0)[None, :]
-        jitter = math.radians(cfg.jitter_deg) / (_CUM_FLEX[:, 2] / 3.0)
+        sigma = np.radians(cfg.noise_deg + (cfg.noise_deg_90 - cfg.noise_deg) * np.clip(
+            theta_p / (math.pi / 2), 0.0, 1.0))                         # (F,) rad per joint
+        jitter = math.radians(cfg.jitter_deg)
         alpha = 1.0 - math.exp(-1.0 / (cfg.rate * cfg.tau))
-        prior = np.asarray(cfg.prior_curl, dtype=float)
-        true = states[:, 6:11]
+        # per finger: MCP, PIP, DIP flexion and the MCP abduction, (F, 5, 4)
+        true = np.concatenate((angles.flexion, angles.abduction[:, :, None]), axis=2)
+        prior = np.concatenate((np.asarray(cfg.prior_curl, dtype=float)[:, None]
+                                * FLEX_PER_CURL, np.zeros((5, 1))), axis=1)
         reported = np.empty_like(true)
         held = true[0].copy()
-        bias = self.rng.normal(0.0, 1.0, 5)
+        bias = self.rng.normal(0.0, 1.0, (5, 4))
         coupled = np.zeros(5, dtype=bool)
         coupled[1:] = cfg.coupled_fingers
-        for k in range(true.shape[0]):
+        for k in range(nf):
             seen = tracked[k]
             # the hand model's guess: the four fingers move together, so a hidden one goes
-            # toward the mean of the fingers 2-5 in sight; the thumb (and a hand with none
-            # of them in sight) toward the prior
+            # toward the mean joint angles of the fingers 2-5 in sight; the thumb (and a
+            # hand with none of them in sight) toward the prior
             target = prior
-            if coupled.any():
-                visible = seen & coupled
-                if visible.any():
-                    target = np.where(coupled, float(true[k][visible].mean()), prior)
-            held = np.where(seen, true[k], held + alpha * (target - held))
-            scale = per_curl[k] * np.where(seen, 1.0, cfg.occluded_noise_factor)
-            reported[k] = held + bias * scale + self.rng.normal(0.0, 1.0, 5) * jitter
-        out = states.copy()
-        out[:, 6:11] = np.clip(reported, 0.0, 1.0)
+            visible = seen & coupled
+            if visible.any():
+                target = np.where(coupled[:, None], true[k][visible].mean(axis=0), prior)
+            held = np.where(seen[:, None], true[k], held + alpha * (target - held))
+            scale = sigma[k] * np.where(seen, 1.0, cfg.occluded_noise_factor)[:, None]
+            reported[k] = held + bias * scale + self.rng.normal(0.0, jitter, (5, 4))
+        flex = np.clip(reported[:, :, :3], -math.radians(10.0), FLEX_PER_CURL[None] * 1.1)
+        return FingerAngles(flex, reported[:, :, 3]), tracked, theta_p
+
+    def observe(self, states: np.ndarray, angles: FingerAngles | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`observe_angles` with the reported angles as states (F, 11): their curls
+        the reported fingers' equivalent curls (:meth:`FingerAngles.curls`)."""
+        reported, tracked, theta_p = self.observe_angles(states, angles)
+        out = np.array(np.atleast_2d(states), dtype=float)
+        out[:, 6:11] = np.clip(reported.curls(), 0.0, 1.0)
         return out, tracked, theta_p
 
-    def frames(self, states: np.ndarray, times: np.ndarray) -> list[HandFrame]:
-        """The frames (in G) this sensor reports of the hand in ``states`` at ``times``."""
-        reported, _, _ = self.observe(states)
-        geom = hand_geometry(reported, self.side)
+    def frames(self, states: np.ndarray, times: np.ndarray,
+               angles: FingerAngles | None = None) -> list[HandFrame]:
+        """The frames (in G) this sensor reports of the hand in ``states`` (fingers from
+        ``angles`` when given, else the states' curls) at ``times``."""
+        reported, _, _ = self.observe_angles(states, angles)
+        geom = hand_geometry(states, self.side, angles=reported)
         sigma = self.config.joint_noise
         out = []
         for k, t in enumerate(times):
