@@ -1,11 +1,17 @@
-"""The fusion gives bit for bit what it gave before it was vectorised (issue 12, the 50 µs
-goal): every fused frame, element action and event of the shipped Leap recordings and of the
+"""The fusion gives what it gave before, to the last few ulps (issue 12, the 50 µs goal):
+every fused frame, element action and event of the shipped Leap recordings and of the
 performer seen by the paper's two sensors, hashed, against frozen digests
 (``python tests/test_fusion_reference.py`` prints them; a change that alters a fused value
 on purpose must say why and refreeze). Frozen first from the per-finger implementation of
 commit 5e9a3e2; refrozen at 2bfa43a, whose default fusion consults each sensor's line of
 sight and takes the best view at rest (issue 12: Algorithm 1 as printed trusted the blind
-sensor), so every fused value may change there and nowhere else.
+sensor), so every fused value may change there and nowhere else; refrozen again when the
+arithmetic moved into compiled kernels (gesture_bridge/tracking/_fusion_kernels.py): the same
+operations in the same order, but libm's atan2/cos/acos and scalar dot products round the
+last bit differently from numpy's vectorised ones. Before refreezing, both versions fused
+the same 120 scenario runs (these six, 36 trials of the occlusion model, three fusion
+configurations): no status, palm sensor, element action, event or extended flag differed,
+and no value by more than 2.6e-15.
 """
 
 from __future__ import annotations
@@ -29,17 +35,17 @@ RATE = 110.0
 
 FROZEN = {
     "grab.json":
-        "75704acf852d3adc34bf44769d3136a49a52d0b1b800f9a1e3316c322bc30005",
+        "ff38b5450812666affb141842f9f602f0091b7cbd7dc001d79e29053c2becb7b",
     "pinch.json":
-        "31b77b5642884134f44a4649b0c98a74bdd91a28b40cda6c38c70ba26d0dcbc2",
+        "de4b4ad7168f7aec2d26f7f74e3e757604a2eefb09884a2ea27652d36c1f5f77",
     "HandSplay-110fps.json":
-        "be08c226e71c4f6779506b6c71642a772b61743966690aa19c0cd5af9ab48882",
+        "29d4808b7f4c231f0485ba189a397cc554332e89bb16ec633385ef0bafe1bd58",
     "test-paddle-rightwards.json":
-        "75b62a7b7f14c46396b5a84ee94a455d66e9075381bea4888254f67bfdc78843",
+        "b24d30091394c809547a3a85836c7cb3b95c778e54177ecb3884699e81637e4c",
     "performer-push":
-        "3f372f4bde851a4579271862788753dd066f65bcdd6015711dc9e8a4f64f313a",
+        "0a0a539aafc77f5ea8eb77d90ce90680374761aea916dbe2aad62e09ac5bb994",
     "performer-tick":
-        "6c0dc021c6e2069c0c0afa05290590a5b57d18fb9cedfc98dab27ed51c5bb06d",
+        "80550cc13dff423557f0aea2b5c84f3efb2d0918dabaf46d5f79835fa245971f",
 }
 
 

@@ -11,9 +11,10 @@ Calibration (:func:`gesture_bridge.evaluation.fusion_experiment.calibration_tria
 paper's 120° set-up, a flat hand moved and turned slowly for ``--seconds``, σ ``--noise-mm``
 on every joint coordinate of both sensors, ``--outliers`` of the side sensor's frames
 grossly wrong; error of ᴮT_S against the truth (goal: ≤ 5 mm and ≤ 1° from ≤ 10 s).
-Fusion cost (:func:`gesture_bridge.evaluation.fusion_experiment.fusion_cost`): both
-sensors' ``HandFusion.push`` per pair of frames (and the tick mode: two ``update``, one
-``fused``), CPU µs of the thread (goal ≤ 50 µs), and
+Fusion cost (:func:`gesture_bridge.evaluation.fusion_experiment.fusion_cost`): per pair of
+frames as the controller fuses them (``HandFusion.update`` of each sensor's frame, one
+``fused`` frame: gesture_bridge/sources/multi.py), CPU µs of the thread (goal ≤ 50 µs, on the
+p50), beside both pushed (``push``: a fused frame per sensor frame), and
 the same in units of one small numpy reduction on this machine, which compares across
 machines. Table 2 (:func:`gesture_bridge.evaluation.fusion_experiment.table2`): each of the
 three gestures ``--table-trials`` times before the paper's two sensors through
@@ -26,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from collections.abc import Sequence
 from dataclasses import asdict
 
@@ -79,10 +81,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                              outliers=args.outliers) for seed in range(trials)]
     dt = np.array([c.translation_mm for c in cal])
     dr = np.array([c.rotation_deg for c in cal])
-    cost = fusion_cost(pairs)
-    tick = fusion_cost(pairs, tick=True)[min(20, pairs // 10):]
+    push = fusion_cost(pairs)[min(20, pairs // 10):]
+    # the goal's figure: one fused frame per pair, as the controller fuses
+    warm = fusion_cost(pairs, tick=True)[min(20, pairs // 10):]
     floor = numpy_floor_us(2000 if args.quick else 20000)
-    warm = cost[min(20, len(cost) // 10):]
     n_table = args.table_trials if args.table_trials is not None else (30 if args.quick else 300)
     table = table2(n_table, seed=args.seed, on_trial=_why if args.why else None) \
         if n_table > 0 else []
@@ -107,7 +109,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "numpy_floor_us": floor, "in_numpy_floors": float(np.percentile(warm, 50)) / floor,
             "goal": FUSION_COST_GOAL_US,
             "met": bool(np.percentile(warm, 50) <= FUSION_COST_GOAL_US),
-            "tick_p50": float(np.percentile(tick, 50)),
+            "push_p50": float(np.percentile(push, 50)),
         },
         "table2_seed": args.seed,
         "table2": [_table_row(r) for r in table],
@@ -125,12 +127,13 @@ def main(argv: Sequence[str] | None = None) -> int:
           f" {'met' if c['met'] else 'NOT met'}")
     print(f"  residual  {c['residual_mm_mean']:.2f} mm; pairs used {c['pairs_used_mean']:.0f} "
           f"of {c['pairs_total_mean']:.0f}; solve {c['solve_ms_mean']:.0f} ms")
-    print(f"fusion cost per pair of frames, CPU ({f['pairs']} pairs): p50 {f['p50']:.0f} us, "
-          f"p99 {f['p99']:.0f} us, mean {f['mean']:.0f} us   goal <= {FUSION_COST_GOAL_US:g} us "
-          f"(p50): {'met' if f['met'] else 'NOT met'}")
+    print(f"fusion cost per pair of frames (update, update, one fused frame, as the controller "
+          f"fuses), CPU ({f['pairs']} pairs): p50 {f['p50']:.0f} us, p99 {f['p99']:.0f} us, "
+          f"mean {f['mean']:.0f} us   goal <= {FUSION_COST_GOAL_US:g} us (p50): "
+          f"{'met' if f['met'] else 'NOT met'}")
     print(f"  = {f['in_numpy_floors']:.0f} x this machine's small-numpy floor "
-          f"({floor:.1f} us for np.sum(a * a) on 5x3); one fused frame per pair (update, "
-          f"update, fused): p50 {f['tick_p50']:.0f} us")
+          f"({floor:.1f} us for np.sum(a * a) on 5x3); both pushed (a fused frame per sensor "
+          f"frame): p50 {f['push_p50']:.0f} us")
     if table:
         print(f"Table 2, recognition rate, {n_table} trials per gesture, seed {args.seed} "
               f"(95 % Wilson interval; paper: 30 trials), goal fused >= {TABLE_2_GOAL:.0%}")
@@ -188,7 +191,13 @@ def _table_row(row: Table2Row) -> dict:
 
 
 def _bench(pairs: int, as_json: bool, argv: Sequence[str] | None) -> int:
-    """The fusion cost per pair of frames: push (two fused frames) and tick (one)."""
+    """The fusion cost per pair of frames: tick (one fused frame, as the controller fuses:
+    the goal's figure) and push (two)."""
+    import gesture_bridge.tracking.fusion as fusion_module
+
+    t0 = time.perf_counter()
+    fusion_module._kernels()   # numba: compiled once a machine, then loaded from its cache
+    ready_s = time.perf_counter() - t0
     skip = min(50, pairs // 10)
     push = fusion_cost(pairs)[skip:]
     tick = fusion_cost(pairs, tick=True)[skip:]
@@ -198,8 +207,8 @@ def _bench(pairs: int, as_json: bool, argv: Sequence[str] | None) -> int:
     report = {"command": " ".join(["python tools/eval_fusion.py",
                                    *(sys.argv[1:] if argv is None else argv)]),
               "pairs": int(push.size), "cpu_us_per_pair": rows, "numpy_floor_us": floor,
-              "goal_us": FUSION_COST_GOAL_US,
-              "met": bool(rows["push"]["p50"] <= FUSION_COST_GOAL_US)}
+              "goal_us": FUSION_COST_GOAL_US, "kernels_ready_s": ready_s,
+              "met": bool(rows["tick"]["p50"] <= FUSION_COST_GOAL_US)}
     if as_json:
         json.dump(json_plain(report), sys.stdout, indent=2)
         print()
@@ -213,7 +222,10 @@ def _bench(pairs: int, as_json: bool, argv: Sequence[str] | None) -> int:
         print(f"  {what:32s} p50 {r['p50']:7.0f}  p99 {r['p99']:7.0f}  mean {r['mean']:7.0f}"
               f"   = {r['p50'] / floor:5.0f} numpy floors")
     print(f"  numpy floor (np.sum(a * a, axis=-1) on 5x3) {floor:.1f} us; goal <= "
-          f"{FUSION_COST_GOAL_US:g} us (push p50): {'met' if report['met'] else 'NOT met'}")
+          f"{FUSION_COST_GOAL_US:g} us (tick p50, one fused frame per pair as the controller "
+          f"fuses): {'met' if report['met'] else 'NOT met'}")
+    print(f"  kernels ready in {ready_s:.2f} s (compiled on a machine's first fusion, ~12 s of "
+          f"CPU here, then loaded from numba's cache)")
     return 0
 
 

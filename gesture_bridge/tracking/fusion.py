@@ -230,36 +230,23 @@ class FusionEvent:
 
 # --- features -----------------------------------------------------------------------------
 #
-# Every array of a hand holds its five fingers at once ((5, ...) arrays, thumb to pinky) and
-# every ufunc is called directly (``np.add.reduce``, not ``np.sum``: the same reduction without
-# its Python wrapper), because on arrays this small the cost is the number of numpy calls, not
-# the arithmetic. The operations, their operands' shapes and their order are those of the
-# version they replace (commit 5e9a3e2), so the fused values are the same to the bit
-# (tests/test_fusion_reference.py); what that leaves is ~2.2× cheaper, not the 50 µs of
-# issue 12 (``python tools/eval_fusion.py --bench``).
+# The arithmetic of every step below is a compiled kernel of :mod:`._fusion_kernels` (one call
+# per frame or fused hand, on plain arrays): on arrays of five fingers the cost of numpy is
+# the number of its calls, not the arithmetic, and ~400 calls a pair of frames were ~50× the
+# 50 µs of issue 12 (``python tools/eval_fusion.py --bench``). The kernels are imported on
+# first use (numba's import takes ~0.6 s: a controller without two hand sensors never pays
+# it) and compiled once, then cached beside their module.
 
-_add, _mul, _sub, _div = np.add.reduce, np.multiply, np.subtract, np.true_divide
-_sqrt, _where, _atan2 = np.sqrt, np.where, np.arctan2
+_KERNELS = None
 
 
-def _unit(v: np.ndarray) -> np.ndarray:
-    n = _sqrt(_add(v * v, axis=-1, keepdims=True))
-    return v / _where(n > 0.0, n, 1.0)
+def _kernels():  # noqa: ANN202 (the module)
+    global _KERNELS
+    if _KERNELS is None:
+        from gesture_bridge.tracking import _fusion_kernels
+        _KERNELS = _fusion_kernels
+    return _KERNELS
 
-
-_I1, _I2 = np.array([1, 2, 0]), np.array([2, 0, 1])
-
-
-def _cross(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """x × y over the last axis, broadcasting (np.cross costs ~10× more on 5×3 arrays;
-    ``take`` costs a third of the fancy index ``x[..., [1, 2, 0]]``)."""
-    return (x.take(_I1, axis=-1) * y.take(_I2, axis=-1)
-            - x.take(_I2, axis=-1) * y.take(_I1, axis=-1))
-
-
-# 3-vectors as Python floats: +, −, ×, ÷ and √ round as numpy's do, and numpy sums three
-# elements left to right, so these give :func:`_unit` and :func:`_cross`'s values at a
-# tenth of their cost (numpy's dot and its arctan2/arccos do not: they stay numpy's).
 
 def _unit3(x: float, y: float, z: float) -> np.ndarray:
     n = math.sqrt(x * x + y * y + z * z)
@@ -267,48 +254,68 @@ def _unit3(x: float, y: float, z: float) -> np.ndarray:
     return np.array((x / n, y / n, z / n))
 
 
-def _cross3(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
-    x0, x1, x2 = x.tolist()
-    y0, y1, y2 = y.tolist()
-    return x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
-
-
-def _palm_axes(hand: Hand) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(d, n, t): direction, palm normal made ⟂ d, thumb-side axis (see the module doc)."""
-    d = _unit3(*np.asarray(hand.direction, dtype=float).tolist())
-    n = np.asarray(hand.palm_normal, dtype=float)
-    n = _unit3(*(n - float(n @ d) * d).tolist())
-    t = np.array(_cross3(d, n))
-    return d, n, (t if hand.side == "right" else -t)
-
-
-def _signed(x: np.ndarray, y: np.ndarray, axis: np.ndarray) -> np.ndarray:
-    """Signed angles (rad) from rows of x to rows of y about rows of ``axis``."""
-    return _atan2(_add(axis * _cross(x, y), axis=-1), _add(x * y, axis=-1))
-
-
 class _Geometry:
-    """A hand's palm axes and its five fingers as arrays (module docstring, step 1)."""
+    """A hand's joints, palm axes, bones, features (θ_s, θ_l) and, for the sensor that saw
+    it, palm angle θ_p, in one flat array (module docstring, steps 1 and 2;
+    :func:`._fusion_kernels.geometry`)."""
 
-    __slots__ = ("a", "d", "joints", "length", "n", "t", "theta_l", "theta_s", "u", "w")
+    __slots__ = ("geo",)
 
-    def __init__(self, hand: Hand) -> None:
-        d, n, t = _palm_axes(hand)
+    def __init__(self, hand: Hand | None, axis: _SensorAxis | None = None) -> None:
+        k = _kernels()
+        self.geo = np.empty(k.GEO)
+        if hand is None:   # filled by the caller (HandFusion.update)
+            return
         f0, f1, f2, f3, f4 = hand.fingers
-        joints = np.array((f0.joints, f1.joints, f2.joints, f3.joints, f4.joints),
-                          dtype=float)                              # (5, 4, 3)
-        seg = joints[:, 1:] - joints[:, :-1]                        # (5, 3, 3)
-        length = _sqrt(_add(seg * seg, axis=-1))                    # (5, 3)
-        u = seg / _where(length > 0.0, length, 1.0)[..., None]
-        u0 = u[:, 0]
-        lat = _atan2(u0 @ t, u0 @ d)                                # (5,)
-        w = np.cos(lat)[:, None] * d + np.sin(lat)[:, None] * t     # (5, 3)
-        a = _unit(_cross(w, n))
-        # MCP, PIP and DIP at once: from (w, u1, u2) to (u1, u2, u3) about a
-        prev = np.concatenate((w[:, None, :], u[:, :2]), axis=1)
-        self.d, self.n, self.t, self.joints, self.u, self.length = d, n, t, joints, u, length
-        self.theta_l, self.w, self.a = lat, w, a
-        self.theta_s = _add(_signed(prev, u, a[:, None, :]), axis=1)
+        k.geometry(self.geo, f0.joints, f1.joints, f2.joints, f3.joints, f4.joints,
+                   np.asarray(hand.direction, dtype=float),
+                   np.asarray(hand.palm_normal, dtype=float), hand.side == "right",
+                   _MINUS_Y if axis is None else axis.minus_y,
+                   1.0 if axis is None else axis.norm)
+
+    @property
+    def raw(self) -> np.ndarray:
+        """(θ_s, θ_l), (10,) rad."""
+        return self.geo[:10]
+
+    @property
+    def theta_s(self) -> np.ndarray:
+        return self.geo[:5]
+
+    @property
+    def theta_l(self) -> np.ndarray:
+        return self.geo[5:10]
+
+    @property
+    def joints(self) -> np.ndarray:
+        k = _kernels()
+        return self.geo[k.JOINTS:k.PALM_ANGLE].reshape(5, 4, 3)
+
+    @property
+    def axes(self) -> np.ndarray:
+        """Rows d, n, t."""
+        k = _kernels()
+        return self.geo[k.AXES:k.BONES].reshape(3, 3)
+
+    @property
+    def d(self) -> np.ndarray:
+        return self.axes[0]
+
+    @property
+    def n(self) -> np.ndarray:
+        return self.axes[1]
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.axes[2]
+
+    @property
+    def palm_angle(self) -> float:
+        """θ_p for the sensor given (rad); against −Y of G when none was."""
+        return float(self.geo[_kernels().PALM_ANGLE])
+
+
+_MINUS_Y = np.array([0.0, -1.0, 0.0])
 
 
 def finger_features(hand: Hand) -> tuple[np.ndarray, np.ndarray]:
@@ -327,17 +334,17 @@ class _SensorAxis:
         self.norm = float(np.linalg.norm(self.minus_y))
 
     def angle(self, palm_normal: np.ndarray) -> float:
-        n = _unit3(*np.asarray(palm_normal, dtype=float).tolist())
-        return math.acos(max(-1.0, min(1.0, float(n @ self.minus_y) / self.norm)))
+        x, y, z = np.asarray(palm_normal, dtype=float).tolist()
+        r = math.sqrt(x * x + y * y + z * z)
+        r = r if r > 0.0 else 1.0
+        m = self.minus_y
+        c = (x / r * m[0] + y / r * m[1] + z / r * m[2]) / self.norm
+        return math.acos(max(-1.0, min(1.0, float(c))))
 
 
 def palm_angle(palm_normal: np.ndarray, t_g_sensor: np.ndarray) -> float:
     """θ_p (rad): the angle between a palm normal in G and the sensor's −Y axis in G."""
     return _SensorAxis(t_g_sensor).angle(palm_normal)
-
-
-_OWNER = np.repeat(np.arange(5), 3)
-_OTHER = _OWNER[:, None] != _OWNER[None, :]
 
 
 def line_of_sight(joints: np.ndarray, palm: np.ndarray, d: np.ndarray, n: np.ndarray,
@@ -346,78 +353,25 @@ def line_of_sight(joints: np.ndarray, palm: np.ndarray, d: np.ndarray, n: np.nda
     """(5,): the fraction of each finger's PIP, DIP and tip that a sensor at ``origin`` (G)
     has in sight: the segment from ``origin`` to the joint crosses neither the palm (the
     rectangle ``half`` about ``palm`` in the plane of d and t, normal n) nor comes within
-    ``radius`` of another finger's bones (``joints`` (5, 4, 3), MCP..tip, in G). One
-    viewpoint, the sensor's centre; a joint that is not finite is not in sight."""
-    q = joints[:, 1:].reshape(15, 3)
-    ray = q - origin
-    length = _sqrt(_add(ray * ray, axis=-1))
-    margin = 1.0 - radius / _where(length > 0.0, length, 1.0)
-    # the palm: where the ray crosses its plane, inside the rectangle, before the joint
-    denom = ray @ n
-    s = float((palm - origin) @ n) / _where(np.abs(denom) > 1e-12, denom, 1e-12)
-    hit = (origin - palm) + s[:, None] * ray
-    palm_block = ((s > 0.0) & (s < margin) & (np.abs(hit @ d) <= half[0])
-                  & (np.abs(hit @ t) <= half[1]))
-    # the other fingers' bones: the closest points of the ray (i) and bone (k) segments
-    b0 = joints[:, :3].reshape(15, 3)
-    d2 = (joints[:, 1:].reshape(15, 3) - b0)[None, :, :]
-    d1 = ray[:, None, :]
-    r = (origin - b0)[None, :, :]
-    a = _add(d1 * d1, axis=-1)
-    e = _add(d2 * d2, axis=-1)
-    f = _add(d2 * r, axis=-1)
-    c = _add(d1 * r, axis=-1)
-    b = _add(d1 * d2, axis=-1)
-    den = a * e - b * b
-    sc = np.clip((b * f - c * e) / _where(den > 1e-18, den, 1.0), 0.0, 1.0)
-    tc = np.clip((b * sc + f) / _where(e > 1e-18, e, 1.0), 0.0, 1.0)
-    sc = np.clip((b * tc - c) / _where(a > 1e-18, a, 1.0), 0.0, 1.0)
-    gap = r + sc[..., None] * d1 - tc[..., None] * d2
-    finger_block = (_OTHER & (_add(gap * gap, axis=-1) < radius * radius)
-                    & (sc < margin[:, None])).any(axis=-1)
-    seen = ~(palm_block | finger_block) & np.isfinite(q).all(axis=-1)
-    return _add(seen.reshape(5, 3), axis=-1) / 3.0
-
-
-def _rotate(v: np.ndarray, k: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Rodrigues, row-wise: v cos α + (k × v) sin α + k (k·v)(1 − cos α), k unit."""
-    c, s = np.cos(angle)[..., None], np.sin(angle)[..., None]
-    return v * c + _cross(k, v) * s + k * _add(k * v, axis=-1, keepdims=True) * (1.0 - c)
-
-
-def _zero_nan(x: np.ndarray) -> np.ndarray:
-    """``x`` with NaN as 0 (``np.nan_to_num`` for finite-or-NaN angles, at a tenth the cost)."""
-    return _where(x != x, 0.0, x)
-
-
-_STEPS = (np.arange(1, 4) / 3.0)[None, :]
-
-
-def _rebuilt(g: _Geometry, delta: np.ndarray,
-             extended_chord_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(joints (5, 4, 3), distal directions (5, 3), extended (5,)) of the fingers of ``g``
-    turned by ``delta`` (10,): the fused (θ_s, θ_l) minus ``g``'s (module docstring)."""
-    delta = _zero_nan(delta)
-    d_flex, d_lat = delta[:5], delta[5:]
-    k_lat = _unit3(*_cross3(g.d, g.t))
-    turned = _rotate(np.concatenate((g.u, g.w[:, None, :]), axis=1), k_lat, d_lat[:, None])
-    u, w = turned[:, :3], turned[:, 3]
-    a = _unit(_cross(w, g.n))
-    u = _rotate(u, a[:, None, :], d_flex[:, None] * _STEPS)
-    joints = g.joints.copy()
-    joints[:, 1:] = joints[:, :1] + np.cumsum(u * g.length[..., None], axis=1)
-    chord = _unit(joints[:, 3] - joints[:, 0])
-    extended = _add(chord * w, axis=-1) >= math.cos(math.radians(extended_chord_deg))
-    return joints, u[:, 2], extended
+    ``radius`` of another finger's bones (``joints`` (5, 4, 3), MCP..tip, in G), the
+    closest points of the two segments clipped to them. One viewpoint, the sensor's centre;
+    a joint that is not finite is not in sight."""
+    f = np.ascontiguousarray
+    return _kernels().line_of_sight(f(joints, dtype=float), f(palm, dtype=float),
+                                    np.array((d, n, t), dtype=float), f(origin, dtype=float),
+                                    float(radius), float(half[0]), float(half[1]))
 
 
 def _fingers(hand: Hand, joints: np.ndarray, direction: np.ndarray,
-             extended: np.ndarray) -> tuple[Finger, ...]:
-    tracked = np.isfinite(joints).all(axis=(1, 2)).tolist()
-    flags = extended.tolist()
-    direction = direction.copy()
-    return tuple(Finger(name=f.name, extended=flags[i], joints=joints[i], direction=direction[i])
-                 if tracked[i] else f for i, f in enumerate(hand.fingers))
+             bits: list[int]) -> tuple[Finger, ...]:
+    """``hand``'s fingers with the rebuilt ``joints`` and distal ``direction`` and the flags
+    of :func:`._fusion_kernels.rebuild` (``bits``: extended 0..4, tracked 5..9); an untracked
+    finger stays as it was."""
+    return tuple([Finger(f.name, e == 1, j, d) if ok else f
+                  for f, j, d, e, ok in zip(hand.fingers, joints, direction, bits[:5], bits[5:])])
+
+
+_NO_SIGHT = np.empty(0)
 
 
 def rebuild_fingers(hand: Hand, theta_s: np.ndarray, theta_l: np.ndarray,
@@ -427,86 +381,88 @@ def rebuild_fingers(hand: Hand, theta_s: np.ndarray, theta_l: np.ndarray,
     their extended flags recomputed from the new geometry. Untracked fingers stay as they are.
     ``geometry``: ``hand``'s, if already computed."""
     g = geometry if geometry is not None else _Geometry(hand)
-    delta = np.concatenate((theta_s - g.theta_s, theta_l - g.theta_l))
-    return _fingers(hand, *_rebuilt(g, delta, extended_chord_deg))
+    fused = np.concatenate((np.asarray(theta_s, dtype=float), np.asarray(theta_l, dtype=float)))
+    joints, distal, bits = np.empty((5, 4, 3)), np.empty((5, 3)), np.empty(10, dtype=np.int64)
+    _kernels().rebuild(g.geo, fused, joints, distal, bits,
+                       math.cos(math.radians(extended_chord_deg)), FIST_THETA_S, _NO_SIGHT,
+                       np.asarray(hand.palm_position, dtype=float))
+    return _fingers(hand, joints, distal, bits.tolist())
 
 
 # --- Algorithm 1 --------------------------------------------------------------------------
 
 _STABLE, _RISING, _DECLINE = int(Status.STABLE), int(Status.RISING), int(Status.DECLINE)
 
-# Algorithm 1 as a table: the candidate each (B, S) status pair takes, indexed by
-# 3·(B + 1) + (S + 1); candidates 0 held, 1 the larger, 2 the smaller, 3 B's, 4 S's average.
-# The two tables differ in the mixed rule only (one rising, one declining): B's when
-# ^Bθ_p <= ^Sθ_p, else S's.
-#                      B: DECLINE    STABLE     RISING   (S: D, S, R within each)
-_RULE_B = np.array([2, 3, 3,   4, 0, 4,   3, 3, 1])
-_RULE_S = np.array([2, 3, 4,   4, 0, 4,   4, 3, 1])
-
 
 def algorithm1(status_b: np.ndarray | int, status_s: np.ndarray | int,
                avg_b: np.ndarray | float, avg_s: np.ndarray | float, palm_b: float,
                palm_s: float, held: np.ndarray | float) -> np.ndarray:
     """The fused feature values by Algorithm 1 (module docstring), element-wise over arrays
-    of statuses (:class:`Status` values) and averages; ``palm_*`` are θ_p (rad)."""
-    rule = (_RULE_B if palm_b <= palm_s else _RULE_S)[
-        (np.asarray(status_b) + 1) * 3 + (np.asarray(status_s) + 1)]
-    cand = (held, np.maximum(avg_b, avg_s), np.minimum(avg_b, avg_s), avg_b, avg_s)
-    shape = np.shape(rule)
-    if any(np.shape(c) != shape for c in cand):
-        rule, *cand = np.broadcast_arrays(rule, *cand)
-        shape = rule.shape
-    table = np.array(cand, dtype=float).reshape(5, -1)
-    return table[rule.reshape(-1), _ARANGE[:table.shape[1]] if table.shape[1] <= 10
-                 else np.arange(table.shape[1])].reshape(shape)
-
-
-_ARANGE = np.arange(10)
+    of statuses (:class:`Status` values) and averages; ``palm_*`` are θ_p (rad). The table
+    itself is :data:`._fusion_kernels.RULE_B` / ``RULE_S``."""
+    sb, ss, ab, as_, h = np.broadcast_arrays(np.asarray(status_b, dtype=np.int64),
+                                             np.asarray(status_s, dtype=np.int64),
+                                             np.asarray(avg_b, dtype=float),
+                                             np.asarray(avg_s, dtype=float),
+                                             np.asarray(held, dtype=float))
+    out = _kernels().algorithm1(sb.ravel(), ss.ravel(), ab.ravel(), as_.ravel(),
+                                float(palm_b), float(palm_s), h.ravel())
+    return out.reshape(sb.shape)
 
 
 class _Track:
-    """One sensor's window of the 10 features of one hand side."""
+    """One sensor's window of the 10 features of one hand side
+    (:func:`._fusion_kernels.track_update`, in place)."""
+
+    __slots__ = ("avg", "buf", "count", "meta", "ready", "status")
 
     def __init__(self, window: int) -> None:
-        self.n = window
         self.buf = np.zeros((window, 10))
-        self.pos = 0
-        self.count = np.zeros(10, dtype=int)
-        self.full = False
-        """Every feature has ``window`` samples (the steady state: no masks needed)."""
-        self.avg = np.full(10, math.nan)
-        self.status = np.zeros(10, dtype=int)
+        self.meta = np.zeros(2, dtype=np.int64)
+        """[the next slot of ``buf``, 1 when every feature has ``window`` samples]."""
+        self.count = np.zeros(10, dtype=np.int64)
         self.ready = np.zeros(10, dtype=bool)
+        self.avg = np.full(10, math.nan)
+        self.status = np.zeros(10, dtype=np.int64)
 
-    def update(self, x: np.ndarray, config: FusionConfig) -> None:
-        ok = np.isfinite(x)
-        n = self.n
-        if self.full and ok.all():
-            self.buf[self.pos] = x
-            self.pos = (self.pos + 1) % n
-            mean = _add(self.buf, axis=0) / n
-            self.avg = mean
-        else:
-            fresh = ok & (self.count == 0)
-            self.buf[:, fresh] = x[fresh]
-            self.buf[self.pos, ok] = x[ok]
-            self.pos = (self.pos + 1) % n
-            self.count = _where(ok, np.minimum(self.count + 1, n), 0)
-            mean = _add(self.buf, axis=0) / n
-            self.avg = _where(ok, mean, math.nan)
-            self.ready = self.count >= n
-            self.full = bool(self.ready.all())
-        dev = self.buf - mean
-        energy = _add(dev * dev, axis=0) / n                       # the window's variance
-        change = self.buf[(self.pos - 1) % n] - self.buf[self.pos]  # newest − oldest
-        h = config.direction_hysteresis
-        # a dynamic status keeps its direction until the change reverses by more than h
-        rising = _where(self.status == _RISING, (change > -h) | (change >= 0.0),
-                        _where(self.status == _DECLINE, change >= h, change >= 0.0))
-        dynamic = energy >= config.energy_threshold
-        if not self.full:
-            dynamic &= self.ready
-        self.status = _where(dynamic, _where(rising, _RISING, _DECLINE), _STABLE)
+    def observe(self, hand: Hand, axis: _SensorAxis, config: FusionConfig) -> _Geometry:
+        """``hand``'s geometry as ``axis``'s sensor sees it, taken into the window."""
+        g = _Geometry(None)
+        f0, f1, f2, f3, f4 = hand.fingers
+        _kernels().observe(g.geo, f0.joints, f1.joints, f2.joints, f3.joints, f4.joints,
+                           np.asarray(hand.direction, dtype=float),
+                           np.asarray(hand.palm_normal, dtype=float), hand.side == "right",
+                           axis.minus_y, axis.norm, self.buf, self.meta, self.count,
+                           self.ready, self.status, self.avg, config.energy_threshold,
+                           config.direction_hysteresis)
+        return g
+
+
+class _Side:
+    """What the fusion holds of one hand side between frames (:func:`._fusion_kernels.step`'s
+    state, and the last fused hand for the line of sight), forgotten when both sensors lose
+    that hand."""
+
+    __slots__ = ("flags", "hand_id", "palm_sensor", "sight", "state")
+
+    def __init__(self, hand_id: int) -> None:
+        k = _kernels()
+        self.state = np.zeros((k.ROWS, 10))
+        self.flags = np.array([0, -1], dtype=np.int64)
+        self.sight = np.zeros(k.SIGHT)
+        self.hand_id = hand_id
+        self.palm_sensor: str | None = None
+
+    def one_sensor(self, held: np.ndarray | None) -> None:
+        """One sensor sees this side: ``held`` (or what was), no action, no drift reference."""
+        k = _kernels()
+        if held is not None:
+            self.state[k.HELD] = held
+            self.flags[k.HAS_HELD] = 1
+        self.state[k.ACTIVE] = 0.0
+        self.state[k.PREV_B] = 0.0
+        self.state[k.PREV_S] = 0.0
+        self.flags[k.LAST_PALM] = -1
 
 
 # --- the fusion ---------------------------------------------------------------------------
@@ -524,23 +480,23 @@ class HandFusion:
             raise FusionError(f"fusion needs exactly two sensors, got {list(sensors)}")
         self.names: tuple[str, str] = tuple(sensors)  # type: ignore[assignment]
         self.transforms = {k: np.asarray(v, dtype=float) for k, v in sensors.items()}
+        self._origins = np.array([v[:3, 3] for v in self.transforms.values()], dtype=float)
+        """Rows B, S: each sensor's position in G, for the line of sight."""
         self._axes = {k: _SensorAxis(v) for k, v in self.transforms.items()}
         self.config = config if config is not None else FusionConfig()
-        self._latest: dict[str, HandFrame | None] = dict.fromkeys(self.names)
+        self._k = _kernels()
+        self._cos_chord = math.cos(math.radians(self.config.extended_chord_deg))
+        self._bits = np.zeros(10, dtype=np.int64)
+        self._occlusion = bool(self.config.occlusion)
+        self._hysteresis = math.radians(self.config.palm_hysteresis_deg)
+        self._obs: dict[str, tuple[tuple[Hand, _Geometry] | None, ...]] = {
+            s: (None, None) for s in self.names}
+        """Per sensor, its latest frame's left and right hands with their geometry."""
         self._seen: dict[str, float | None] = dict.fromkeys(self.names)
         self._tracks: dict[tuple[str, str], _Track] = {}
-        self._held: dict[str, np.ndarray] = {}
-        self._palm_sensor: dict[str, str] = {}
-        self._active: dict[str, np.ndarray] = {}
-        self._start: dict[str, np.ndarray] = {}
-        self._start_value: dict[str, np.ndarray] = {}
-        self._hand_ids: dict[str, int] = {}
+        self._sides: dict[str, _Side] = {}
         self._next_id = 1
         self._dropped: set[str] = set()
-        self._geometry: dict[tuple[str, str], tuple[Hand, _Geometry, np.ndarray]] = {}
-        self._palm_avg: dict[str, tuple[str, np.ndarray, np.ndarray]] = {}
-        self._sight: dict[str, tuple[np.ndarray, ...]] = {}
-        self._prev_status: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.actions: list[ElementAction] = []
         """Finished element actions, oldest first (the caller drains it)."""
         self.events: list[FusionEvent] = []
@@ -548,8 +504,11 @@ class HandFusion:
 
     def live(self, now: float) -> list[str]:
         """The sensors heard from within ``stale_after`` of ``now``."""
-        return [s for s in self.names
-                if self._seen[s] is not None and now - self._seen[s] <= self.config.stale_after]
+        b, s = self.names
+        tb, ts, limit = self._seen[b], self._seen[s], self.config.stale_after
+        live_b = tb is not None and now - tb <= limit
+        live_s = ts is not None and now - ts <= limit
+        return [b, s] if live_b and live_s else [b] if live_b else [s] if live_s else []
 
     def statuses(self, sensor: str, side: str) -> np.ndarray | None:
         """The 10 features' :class:`Status` values of ``sensor``'s ``side`` hand (order of
@@ -559,7 +518,8 @@ class HandFusion:
 
     def palm_sensor(self, side: str) -> str | None:
         """The sensor the ``side`` hand's palm pose comes from now."""
-        return self._palm_sensor.get(side)
+        state = self._sides.get(side)
+        return None if state is None else state.palm_sensor
 
     def push(self, sensor: str, frame: HandFrame, now: float | None = None) -> HandFrame:
         """:meth:`update` then :meth:`fused`: one fused frame per sensor frame."""
@@ -582,18 +542,25 @@ class HandFusion:
         else:
             t = frame.arrival_ns * 1e-9 if frame.arrival_ns > 0 else frame.timestamp
         self._seen[sensor] = t
-        self._latest[sensor] = frame
         self._refresh(t)
-        for side in ("left", "right"):
-            hand = frame.hand(side)
+        left = right = None
+        for hand in frame.hands:   # the first of each side, as HandFrame.hand gives it
+            if hand.side == "right":
+                right = right or hand
+            elif hand.side == "left":
+                left = left or hand
+        obs = []
+        for side, hand in (("left", left), ("right", right)):
+            key = (sensor, side)
             if hand is None:
-                self._tracks.pop((sensor, side), None)
+                self._tracks.pop(key, None)
+                obs.append(None)
                 continue
-            track = self._tracks.setdefault((sensor, side), _Track(self.config.window))
-            g = _Geometry(hand)
-            raw = np.concatenate((g.theta_s, g.theta_l))
-            self._geometry[(sensor, side)] = (hand, g, raw)
-            track.update(raw, self.config)
+            track = self._tracks.get(key)
+            if track is None:
+                track = self._tracks[key] = _Track(self.config.window)
+            obs.append((hand, track.observe(hand, self._axes[sensor], self.config)))
+        self._obs[sensor] = tuple(obs)
         return t
 
     def fused(self, now: float, *, arrival_ns: int = 0) -> HandFrame:
@@ -604,13 +571,12 @@ class HandFusion:
         :meth:`update` (as :meth:`push` does) or on a fixed tick. No live sensor: no hands."""
         live = self._refresh(now)
         hands = []
-        for side in ("left", "right"):
-            seen = {s: h for s in live
-                    if (f := self._latest[s]) is not None and (h := f.hand(side)) is not None}
+        obs = [self._obs[s] for s in live]
+        for i, side in enumerate(("left", "right")):
+            seen = [(s, o[i]) for s, o in zip(live, obs) if o[i] is not None]
             if not seen:  # the hand is gone: what is held of it goes too
-                for state in (self._hand_ids, self._active, self._held, self._palm_avg,
-                              self._prev_status, self._palm_sensor, self._sight):
-                    state.pop(side, None)
+                if side in self._sides:
+                    del self._sides[side]
                 continue
             hands.append(self._fuse_side(side, seen, now))
         return HandFrame(timestamp=now, hands=tuple(hands), arrival_ns=arrival_ns, frame_id="G")
@@ -618,6 +584,8 @@ class HandFusion:
     def _refresh(self, t: float) -> list[str]:
         """The live sensors at ``t``; records ``stale``/``live`` events, resets dropped windows."""
         live = self.live(t)
+        if len(live) == 2 and not self._dropped:
+            return live
         for s in self.names:
             if s in live and s in self._dropped:
                 self._dropped.discard(s)
@@ -631,80 +599,60 @@ class HandFusion:
 
     # -- one side
 
-    def _palm_choice(self, side: str, seen: Mapping[str, Hand]) -> tuple[str, dict[str, float]]:
-        angles = {s: self._axes[s].angle(h.palm_normal) for s, h in seen.items()}
-        if len(seen) == 1:
-            only = next(iter(seen))
-            self._palm_sensor[side] = only
-            return only, angles
-        b, s = self.names
-        current = self._palm_sensor.get(side)
-        if current is None:
-            current = b if angles[b] <= angles[s] else s
-        else:
-            other = s if current == b else b
-            if angles[other] < angles[current] - math.radians(self.config.palm_hysteresis_deg):
-                current = other
-        self._palm_sensor[side] = current
-        return current, angles
-
-    def _fuse_side(self, side: str, seen: Mapping[str, Hand], now: float) -> Hand:
-        palm, angles = self._palm_choice(side, seen)
-        ref = seen[palm]
-        cached = self._geometry.get((palm, side))
-        if cached is not None and cached[0] is ref:
-            geom, raw = cached[1], cached[2]
-        else:
-            geom = _Geometry(ref)
-            raw = np.concatenate((geom.theta_s, geom.theta_l))
-        if len(seen) == 2 and not np.isfinite(geom.theta_s).all():
-            # a finger the palm sensor lost is taken from the other sensor (both are in G)
-            other = next(h for s, h in seen.items() if s != palm)
-            ref = dataclasses.replace(ref, fingers=tuple(
-                f if np.all(np.isfinite(f.joints)) else g
-                for f, g in zip(ref.fingers, other.fingers, strict=True)))
-            geom = _Geometry(ref)
-            raw = np.concatenate((geom.theta_s, geom.theta_l))
-        if len(seen) == 1:
-            fused = raw
-            track = self._tracks.get((palm, side))
-            if track is not None:
-                self._held[side] = np.where(track.ready, track.avg, raw)
-            for state in (self._active, self._palm_avg, self._prev_status):
-                state.pop(side, None)
-        else:
-            fused = self._algorithm(side, raw, palm, angles, now, geom, ref)
-        joints, distal, extended = _rebuilt(geom, fused - raw, self.config.extended_chord_deg)
-        fingers = _fingers(ref, joints, distal, extended)
-        if self.config.occlusion:
-            self._sight[side] = (joints, ref.palm_position, geom.d, geom.n, geom.t)
-        if side not in self._hand_ids:
-            self._hand_ids[side] = self._next_id
+    def _fuse_side(self, side: str, seen: list[tuple[str, tuple[Hand, _Geometry]]],
+                   now: float) -> Hand:
+        """``seen``: (sensor, (hand, geometry)) of the live sensors that see ``side``, B
+        first."""
+        state = self._sides.get(side)
+        if state is None:
+            state = self._sides[side] = _Side(self._next_id)
             self._next_id += 1
-        return Hand(side=ref.side, palm_position=ref.palm_position.copy(),
-                    palm_normal=ref.palm_normal.copy(), direction=ref.direction.copy(),
-                    palm_velocity=ref.palm_velocity.copy(),
-                    grab_strength=_grab(fused[:5]), fingers=fingers,
-                    pinch_strength=_pinch(np.array([f.joints[3] for f in fingers])),
-                    confidence=ref.confidence,
-                    hand_id=self._hand_ids[side])
+        if len(seen) == 1:
+            palm, (ref, geom) = seen[0]
+            state.palm_sensor = palm
+        else:
+            # the palm sensor: the smaller θ_p, changing only past the hysteresis
+            (b, (hand_b, geom_b)), (s, (hand_s, geom_s)) = seen
+            angle_b, angle_s = geom_b.palm_angle, geom_s.palm_angle
+            palm = state.palm_sensor
+            if palm is None:
+                palm = b if angle_b <= angle_s else s
+            elif palm == b:
+                palm = s if angle_s < angle_b - self._hysteresis else b
+            else:
+                palm = b if angle_b < angle_s - self._hysteresis else s
+            state.palm_sensor = palm
+            ref, geom = (hand_b, geom_b) if palm == b else (hand_s, geom_s)
+            if not math.isfinite(sum(geom.geo[:5].tolist())):
+                # a finger the palm sensor lost is taken from the other sensor (both in G)
+                other = hand_s if palm == b else hand_b
+                ref = dataclasses.replace(ref, fingers=tuple(
+                    f if np.all(np.isfinite(f.joints)) else g
+                    for f, g in zip(ref.fingers, other.fingers, strict=True)))
+                geom = _Geometry(ref)
+        joints, distal, bits = np.empty((5, 4, 3)), np.empty((5, 3)), self._bits
+        if len(seen) == 1:
+            raw = geom.raw
+            track = self._tracks.get((palm, side))
+            state.one_sensor(None if track is None else np.where(track.ready, track.avg, raw))
+            grab, pinch = self._k.rebuild(geom.geo, raw, joints, distal, bits, self._cos_chord,
+                                          FIST_THETA_S,
+                                          state.sight if self.config.occlusion else _NO_SIGHT,
+                                          ref.palm_position)
+        else:
+            grab, pinch = self._algorithm(side, state, palm == b, angle_b, angle_s, now, geom,
+                                          ref, joints, distal)
+        fingers = _fingers(ref, joints, distal, bits.tolist())
+        return Hand(ref.side, ref.palm_position.copy(), ref.palm_normal.copy(),
+                    ref.direction.copy(), ref.palm_velocity.copy(), grab, fingers, pinch,
+                    ref.confidence, state.hand_id)
 
-    def _in_sight(self, side: str, geom: _Geometry, ref: Hand) -> dict[str, np.ndarray]:
-        """Per sensor, (10,) bool: it has the finger of each feature in sight (on the last
-        fused hand, or the palm sensor's before there is one)."""
-        cfg = self.config
-        joints, palm, d, n, t = self._sight.get(side) or (
-            geom.joints, ref.palm_position, geom.d, geom.n, geom.t)
-        out = {}
-        for name in self.names:
-            seen = line_of_sight(joints, palm, d, n, t, self.transforms[name][:3, 3],
-                                 radius=cfg.finger_radius, half=cfg.palm_half
-                                 ) >= cfg.seen_fraction
-            out[name] = np.concatenate((seen, seen))
-        return out
-
-    def _algorithm(self, side: str, raw: np.ndarray, palm: str, angles: Mapping[str, float],
-                   now: float, geom: _Geometry, ref: Hand) -> np.ndarray:
+    def _algorithm(self, side: str, state: _Side, palm_is_b: bool, angle_b: float,
+                   angle_s: float, now: float, geom: _Geometry, ref: Hand,
+                   joints: np.ndarray, distal: np.ndarray) -> tuple[float, float]:
+        """Algorithm 1 with its completions and the line-of-sight gate, one step of one side,
+        and the fingers rebuilt on the fused angles into ``joints`` and ``distal``
+        (:func:`._fusion_kernels.fuse`). Returns (grab, pinch)."""
         b, s = self.names
         tb, ts = self._tracks.get((b, side)), self._tracks.get((s, side))
         stat_b = tb.status if tb is not None else _NO_STATUS
@@ -713,98 +661,35 @@ class HandFusion:
         avg_s = ts.avg if ts is not None else _NO_VALUE
         limit = self.config.trust_palm_deg
         if limit is not None:
-            if angles[b] > math.radians(limit):
+            if angle_b > math.radians(limit):
                 stat_b = _NO_STATUS
-            if angles[s] > math.radians(limit):
+            if angle_s > math.radians(limit):
                 stat_s = _NO_STATUS
-        first = avg_b if palm == b else avg_s
-        second = avg_s if palm == b else avg_b
-        last = self._palm_avg.get(side)
-        if self.config.occlusion:
-            # a finger out of a sensor's sight: no element action from it, and what is held
-            # follows (and starts from) a sensor that sees it, the palm sensor first
-            sight = self._in_sight(side, geom, ref)
-            stat_b = _where(sight[b], stat_b, _STABLE)
-            stat_s = _where(sight[s], stat_s, _STABLE)
-            other = s if palm == b else b
-            use_second = ~sight[palm] & sight[other]
-            view = sight[palm] | sight[other]
-            lead = _where(use_second, second, first)
-            fallback = _finite_or(lead, _finite_or(_where(use_second, first, second), raw))
-            if last is not None and last[0] == palm:
-                drift = _zero_nan(_where(use_second, second - last[2], first - last[1]))
-            else:
-                drift = _ZERO
-        else:
-            view = None
-            fallback = _finite_or(first, _finite_or(second, raw))
-            # the hold follows the palm sensor's drift (its average's change since the last
-            # frame)
-            drift = _zero_nan(first - last[1]) if last is not None and last[0] == palm else _ZERO
-        held = self._held.get(side)
-        held = fallback if held is None else _finite_or(held, fallback)
-        self._palm_avg[side] = (palm, first, second)
-        active = self._active.get(side, _NOT_ACTIVE)
-        both_stable = (stat_b == _STABLE) & (stat_s == _STABLE)
-        hold = held + drift
-        ending = active & both_stable
-        if ending.any():
-            # an action ending: the angles recorded as the status becomes stable again, by
-            # the rule of the last dynamic statuses on the current averages
-            prev_b, prev_s = self._prev_status.get(side, (_NO_STATUS, _NO_STATUS))
-            hold = _where(ending, algorithm1(prev_b, prev_s, avg_b, avg_s, angles[b],
-                                             angles[s], held), hold)
-        if view is not None:
-            # both STABLE, occlusion-aware: the best view of each finger, the average of the
-            # sensor with the smaller θ_p that sees it, else of the other if it sees it;
-            # held (as above) only for a finger neither sees
-            hold = _where(view, lead, hold)
-        hold = _finite_or(hold, fallback)
-        self._prev_status[side] = (stat_b, stat_s)
-        fused = _finite_or(algorithm1(stat_b, stat_s, avg_b, avg_s, angles[b], angles[s], hold),
-                           fallback)
-        moving = ~both_stable
-        starts = moving & ~active
-        if side not in self._start:
-            self._start[side] = np.zeros(10)
-            self._start_value[side] = np.zeros(10)
-        if starts.any():
-            self._start[side][starts] = now
-            self._start_value[side][starts] = held[starts]
-        if ending.any():
-            for k in np.flatnonzero(ending).tolist():
+        k, cfg, st = self._k, self.config, state.state
+        ending, grab, pinch = k.fuse(
+            st, state.flags, state.sight, geom.geo, ref.palm_position, stat_b, stat_s, avg_b,
+            avg_s, angle_b, angle_s, palm_is_b, self._occlusion, self._origins,
+            cfg.finger_radius, cfg.palm_half[0], cfg.palm_half[1], cfg.seen_fraction, now,
+            joints, distal, self._bits, self._cos_chord, FIST_THETA_S)
+        if ending:
+            fused = st[k.HELD]
+            for j in np.flatnonzero(st[k.ENDING]).tolist():
                 self.actions.append(ElementAction(
-                    side=side, feature=FEATURES[k], start=float(self._start[side][k]),
-                    end=now, start_value=float(self._start_value[side][k]),
-                    end_value=float(fused[k])))
-        self._active[side] = moving
-        self._held[side] = fused
-        return fused
+                    side=side, feature=FEATURES[j], start=float(st[k.START, j]), end=now,
+                    start_value=float(st[k.START_VALUE, j]), end_value=float(fused[j])))
+        return grab, pinch
 
 
-_NO_STATUS = np.zeros(10, dtype=int)
+_NO_STATUS = np.zeros(10, dtype=np.int64)
 _NO_VALUE = np.full(10, math.nan)
-_ZERO = np.zeros(10)
-_NOT_ACTIVE = np.zeros(10, dtype=bool)
-for _a in (_NO_STATUS, _NO_VALUE, _ZERO, _NOT_ACTIVE):
-    _a.flags.writeable = False
-
-
-def _finite_or(x: np.ndarray, other: np.ndarray) -> np.ndarray:
-    """``x`` where finite, else ``other`` (``x`` itself when it is finite throughout)."""
-    ok = np.isfinite(x)
-    return x if ok.all() else _where(ok, x, other)
+"""A sensor without a window of a side: no status, no value (the kernels only read them)."""
 
 
 def _grab(theta_s: np.ndarray) -> float:
-    curl = _zero_nan(theta_s[1:] / FIST_THETA_S)
-    # clip's order (max with 0, then min with 1) keeps its result for a signed zero
-    return min(1.0, max(0.0, (float(_add(curl) / curl.size) - 0.05) / 0.85))
+    """clip((mean curl of fingers 2–5 − 0.05) / 0.85), curl = θ_s / FIST_THETA_S."""
+    return float(_kernels().grab(np.asarray(theta_s, dtype=float), FIST_THETA_S))
 
 
 def _pinch(tips: np.ndarray) -> float:
-    v = tips[1:] - tips[0]
-    nearest = float(np.fmin.reduce(_sqrt(_add(v * v, axis=1))))   # NaN: no finger tracked
-    if nearest != nearest:
-        return 0.0
-    return min(1.0, max(0.0, 1.0 - (nearest - 0.02) / 0.05))
+    """clip(1 − (d − 0.02 m) / 0.05 m), d the shortest thumb-tip to fingertip distance."""
+    return float(_kernels().pinch(np.asarray(tips, dtype=float)))
