@@ -60,9 +60,10 @@ HAS_HELD, LAST_PALM = 0, 1
 FLAGS = 2
 
 # --- a hand's geometry: one flat array (:func:`geometry`) -----------------------------------
-RAW, AXES, BONES, JOINTS, PALM_ANGLE, GEO = 0, 10, 19, 94, 154, 155
+RAW, AXES, BONES, JOINTS, PALM_ANGLE, ALL_TRACKED, GEO = 0, 10, 19, 94, 154, 155, 156
 """Offsets: θ_s then θ_l (10), the palm axes d, n, t (3 × 3), per finger the unit bones
-u₁..u₃, their lengths and w (5 × 15), the joints (5 × 4 × 3), θ_p for the sensor (1)."""
+u₁..u₃, their lengths and w (5 × 15), the joints (5 × 4 × 3), θ_p for the sensor (1), 1 when
+every θ_s is finite (1)."""
 SIGHT = 73
 """The last fused hand for the line of sight: joints (60), palm (3), axes (9), 1 when set."""
 
@@ -192,6 +193,11 @@ def geometry(geo, j0, j1, j2, j3, j4, direction, normal, right, minus_y, norm_y)
             p0, p1, p2 = q0, q1, q2
         geo[RAW + f] = theta
         geo[RAW + 5 + f] = lat
+    tracked = 1.0
+    for f in range(5):
+        if not math.isfinite(geo[RAW + f]):
+            tracked = 0.0
+    geo[ALL_TRACKED] = tracked
 
 
 # --- status window --------------------------------------------------------------------------
@@ -269,7 +275,10 @@ def observe(geo, j0, j1, j2, j3, j4, direction, normal, right, minus_y, norm_y, 
 # --- line of sight --------------------------------------------------------------------------
 
 @_jit
-def _seen(joints, palm, axes, origin, radius, half_d, half_t, out):
+def _seen(joints, palm, axes, origin, radius, half_d, half_t, needed, out):
+    """The number of each finger's PIP, DIP and tip in the sight of a sensor at ``origin``
+    into ``out`` (5,); with ``needed`` > 0 only whether it reaches ``needed`` is exact (a
+    finger's joints are tested until that is decided)."""
     o0, o1, o2 = origin[0], origin[1], origin[2]
     # per bone (15: finger k // 3, joint k % 3 to the next): its vector E, origin − start G,
     # E·E, E·G and 1/E·E (the division the closest points take, once a bone, not a pair)
@@ -294,6 +303,8 @@ def _seen(joints, palm, axes, origin, radius, half_d, half_t, out):
     r2 = radius * radius
     for i in range(15):
         fi, ji = i // 3, i % 3 + 1
+        if needed > 0 and (out[fi] >= needed or out[fi] + (4 - ji) < needed):
+            continue   # decided
         q0, q1, q2 = joints[fi, ji, 0], joints[fi, ji, 1], joints[fi, ji, 2]
         if not (math.isfinite(q0) and math.isfinite(q1) and math.isfinite(q2)):
             continue
@@ -339,8 +350,6 @@ def _seen(joints, palm, axes, origin, radius, half_d, half_t, out):
                 break
         if not blocked:
             out[fi] += 1.0
-    for fi in range(5):
-        out[fi] /= 3.0
 
 
 @_entry(_F3, _A1, _F2, _F1, _f, _f, _f)
@@ -348,7 +357,9 @@ def line_of_sight(joints, palm, axes, origin, radius, half_d, half_t):
     """(5,): the fraction of each finger's PIP, DIP and tip that a sensor at ``origin`` has in
     sight (``fusion.line_of_sight``); ``axes`` rows d, n, t."""
     out = np.empty(5)
-    _seen(joints, palm, axes, origin, radius, half_d, half_t, out)
+    _seen(joints, palm, axes, origin, radius, half_d, half_t, 0, out)
+    for fi in range(5):
+        out[fi] /= 3.0
     return out
 
 
@@ -381,13 +392,17 @@ def step(state, flags, sight, geo, palm_pos, stat_b, stat_s, avg_b, avg_s, palm_
             joints = geo[JOINTS:PALM_ANGLE].reshape((5, 4, 3))
             palm = palm_pos
             axes = geo[AXES:BONES].reshape((3, 3))
-        frac = np.empty(5)
-        _seen(joints, palm, axes, origins[0], radius, half_d, half_t, frac)
+        # a finger is seen with ``needed`` of its 3 joints, the least k with k/3 >= fraction
+        needed = 3
+        while needed > 1 and (needed - 1) / 3.0 >= seen_fraction:
+            needed -= 1
+        count = np.empty(5)
+        _seen(joints, palm, axes, origins[0], radius, half_d, half_t, needed, count)
         for f in range(5):
-            sight_b[f] = frac[f] >= seen_fraction
-        _seen(joints, palm, axes, origins[1], radius, half_d, half_t, frac)
+            sight_b[f] = count[f] >= needed
+        _seen(joints, palm, axes, origins[1], radius, half_d, half_t, needed, count)
         for f in range(5):
-            sight_s[f] = frac[f] >= seen_fraction
+            sight_s[f] = count[f] >= needed
     palm = 0 if palm_is_b else 1
     has_last = flags[LAST_PALM] == palm
     has_held = flags[HAS_HELD] == 1

@@ -488,6 +488,8 @@ class HandFusion:
         self._cos_chord = math.cos(math.radians(self.config.extended_chord_deg))
         self._bits = np.zeros(10, dtype=np.int64)
         self._occlusion = bool(self.config.occlusion)
+        limit = self.config.trust_palm_deg
+        self._trust_palm = None if limit is None else math.radians(limit)
         self._hysteresis = math.radians(self.config.palm_hysteresis_deg)
         self._obs: dict[str, tuple[tuple[Hand, _Geometry] | None, ...]] = {
             s: (None, None) for s in self.names}
@@ -603,17 +605,26 @@ class HandFusion:
                    now: float) -> Hand:
         """``seen``: (sensor, (hand, geometry)) of the live sensors that see ``side``, B
         first."""
+        k = self._k
         state = self._sides.get(side)
         if state is None:
             state = self._sides[side] = _Side(self._next_id)
             self._next_id += 1
+        joints, distal, bits = np.empty((5, 4, 3)), np.empty((5, 3)), self._bits
         if len(seen) == 1:
             palm, (ref, geom) = seen[0]
             state.palm_sensor = palm
+            raw = geom.raw
+            track = self._tracks.get((palm, side))
+            state.one_sensor(None if track is None else np.where(track.ready, track.avg, raw))
+            grab, pinch = k.rebuild(geom.geo, raw, joints, distal, bits, self._cos_chord,
+                                    FIST_THETA_S, state.sight if self._occlusion else _NO_SIGHT,
+                                    ref.palm_position)
         else:
             # the palm sensor: the smaller θ_p, changing only past the hysteresis
             (b, (hand_b, geom_b)), (s, (hand_s, geom_s)) = seen
-            angle_b, angle_s = geom_b.palm_angle, geom_s.palm_angle
+            angle_b = geom_b.geo.item(k.PALM_ANGLE)
+            angle_s = geom_s.geo.item(k.PALM_ANGLE)
             palm = state.palm_sensor
             if palm is None:
                 palm = b if angle_b <= angle_s else s
@@ -623,25 +634,15 @@ class HandFusion:
                 palm = b if angle_b < angle_s - self._hysteresis else s
             state.palm_sensor = palm
             ref, geom = (hand_b, geom_b) if palm == b else (hand_s, geom_s)
-            if not math.isfinite(sum(geom.geo[:5].tolist())):
+            if geom.geo.item(k.ALL_TRACKED) != 1.0:
                 # a finger the palm sensor lost is taken from the other sensor (both in G)
                 other = hand_s if palm == b else hand_b
                 ref = dataclasses.replace(ref, fingers=tuple(
                     f if np.all(np.isfinite(f.joints)) else g
                     for f, g in zip(ref.fingers, other.fingers, strict=True)))
                 geom = _Geometry(ref)
-        joints, distal, bits = np.empty((5, 4, 3)), np.empty((5, 3)), self._bits
-        if len(seen) == 1:
-            raw = geom.raw
-            track = self._tracks.get((palm, side))
-            state.one_sensor(None if track is None else np.where(track.ready, track.avg, raw))
-            grab, pinch = self._k.rebuild(geom.geo, raw, joints, distal, bits, self._cos_chord,
-                                          FIST_THETA_S,
-                                          state.sight if self.config.occlusion else _NO_SIGHT,
-                                          ref.palm_position)
-        else:
-            grab, pinch = self._algorithm(side, state, palm == b, angle_b, angle_s, now, geom,
-                                          ref, joints, distal)
+            grab, pinch = self._algorithm(side, state, palm == b, angle_b, angle_s, now,
+                                          geom, ref, joints, distal)
         fingers = _fingers(ref, joints, distal, bits.tolist())
         return Hand(ref.side, ref.palm_position.copy(), ref.palm_normal.copy(),
                     ref.direction.copy(), ref.palm_velocity.copy(), grab, fingers, pinch,
@@ -653,17 +654,15 @@ class HandFusion:
         """Algorithm 1 with its completions and the line-of-sight gate, one step of one side,
         and the fingers rebuilt on the fused angles into ``joints`` and ``distal``
         (:func:`._fusion_kernels.fuse`). Returns (grab, pinch)."""
-        b, s = self.names
-        tb, ts = self._tracks.get((b, side)), self._tracks.get((s, side))
-        stat_b = tb.status if tb is not None else _NO_STATUS
-        stat_s = ts.status if ts is not None else _NO_STATUS
-        avg_b = tb.avg if tb is not None else _NO_VALUE
-        avg_s = ts.avg if ts is not None else _NO_VALUE
-        limit = self.config.trust_palm_deg
+        tracks, (b, s) = self._tracks, self.names
+        tb, ts = tracks.get((b, side)), tracks.get((s, side))
+        stat_b, avg_b = (tb.status, tb.avg) if tb is not None else (_NO_STATUS, _NO_VALUE)
+        stat_s, avg_s = (ts.status, ts.avg) if ts is not None else (_NO_STATUS, _NO_VALUE)
+        limit = self._trust_palm
         if limit is not None:
-            if angle_b > math.radians(limit):
+            if angle_b > limit:
                 stat_b = _NO_STATUS
-            if angle_s > math.radians(limit):
+            if angle_s > limit:
                 stat_s = _NO_STATUS
         k, cfg, st = self._k, self.config, state.state
         ending, grab, pinch = k.fuse(
