@@ -154,6 +154,23 @@ def test_a_closing_hand_is_stable_rising_stable_declining_stable():
     assert seq == [S, R, S, D, S]
 
 
+@pytest.mark.parametrize("start, path, kept", [
+    (0.5, [0.4, 0.3, 0.2, 0.3, 0.4 + 0.001], D),   # back up by 0.25 deg < 0.5 deg: still D
+    (0.2, [0.3, 0.4, 0.5, 0.4, 0.3 - 0.001], R),   # back down by 0.25 deg: still R
+])
+def test_a_moving_status_keeps_its_direction_through_a_reversal_smaller_than_hysteresis(
+        start, path, kept):
+    # curl units: 0.001 is 0.245 deg of the index's flexion sum, under direction_hysteresis
+    curl = np.array([start] * 8 + path)
+    frames = sim.hand_frames(_states(curl), np.arange(curl.size) / RATE)
+    _, stat = _feed(HandFusion(SENSORS), {"bottom": frames})
+    assert stat["bottom"][8] == kept                 # the motion's first window
+    assert stat["bottom"][-1] == kept                # newest - oldest is back within 0.25 deg
+    _, flat = _feed(HandFusion(SENSORS, FusionConfig(direction_hysteresis=0.0)),
+                    {"bottom": frames})
+    assert flat["bottom"][-1] == (R if kept == D else D)
+
+
 def test_an_element_action_starts_with_the_first_sensor_and_ends_with_the_last():
     t, curl = _close_and_open()
     frames = sim.hand_frames(_states(curl), t)
