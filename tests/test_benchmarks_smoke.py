@@ -254,7 +254,7 @@ def test_move_lines_go_there_and_back():
 def test_bench_latency_quick_prints_the_table_and_the_goals_and_exits_0():
     rc, out = run_tool("bench_latency.py", "--quick", "--drives", "process", "--samples", "100",
                        "--other-samples", "30", "--stop-samples", "20", "--behind-samples", "3",
-                       "--load-seconds", "1")
+                       "--load-seconds", "1", "--stop-seconds", "5")
     assert rc == 0 or "FAILED" in out, out   # a loaded host may time out: it must say so
     assert "--- drives process: drives in their own process" in out
     assert "echo floor (asyncio streams, own process)" in out
