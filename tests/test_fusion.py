@@ -533,3 +533,56 @@ def test_at_rest_each_finger_comes_from_the_best_view_that_sees_it():
     assert fusion.palm_sensor("right") == "bottom"
     fused = math.degrees(finger_features(out[2 * k + 1].hands[0])[0][1])
     assert fused == pytest.approx(0.9 * 245.0, abs=1e-6)
+
+
+# --- what real sensors send -----------------------------------------------------------------
+
+def test_whatever_two_messy_sensors_send_the_fusion_takes_without_an_error():
+    # hands come and go on either sensor and side, fingers and whole hands lose joints
+    # (NaN), a palm normal is NaN, a direction zero, a sensor stalls past stale_after and
+    # returns: every fused frame has at most one hand a side, grab and pinch in [0, 1], no
+    # infinite joint, and a hand keeps its hand_id while both sensors are live and see it
+    import dataclasses
+
+    rng = np.random.default_rng(5)
+    t, curl = _close_and_open()
+    views = [[sim.view(f, np.eye(4), noise=0.002, rng=rng, frame_id="G").hands[0]
+              for f in sim.hand_frames(_states(c, roll), t, side=side)]
+             for c, roll, side in ((curl, 60.0, "right"), (curl[::-1], 120.0, "left"))]
+    fusion = HandFusion(SENSORS)
+    last: dict[str, int] = {}
+    now = 0.0
+    for k in range(2 * len(t)):
+        stall = rng.random() < 0.02
+        now += (5.0 if stall else 1.0) / RATE
+        if stall:
+            last.clear()
+        for sensor in SENSORS:
+            hands = []
+            for side_views in views:
+                if rng.random() < 0.1:
+                    continue
+                h = side_views[k % len(t)]
+                fingers = [dataclasses.replace(f, joints=f.joints.copy()) for f in h.fingers]
+                h = dataclasses.replace(h, fingers=tuple(fingers))
+                r = rng.random()
+                if r < 0.1:
+                    fingers[rng.integers(5)].joints[rng.integers(1, 4)] = np.nan
+                elif r < 0.13:
+                    h.palm_normal = np.full(3, np.nan)
+                elif r < 0.16:
+                    h.direction = np.zeros(3)
+                elif r < 0.18:
+                    for f in fingers:
+                        f.joints[:] = np.nan
+                hands.append(h)
+            fused = fusion.push(sensor, HandFrame(timestamp=now, hands=tuple(hands)), now)
+            sides = [h.side for h in fused.hands]
+            assert len(sides) == len(set(sides))
+            for side in ("left", "right"):
+                if side not in sides:
+                    last.pop(side, None)
+            for h in fused.hands:
+                assert 0.0 <= h.grab_strength <= 1.0 and 0.0 <= h.pinch_strength <= 1.0
+                assert not any(np.isinf(f.joints).any() for f in h.fingers)
+                assert last.setdefault(h.side, h.hand_id) == h.hand_id
