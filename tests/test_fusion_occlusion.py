@@ -95,16 +95,16 @@ def test_the_sdk_reports_a_hidden_curled_thumb_extended_as_in_fig_8a():
 
 
 def test_the_papers_palm_up_grasp_is_hidden_from_the_bottom_and_seen_from_the_side():
-    # the geometry of Fig. 8b: palm up (180 deg), the curled fingers lie above the palm,
+    # the geometry of Fig. 8b: palm up (170 deg), the curled fingers lie above the palm,
     # which stands between them and the bottom sensor; the side sensor, 120 deg round,
-    # looks into the palm at 60 deg and sees the little, ring and middle fingers past the
-    # thumb, the index behind them (finger occlusion: it is guessed from its neighbours)
+    # looks into the palm at 50 deg and sees the little, ring and middle fingers past the
+    # thumb, and of the index, behind them, only its knuckle (finger occlusion)
     pose = PAPER_POSES["PALM_UP_GRASP"]
     geom = hand_geometry(pose_state(pose), "right", angles=pose.angles())
     bottom = visible_fraction(geom, SENSORS["bottom"])[0]
     side = visible_fraction(geom, SENSORS["side"])[0]
     assert bottom[1:].tolist() == [0.0] * 4
-    assert side[2:].min() >= 0.5 and side[4] == 1.0
+    assert side[2:].min() >= 0.5 and side[4] == 1.0 and 0.0 < side[1] < 0.5
     # the rays: from the bottom sensor every curled fingertip is behind the palm's plane
     tips = geom.joints[0, 1:, 3]
     origin = SENSORS["bottom"][:3, 3]

@@ -117,7 +117,8 @@ def test_the_papers_poses_are_the_shapes_of_its_figures():
     assert g.normal[0] @ np.array([-1.0, 0.0, 0.0]) > 0.99   # on its side, palm to the left
     # Fig. 8b: a full fist, palm up, the thumb along the cup it grasps
     g = _geom("PALM_UP_GRASP")
-    assert not g.extended[0, 1:].any() and g.grab[0] > 0.95 and g.normal[0][2] > 0.99
+    assert not g.extended[0, 1:].any() and g.grab[0] > 0.95
+    assert g.normal[0][2] == pytest.approx(-math.cos(math.radians(170.0)))  # palm up, 170 deg
     assert not _geom("HALF_GRASP_UP").extended[0, 1:].any()
     assert _geom("OPEN_TOP").extended[0].all()
 

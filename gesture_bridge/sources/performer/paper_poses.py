@@ -87,10 +87,10 @@ _HALF_FLEX, _HALF_ABD = _wrap((10.0, 15.0, 18.0), 0.0, _HALF)
 TABLE_2: dict[str, PaperPose] = {
     "SIDE_GRASP": PaperPose(_SIDE_FLEX, _SIDE_ABD, 90.0, "side"),
     "PALM_UP_GRASP": PaperPose(((20.0, 25.0, 20.0), *_FIST), (10.0, 0.0, 0.0, 0.0, 0.0),
-                               180.0, "up"),
+                               170.0, "up"),
     "PINCH_THUMB_RING": PaperPose(((25.0, 40.0, 35.0), _STRAIGHT, _STRAIGHT,
                                    (55.0, 80.0, 45.0), _STRAIGHT),
-                                  (-20.0, 0.0, 0.0, 0.0, 0.0), 180.0, "up"),
+                                  (-20.0, 0.0, 0.0, 0.0, 0.0), 170.0, "up"),
 }
 """The three gestures of the paper's Table 2 (Fig. 8 a-c)."""
 
