@@ -275,10 +275,11 @@ def observe(geo, j0, j1, j2, j3, j4, direction, normal, right, minus_y, norm_y, 
 # --- line of sight --------------------------------------------------------------------------
 
 @_jit
-def _seen(joints, palm, axes, origin, radius, half_d, half_t, needed, out):
+def _seen(joints, palm, axes, origin, radius, half_d, half_t, needed, skip, out):
     """The number of each finger's PIP, DIP and tip in the sight of a sensor at ``origin``
     into ``out`` (5,); with ``needed`` > 0 only whether it reaches ``needed`` is exact (a
-    finger's joints are tested until that is decided)."""
+    finger's joints are tested until that is decided); a finger ``skip`` marks is not
+    tested (0)."""
     o0, o1, o2 = origin[0], origin[1], origin[2]
     # per bone (15: finger k // 3, joint k % 3 to the next): its vector E, origin − start G,
     # E·E, E·G and 1/E·E (the division the closest points take, once a bone, not a pair)
@@ -303,8 +304,8 @@ def _seen(joints, palm, axes, origin, radius, half_d, half_t, needed, out):
     r2 = radius * radius
     for i in range(15):
         fi, ji = i // 3, i % 3 + 1
-        if needed > 0 and (out[fi] >= needed or out[fi] + (4 - ji) < needed):
-            continue   # decided
+        if skip[fi] or needed > 0 and (out[fi] >= needed or out[fi] + (4 - ji) < needed):
+            continue   # not asked, or decided
         q0, q1, q2 = joints[fi, ji, 0], joints[fi, ji, 1], joints[fi, ji, 2]
         if not (math.isfinite(q0) and math.isfinite(q1) and math.isfinite(q2)):
             continue
@@ -357,7 +358,8 @@ def line_of_sight(joints, palm, axes, origin, radius, half_d, half_t):
     """(5,): the fraction of each finger's PIP, DIP and tip that a sensor at ``origin`` has in
     sight (``fusion.line_of_sight``); ``axes`` rows d, n, t."""
     out = np.empty(5)
-    _seen(joints, palm, axes, origin, radius, half_d, half_t, 0, out)
+    _seen(joints, palm, axes, origin, radius, half_d, half_t, 0, np.zeros(5, dtype=np.bool_),
+          out)
     for fi in range(5):
         out[fi] /= 3.0
     return out
@@ -396,13 +398,23 @@ def step(state, flags, sight, geo, palm_pos, stat_b, stat_s, avg_b, avg_s, palm_
         needed = 3
         while needed > 1 and (needed - 1) / 3.0 >= seen_fraction:
             needed -= 1
+        # the palm sensor's sight of every finger; the other's only where it decides
+        # something: the palm sensor does not see the finger (the best view may be the
+        # other's), or the other's status of the finger is moving (its gate); elsewhere it is
+        # taken as seen, which changes nothing (a gate on a STABLE status, a best view the
+        # palm sensor already gives)
         count = np.empty(5)
-        _seen(joints, palm, axes, origins[0], radius, half_d, half_t, needed, count)
+        skip = np.zeros(5, dtype=np.bool_)
+        p, o = (0, 1) if palm_is_b else (1, 0)
+        sight_p, sight_o = (sight_b, sight_s) if palm_is_b else (sight_s, sight_b)
+        stat_o = stat_s if palm_is_b else stat_b
+        _seen(joints, palm, axes, origins[p], radius, half_d, half_t, needed, skip, count)
         for f in range(5):
-            sight_b[f] = count[f] >= needed
-        _seen(joints, palm, axes, origins[1], radius, half_d, half_t, needed, count)
+            sight_p[f] = count[f] >= needed
+            skip[f] = sight_p[f] and stat_o[f] == STABLE and stat_o[5 + f] == STABLE
+        _seen(joints, palm, axes, origins[o], radius, half_d, half_t, needed, skip, count)
         for f in range(5):
-            sight_s[f] = count[f] >= needed
+            sight_o[f] = skip[f] or count[f] >= needed
     palm = 0 if palm_is_b else 1
     has_last = flags[LAST_PALM] == palm
     has_held = flags[HAS_HELD] == 1

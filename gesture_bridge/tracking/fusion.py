@@ -425,17 +425,19 @@ class _Track:
         self.avg = np.full(10, math.nan)
         self.status = np.zeros(10, dtype=np.int64)
 
-    def observe(self, hand: Hand, axis: _SensorAxis, config: FusionConfig) -> _Geometry:
-        """``hand``'s geometry as ``axis``'s sensor sees it, taken into the window."""
-        g = _Geometry(None)
+    def observe(self, hand: Hand, axis: _SensorAxis, config: FusionConfig) -> np.ndarray:
+        """``hand``'s geometry (:class:`_Geometry`'s array) as ``axis``'s sensor sees it, taken
+        into the window."""
+        k = _kernels()
+        geo = np.empty(k.GEO)
         f0, f1, f2, f3, f4 = hand.fingers
-        _kernels().observe(g.geo, f0.joints, f1.joints, f2.joints, f3.joints, f4.joints,
-                           np.asarray(hand.direction, dtype=float),
-                           np.asarray(hand.palm_normal, dtype=float), hand.side == "right",
-                           axis.minus_y, axis.norm, self.buf, self.meta, self.count,
-                           self.ready, self.status, self.avg, config.energy_threshold,
-                           config.direction_hysteresis)
-        return g
+        k.observe(geo, f0.joints, f1.joints, f2.joints, f3.joints, f4.joints,
+                  np.asarray(hand.direction, dtype=float),
+                  np.asarray(hand.palm_normal, dtype=float), hand.side == "right",
+                  axis.minus_y, axis.norm, self.buf, self.meta, self.count, self.ready,
+                  self.status, self.avg, config.energy_threshold,
+                  config.direction_hysteresis)
+        return geo
 
 
 class _Side:
@@ -491,9 +493,10 @@ class HandFusion:
         limit = self.config.trust_palm_deg
         self._trust_palm = None if limit is None else math.radians(limit)
         self._hysteresis = math.radians(self.config.palm_hysteresis_deg)
-        self._obs: dict[str, tuple[tuple[Hand, _Geometry] | None, ...]] = {
+        self._obs: dict[str, tuple[tuple[Hand, np.ndarray] | None, ...]] = {
             s: (None, None) for s in self.names}
-        """Per sensor, its latest frame's left and right hands with their geometry."""
+        """Per sensor, its latest frame's left and right hands with their geometry (the
+        array of :class:`_Geometry`)."""
         self._seen: dict[str, float | None] = dict.fromkeys(self.names)
         self._tracks: dict[tuple[str, str], _Track] = {}
         self._sides: dict[str, _Side] = {}
@@ -601,10 +604,10 @@ class HandFusion:
 
     # -- one side
 
-    def _fuse_side(self, side: str, seen: list[tuple[str, tuple[Hand, _Geometry]]],
+    def _fuse_side(self, side: str, seen: list[tuple[str, tuple[Hand, np.ndarray]]],
                    now: float) -> Hand:
-        """``seen``: (sensor, (hand, geometry)) of the live sensors that see ``side``, B
-        first."""
+        """``seen``: (sensor, (hand, its geometry array)) of the live sensors that see
+        ``side``, B first."""
         k = self._k
         state = self._sides.get(side)
         if state is None:
@@ -612,19 +615,19 @@ class HandFusion:
             self._next_id += 1
         joints, distal, bits = np.empty((5, 4, 3)), np.empty((5, 3)), self._bits
         if len(seen) == 1:
-            palm, (ref, geom) = seen[0]
+            palm, (ref, geo) = seen[0]
             state.palm_sensor = palm
-            raw = geom.raw
+            raw = geo[:10]
             track = self._tracks.get((palm, side))
             state.one_sensor(None if track is None else np.where(track.ready, track.avg, raw))
-            grab, pinch = k.rebuild(geom.geo, raw, joints, distal, bits, self._cos_chord,
+            grab, pinch = k.rebuild(geo, raw, joints, distal, bits, self._cos_chord,
                                     FIST_THETA_S, state.sight if self._occlusion else _NO_SIGHT,
                                     ref.palm_position)
         else:
             # the palm sensor: the smaller θ_p, changing only past the hysteresis
             (b, (hand_b, geom_b)), (s, (hand_s, geom_s)) = seen
-            angle_b = geom_b.geo.item(k.PALM_ANGLE)
-            angle_s = geom_s.geo.item(k.PALM_ANGLE)
+            angle_b = geom_b.item(k.PALM_ANGLE)
+            angle_s = geom_s.item(k.PALM_ANGLE)
             palm = state.palm_sensor
             if palm is None:
                 palm = b if angle_b <= angle_s else s
@@ -633,23 +636,23 @@ class HandFusion:
             else:
                 palm = b if angle_b < angle_s - self._hysteresis else s
             state.palm_sensor = palm
-            ref, geom = (hand_b, geom_b) if palm == b else (hand_s, geom_s)
-            if geom.geo.item(k.ALL_TRACKED) != 1.0:
+            ref, geo = (hand_b, geom_b) if palm == b else (hand_s, geom_s)
+            if geo.item(k.ALL_TRACKED) != 1.0:
                 # a finger the palm sensor lost is taken from the other sensor (both in G)
                 other = hand_s if palm == b else hand_b
                 ref = dataclasses.replace(ref, fingers=tuple(
                     f if np.all(np.isfinite(f.joints)) else g
                     for f, g in zip(ref.fingers, other.fingers, strict=True)))
-                geom = _Geometry(ref)
+                geo = _Geometry(ref).geo
             grab, pinch = self._algorithm(side, state, palm == b, angle_b, angle_s, now,
-                                          geom, ref, joints, distal)
+                                          geo, ref, joints, distal)
         fingers = _fingers(ref, joints, distal, bits.tolist())
         return Hand(ref.side, ref.palm_position.copy(), ref.palm_normal.copy(),
                     ref.direction.copy(), ref.palm_velocity.copy(), grab, fingers, pinch,
                     ref.confidence, state.hand_id)
 
     def _algorithm(self, side: str, state: _Side, palm_is_b: bool, angle_b: float,
-                   angle_s: float, now: float, geom: _Geometry, ref: Hand,
+                   angle_s: float, now: float, geo: np.ndarray, ref: Hand,
                    joints: np.ndarray, distal: np.ndarray) -> tuple[float, float]:
         """Algorithm 1 with its completions and the line-of-sight gate, one step of one side,
         and the fingers rebuilt on the fused angles into ``joints`` and ``distal``
@@ -666,7 +669,7 @@ class HandFusion:
                 stat_s = _NO_STATUS
         k, cfg, st = self._k, self.config, state.state
         ending, grab, pinch = k.fuse(
-            st, state.flags, state.sight, geom.geo, ref.palm_position, stat_b, stat_s, avg_b,
+            st, state.flags, state.sight, geo, ref.palm_position, stat_b, stat_s, avg_b,
             avg_s, angle_b, angle_s, palm_is_b, self._occlusion, self._origins,
             cfg.finger_radius, cfg.palm_half[0], cfg.palm_half[1], cfg.seen_fraction, now,
             joints, distal, self._bits, self._cos_chord, FIST_THETA_S)
