@@ -119,7 +119,8 @@ async def run(args: argparse.Namespace) -> int:
     rng = np.random.default_rng(args.seed)
     # the drives in a process of their own (as deployed): in the decoder's, they share its
     # interpreter lock with the thread that answers SERVO, and pull-style streams slow down
-    with decoder_target(args, extra=["--drives", "process"]) as target:
+    rt = ["--rt-priority", str(args.rt_priority)] if args.rt_priority else []
+    with decoder_target(args, extra=["--drives", "process", *rt]) as target:
         c = await Conn.open(target.host, target.port)
         await c.ok(target.hello("control"))
         await c.ok(f"SPEED {args.override:g}")
@@ -291,7 +292,8 @@ def engagements_script(n: int, seed: int) -> str:
             + "\n".join(steps) + "\n")
 
 
-def first_setpoint(robot: str, engagements: int, seed: int) -> tuple[list[str], bool | None]:
+def first_setpoint(robot: str, engagements: int, seed: int,
+                   rt_priority: int = 0) -> tuple[list[str], bool | None]:
     """Section 4 (module docstring): the lines to print and whether the goal is met."""
     import can
 
@@ -310,7 +312,7 @@ def first_setpoint(robot: str, engagements: int, seed: int) -> tuple[list[str], 
     from gesture_bridge_cli.bench.rig import DecoderRig
     from gesture_bridge_cli.present import table
 
-    rig = DecoderRig(robot, "process")
+    rig = DecoderRig(robot, "process", rt_priority=rt_priority)
     bus = notifier = None
     try:
         arm = rig.arm_names[0]
@@ -387,6 +389,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="write teleop_paths.png there: the figure-eight's target and tool "
                          "paths (needs the plots extra, matplotlib)")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                    help="the decoders started here and their drives under SCHED_FIFO at "
+                         "priority N, as `gesture-bridge decoder --rt-priority N` (this "
+                         "tool's controller and clients stay normal); default 0: off")
     ap.add_argument("--quick", action="store_true",
                     help="3 targets, one period, 4 engagements")
     args = ap.parse_args(argv)
@@ -397,7 +403,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--engagements must be >= 0, got {args.engagements}")
     rc = asyncio.run(run(args))
     if args.engagements and not args.connect:
-        lines, _ = first_setpoint(args.robot, args.engagements, args.seed)
+        lines, _ = first_setpoint(args.robot, args.engagements, args.seed, args.rt_priority)
         print("\n".join(lines), flush=True)
     return rc
 
