@@ -131,6 +131,18 @@ def test_the_sdk_guesses_every_joint_of_a_hidden_finger():
     side, seen, _ = SensorModel(SENSORS["side"], cfg).observe_angles(states, angles)
     assert seen[-1, 3]
     assert side.flexion[-1, 3] == pytest.approx(angles.flexion[-1, 3], abs=1e-12)
+    # the side grasp seen from below: the index and middle, hidden behind the little finger,
+    # get the mean of the ring and little fingers' angles joint by joint (the wrap's larger
+    # PIP than MCP), not one curl spread evenly over the joints
+    grasp = PAPER_POSES["SIDE_GRASP"]
+    st = np.repeat(pose_state(grasp), n, axis=0)
+    held = grasp.angles().repeat(n)
+    low, tr, _ = SensorModel(SENSORS["bottom"], cfg).observe_angles(st, held)
+    assert not tr[-1, 1] and not tr[-1, 2] and tr[-1, 3] and tr[-1, 4]
+    expected = held.flexion[-1, 3:5].mean(axis=0)
+    for finger in (1, 2):
+        assert low.flexion[-1, finger] == pytest.approx(expected, abs=math.radians(0.5))
+    assert low.flexion[-1, 1, 1] > low.flexion[-1, 1, 0] + math.radians(8.0)
 
 
 @pytest.mark.parametrize("name", list(fe.POSES))
