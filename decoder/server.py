@@ -82,6 +82,12 @@ class ServerLimits:
     within a cycle or two (a few ms); the bound is wide so that a loaded host's late
     frames are not reported as a faulty drive, and longer than the heartbeat consumer's
     0.3 s, so a drive that is gone is reported as lost too."""
+    plan_s: float = 10.0
+    """Seconds a MOVE, GRIP or primitive may take to plan before its reply: past it the
+    reply is ``ERR BUSY`` (the decoder too loaded to plan it in time; nothing moves, and the
+    plan is dropped when it ends). Planning takes 1–130 ms on an idle 2-core VM (Baxter's
+    pour MOVE the longest) and seconds on a loaded one; HELLO's ``plan_s`` tells a client's
+    reply timeout to allow it, as ``enable_s`` and ``stop_s`` do."""
     stop_inline_s: float = 0.003
     """How long the reader that framed a STOP waits, blocking the event loop, for the drives'
     confirmation before it hands the wait to a thread: a CiA 402 drive answers within a
@@ -119,10 +125,13 @@ no token at all."""
 class Dispatcher:
     """Executes admitted requests on the robot and builds their replies."""
 
-    def __init__(self, robot: Robot, *, watchdog_s: float | None = None) -> None:
+    def __init__(self, robot: Robot, *, watchdog_s: float | None = None,
+                 plan_s: float = ServerLimits.plan_s) -> None:
         self.robot = robot
         self.watchdog_s = watchdog_s
         """The owner's silence watchdog: a JOG whose ttl exceeds it is told so."""
+        self.plan_s = plan_s
+        """:attr:`ServerLimits.plan_s`."""
 
     async def execute(self, req: p.Request, session: Session) -> p.Ok | p.Err:
         try:
@@ -187,7 +196,13 @@ class Dispatcher:
                 return ok(req.seq, (("bye", "1"),))
             case p.Move() | p.Grip() | p.Primitive():
                 epoch = robot.epoch  # a STOP or HALT during planning voids the plan
-                plan = await asyncio.to_thread(robot.plan, req)
+                try:
+                    plan = await asyncio.wait_for(asyncio.to_thread(robot.plan, req),
+                                                  self.plan_s)
+                except TimeoutError:   # the thread ends on its own; its plan is never run
+                    return p.Err(req.seq, p.ErrorCode.BUSY,
+                                 f"{req.VERB}: not planned within {self.plan_s:g} s (the "
+                                 "decoder is loaded); nothing moved, send it again")
                 motion_id = robot.run_plan(plan, req.seq, epoch=epoch)
                 return ok(req.seq, (("motion", motion_id), ("duration", f"{plan.duration:.3f}")))
         return p.Err(req.seq, p.ErrorCode.INTERNAL, f"{req.VERB} is not implemented")
@@ -372,7 +387,8 @@ class DecoderServer:
         self.limits = limits or ServerLimits()
         self.clock = clock
         self.ownership = Ownership()
-        self.dispatcher = Dispatcher(robot, watchdog_s=self.limits.watchdog_s)
+        self.dispatcher = Dispatcher(robot, watchdog_s=self.limits.watchdog_s,
+                                     plan_s=self.limits.plan_s)
         self.robot_name = robot_name
         self.connections: dict[int, Connection] = {}
         self._ids = itertools.count(1)
@@ -791,9 +807,10 @@ class DecoderServer:
             ("proto", str(p.PROTOCOL_VERSION)), ("session", str(session.session_id)),
             ("role", session.state.value), ("robot", self.robot_name),
             ("arms", ",".join(self.robot.arm_names)), *_grip_max(self.robot.config),
-            # the two waits a reply may legitimately take, so a client's timeout can allow them
+            # the waits a reply may legitimately take, so a client's timeout can allow them
             ("enable_s", f"{self.robot.enable_timeout:g}"),
             ("stop_s", f"{self.limits.stop_confirm_s:g}"),
+            ("plan_s", f"{self.limits.plan_s:g}"),
         )))
         return False
 

@@ -9,12 +9,13 @@ formats them with.
 - Every request gets a sequence number; any number may be in flight
   (pipelining); the reply with the same number completes it; past
   ``timeout`` it fails with :class:`LinkTimeout` (and the link is assumed dead
-  and re-established, since the decoder answers every line). The two replies the
+  and re-established, since the decoder answers every line). The replies the
   decoder may hold by design get their bound on top, as its HELLO states them
   (``enable_s``: ENABLE waits for the drives; ``stop_s``: STOP for their
-  confirmation); a request is never given up on before one pipelined ahead of it (the
-  replies come in order) nor before a STOP sent meanwhile (it answers what it cancels
-  after it). A busy host that answers late is then not taken for a dead decoder.
+  confirmation; ``plan_s``: MOVE, GRIP and the primitives for their plan); a request
+  is never given up on before one pipelined ahead of it (the replies come in order)
+  nor before a STOP sent meanwhile (it answers what it cancels after it). A busy host
+  that answers late is then not taken for a dead decoder.
 - A ``PING`` goes out when nothing else was sent for ``heartbeat`` seconds, so
   the decoder's watchdog halts the robot only when this process is gone or stuck.
 - When the connection drops, the link reconnects with exponential backoff and
@@ -175,8 +176,8 @@ class DecoderLink:
 
     def _held_by_design(self, req: p.Request) -> float:
         """Seconds the decoder may hold this request's reply by design, as its HELLO said."""
-        key = "enable_s" if isinstance(req, p.Enable) else "stop_s" if isinstance(req, p.Stop) \
-            else None
+        key = ("enable_s" if isinstance(req, p.Enable) else "stop_s" if isinstance(req, p.Stop)
+               else "plan_s" if isinstance(req, (p.Move, p.Grip, p.Primitive)) else None)
         try:
             return max(0.0, float(self.session_info.get(key, 0.0))) if key else 0.0
         except ValueError:

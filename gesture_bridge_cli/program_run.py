@@ -26,8 +26,9 @@ __all__ = ["CheckSkipped", "ProgramRefused", "check_program", "replay", "run_che
            "summary"]
 
 REPLY_TIMEOUT_S = 10.0
-"""A MOVE's OK comes once the decoder has planned it: over 5 s on a 2-core host at load 15,
-which the link's default 0.5 s would take for a dead decoder."""
+"""The link's reply timeout for a program run: a tool that waits for each step, not a live
+controller, so a loaded host's slow replies are waited for (the planning of a MOVE, GRIP or
+primitive the link allows on top, as HELLO's ``plan_s``)."""
 
 
 class ProgramRefused(Exception):

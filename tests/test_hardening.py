@@ -241,6 +241,27 @@ async def test_a_motion_that_would_take_too_long_is_err_limit(ur5):
     await c.close()
 
 
+async def test_a_motion_not_planned_in_time_is_err_busy_and_never_runs_later():
+    """HELLO states the planning bound (``plan_s``) a client's reply timeout must allow;
+    past it the MOVE is answered ERR BUSY and the plan, when its thread ends, is dropped."""
+    d = ur5_decoder(plan_s=1e-6)
+    await d.start()
+    try:
+        c = await LineClient.connect(d.port)
+        hello = await c.ok("HELLO role=control")
+        assert hello["plan_s"] == "1e-06" and float(hello["enable_s"]) > 0
+        st = await c.ok("STATE")
+        x, y, z = (float(v) for v in st["arm.tcp"].split(",")[:3])
+        reply = await c.request(f"MOVE arm=arm {x} {y - 0.05} {z}")
+        assert reply.startswith("- ERR BUSY MOVE: not planned within 1e-06 s"), reply
+        await asyncio.sleep(1.0)   # the planning thread has long ended
+        after = await c.ok("STATE")
+        assert after["mode"] == "idle" and after["arm.tcp"] == st["arm.tcp"]
+        await c.close()
+    finally:
+        await d.close()
+
+
 async def test_a_nearly_unit_quaternion_is_normalized_and_said_so(ur5):
     c = await owner(ur5)
     fields = await c.ok("FRAME g 0 0 0 0.7078 0 0 0.7071")

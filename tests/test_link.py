@@ -66,17 +66,18 @@ async def test_a_silent_server_times_out_and_the_link_reconnects():
 
 
 async def test_replies_the_decoder_holds_by_design_are_awaited_not_taken_for_a_dead_link():
-    """ENABLE may wait for the drives for HELLO's ``enable_s``, STOP for ``stop_s``: a reply
-    later than ``timeout`` but within that bound is no reason to drop the connection, nor
-    is one pipelined behind it; past the bound the link still gives up."""
-    hold = {"ENABLE": 0.6, "PING": 0.0}
+    """ENABLE may wait for the drives for HELLO's ``enable_s``, STOP for ``stop_s``, a MOVE
+    for its plan ``plan_s``: a reply later than ``timeout`` but within that bound is no
+    reason to drop the connection, nor is one pipelined behind it; past the bound the link
+    still gives up."""
+    hold = {"ENABLE": 0.6, "PING": 0.0, "MOVE": 0.6}
 
     async def serve(reader, writer):
         while line := await reader.readline():
             req = p.parse_request(line)
             if isinstance(req, p.Hello):
                 writer.write(f"{req.seq} OK session=1 robot=fake arms=a enable_s=1 "
-                             f"stop_s=0.5\n".encode())
+                             f"stop_s=0.5 plan_s=1\n".encode())
                 continue
             await asyncio.sleep(hold.get(req.VERB, 0.0))  # in order, like the decoder
             writer.write(f"{req.seq} OK\n".encode())
@@ -85,6 +86,7 @@ async def test_replies_the_decoder_holds_by_design_are_awaited_not_taken_for_a_d
     port = server.sockets[0].getsockname()[1]
     link = DecoderLink("127.0.0.1", port, timeout=0.3, heartbeat=10, backoff=(0.01, 0.05))
     await link.start()
+    assert isinstance(await link.request("MOVE arm=a 0.5 0 0.2"), p.Ok)  # nothing ahead
     enable, ping = link.send("ENABLE"), link.send("PING")  # the PING waits behind ENABLE
     assert isinstance(await enable, p.Ok) and isinstance(await ping, p.Ok)
     assert link.generation == 1
