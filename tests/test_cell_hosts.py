@@ -91,10 +91,11 @@ class Host:
 
 
 def _lead() -> float:
-    """Seconds between starting the agents and the person's first move: 8 s on an idle
-    machine, up to 40 s on one whose load average is ten times its cores."""
+    """Seconds between starting the agents and the person's first move: 12 s on an idle
+    machine, up to 40 s on one whose load average is ten times its cores (the load average
+    lags: 8 s at "load 4" on 2 cores were too few once, with other work niced beside it)."""
     load = os.getloadavg()[0] / (os.cpu_count() or 1)
-    return min(40.0, max(8.0, 4.0 * load))
+    return min(40.0, max(12.0, 4.0 * load))
 
 
 def _intervals(hosts: dict[str, Host], end: float) -> dict[str, list[tuple[float, float]]]:
