@@ -236,3 +236,32 @@ def test_a_stalled_bottom_sensor_leaves_the_fused_hand_to_the_side_one(tmp_path)
     after = [f for f in frames if f.timestamp > last_bottom + 0.1]
     assert len(after) > 100 and all(len(f.hands) == 1 for f in after)   # the side's alone
     assert any("sensor bottom stalled" in line for line in out)
+
+
+def test_the_fused_grasp_and_pour_drives_the_paper_grasps_vocabulary_to_the_gripper():
+    # the paper's scenario before both simulated sensors (through the occlusion model),
+    # fused, recognized by vocabularies/paper_grasps.yaml's ordinary hand_pose recognizer
+    # and bound to the gripper
+    from gesture_bridge.evaluation.grasp_and_pour import demonstration
+    from gesture_bridge.recognizers.hand_pose import HandPoseRecognizer
+    from gesture_bridge.tracking.fusion import HandFusion
+    from gesture_bridge.vocabulary import load_vocabulary
+
+    vocab = load_vocabulary(REPO / "vocabularies" / "paper_grasps.yaml")
+    times, views, _ = demonstration(seed=0)
+    fusion = HandFusion(SENSORS)
+    recognizer = HandPoseRecognizer([g.spec for g in vocab.gestures.values()])
+    starts = []
+    for k, now in enumerate(times):
+        for name in SENSORS:
+            fusion.update(name, views[name][k], float(now))
+        for e in recognizer.feed(fusion.fused(float(now))):
+            if e.phase == "start" and (not starts or starts[-1] != e.gesture):
+                starts.append(e.gesture)
+    # at rest palm down, locate (on its side), grasp, pour (rolled palm down, still
+    # grasping), put down, release: the demonstration's six tasks
+    assert starts == ["OPEN_TOP", "OPEN_SIDE", "SIDE_GRASP", "GRASP_TOP", "SIDE_GRASP",
+                      "OPEN_SIDE"], starts
+    assert [vocab.command_for(g, arm="right") for g in starts] == [
+        "GRIP arm=right open", "GRIP arm=right open", "GRIP arm=right close",
+        "GRIP arm=right close", "GRIP arm=right close", "GRIP arm=right open"]

@@ -6,6 +6,7 @@ import io
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from gesture_bridge.recognizers import HandPoseSpec, PostureSpec, SwipeSpec
@@ -545,3 +546,111 @@ def test_a_bad_yaml_value_is_one_located_error_not_a_value_error():
         f"v.yaml:{line_of(text, 'min_speed:')}: gestures.FLICK.min_speed: bad !!float value "
         "'x' (could not convert string to float: 'x')",
     ]
+
+
+# --- hand poses by flexion and palm (the multi-Leap paper's grasps) --------------------------
+
+GRASPS_OK = """\
+vocabulary: grasps
+modality: hand
+gestures:
+  WRAP:
+    kind: hand_pose
+    palm: side
+    flexion:
+      index: [110deg, 170deg]
+      ring: [115deg, 175deg]
+  HALF:
+    kind: hand_pose
+    palm: side
+    flexion:
+      index: [52deg, 112deg]
+      ring: [52deg, 112deg]
+  FIST:
+    kind: hand_pose
+    stop: true
+    palm: top
+    flexion: {index: [200deg, 290deg]}
+bindings:
+  WRAP: "GRIP arm={arm} close"
+  HALF: null
+  FIST: STOP
+"""
+
+
+def test_flexion_and_palm_load_in_radians_by_finger():
+    v = parse_vocabulary(GRASPS_OK, "v.yaml")
+    wrap = v.gestures["WRAP"].spec
+    assert wrap.palm == "side"
+    assert wrap.flexion == ((1, pytest.approx(math.radians(110)), pytest.approx(math.radians(170))),
+                            (3, pytest.approx(math.radians(115)), pytest.approx(math.radians(175))))
+
+
+@pytest.mark.parametrize("bad, needle, message", [
+    ("      index: [110deg, 170deg]", "      indx: [110deg, 170deg]",
+     "flexion: unknown finger 'indx' (one of thumb, index, middle, ring, pinky) (did you mean"),
+    ("      index: [110deg, 170deg]", "      index: [170deg, 110deg]",
+     "flexion of the index range [170deg, 110deg] is empty (low > high)"),
+    ("      index: [110deg, 170deg]", "      index: [110deg]",
+     "flexion of the index needs a range [low, high], got 1 values"),
+    ("      index: [110deg, 170deg]", "      index: [110mm, 170deg]",
+     "bad unit 'mm' for angle (use deg, rad), in flexion of the index"),
+    ("    palm: side\n    flexion:\n      index: [110",
+     "    palm: sideways\n    flexion:\n      index: [110",
+     "palm must be one of top, side, up, got 'sideways' (did you mean 'side'?)"),
+])
+def test_a_bad_flexion_or_palm_is_an_error_at_its_line(bad, needle, message):
+    text = GRASPS_OK.replace(bad, needle, 1)
+    assert text != GRASPS_OK
+    assert_error(text, needle.splitlines()[0], message)
+
+
+def test_the_linter_sees_flexion_ranges_and_palms_apart_and_overlapping(tmp_path):
+    path = tmp_path / "g.yaml"
+    path.write_text(GRASPS_OK)
+    errors, warnings = check_vocabularies([path])
+    assert errors == [] and not any("can match the same frames" in w for w in warnings)
+    # the ring ranges meet as well as the index ones: one hand can be both
+    path.write_text(GRASPS_OK.replace("      ring: [52deg, 112deg]", "      ring: [52deg, 120deg]"))
+    _, warnings = check_vocabularies([path])
+    assert any("gestures 'WRAP' and 'HALF'" in w for w in warnings), warnings
+    # the same ranges, one palm down: never both
+    path.write_text(GRASPS_OK.replace("      ring: [52deg, 112deg]", "      ring: [52deg, 120deg]")
+                    .replace("    palm: side\n    flexion:\n      index: [52", "    palm: top\n"
+                             "    flexion:\n      index: [52"))
+    _, warnings = check_vocabularies([path])
+    assert not any("can match the same frames" in w for w in warnings), warnings
+
+
+def test_the_paper_grasps_vocabulary_recognizes_each_pose_the_performer_forms():
+    # the paper's poses joint by joint, held before one sensor without noise: each is its
+    # own vocabulary entry and no other, through the ordinary recognizer
+    from gesture_bridge.evaluation import fusion_experiment as fe
+    from gesture_bridge.evaluation import two_sensors as sim
+    from gesture_bridge.recognizers.hand_pose import HandPoseRecognizer
+    from gesture_bridge.sources.performer.paper_poses import pose_state
+
+    v = load_vocabulary(VOCABS / "paper_grasps.yaml")
+    poses = [g.spec for g in v.gestures.values() if g.kind == "hand_pose"]
+    for name, pose in fe.POSES.items():
+        n = 60
+        frames = sim.hand_frames(np.repeat(pose_state(pose), n, axis=0), np.arange(n) / 110.0,
+                                 angles=pose.angles())
+        rec = HandPoseRecognizer(poses)
+        events = [e for f in frames for e in rec.feed(f)]
+        assert {e.gesture for e in events if e.phase == "start"} == {name}, name
+        assert fe.classify(fe.pose_templates()[name], pose.palm) == name
+        command = v.command_for(name, arm="right")
+        assert command is None or command.startswith("GRIP arm=right ")
+    assert v.command_for("STOP_FIST") == "STOP"
+
+
+def test_the_paper_grasps_ranges_are_the_performers_poses_plus_minus_the_tolerance():
+    # the vocabulary and the performer's poses (paper_poses.py) say the same thing
+    from gesture_bridge.evaluation import fusion_experiment as fe
+
+    specs = {s.name: s for s in fe.grasp_poses()}
+    for name, theta in fe.pose_templates().items():
+        for i, lo, hi in specs[name].flexion:
+            assert math.degrees(hi - lo) == pytest.approx(2 * fe.FINGER_TOL_DEG)
+            assert math.degrees(0.5 * (lo + hi)) == pytest.approx(math.degrees(theta[i]), abs=0.5)

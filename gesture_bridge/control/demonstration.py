@@ -56,8 +56,9 @@ of the fused hand is stable → dynamic → stable, and its end is a key point:
 - the hand is dynamic when either is; when it pauses again (the fingers STABLE and the palm
   pausing over a ``dwell``), the key point is taken: the palm pose averaged over that
   dwell, mapped by eq. 2, and the **gesture** recognized on the fused θ_s averaged over it
-  (``recognize``, default :func:`paper_gesture`: the nearest pose of the paper's Tables 1
-  and 2 with a reject, the classifier of ``tools/eval_fusion.py``). A hand lost counts as
+  (``recognize``, default :func:`paper_gesture`: the pose of vocabularies/paper_grasps.yaml
+  whose every finger's flexion range holds it, palm facing its way, or none; what
+  ``tools/eval_fusion.py`` and a controller with that vocabulary recognize). A hand lost counts as
   motion. A key point that repeats the last one (the same gesture, within ``repeat_mm`` and
   ``repeat_deg``: a twitch, not an action) is dropped; so is the first pause, the hand at
   rest before the demonstration (no action ended there), which the next one is compared with.
@@ -188,8 +189,8 @@ class TeachingMap:
 
 def paper_gesture(theta_s: np.ndarray, rotation: np.ndarray) -> str | None:
     """The paper's gesture of a hand (:func:`gesture_bridge.evaluation.fusion_experiment.
-    classify`: the nearest pose of its Tables 1 and 2 by θ_s, among those of its palm class,
-    or None), from its θ_s (5,) and its axes ᴸR_H (the palm normal is the z column)."""
+    classify`: the pose of vocabularies/paper_grasps.yaml that fits its θ_s and palm, or
+    None), from its θ_s (5,) and its axes ᴸR_H (the palm normal is the z column)."""
     from gesture_bridge.evaluation.fusion_experiment import classify, palm_class
 
     return classify(np.asarray(theta_s, dtype=float), palm_class(rotation[:, 2]))

@@ -5,8 +5,10 @@ Table 2 (:func:`table2`).
 Calibration and cost run on :mod:`.two_sensors` (the paper's 120° set-up, Gaussian joint
 noise); Table 2 on :mod:`gesture_bridge.sources.performer.occlusion` (what each sensor sees
 of the hand as it turns, joint by joint), with the paper's poses (:data:`POSES`, given by
-their joint angles) classified by :func:`classify`: a pose is recognized when every finger's
-θ_s is within :data:`FINGER_TOL_DEG` of it.
+their joint angles) classified by :func:`classify` with the vocabulary's own hand poses
+(vocabularies/paper_grasps.yaml: a pose is recognized when every finger's θ_s is within its
+range, the pose's ± :data:`FINGER_TOL_DEG`, and the palm faces its way), as a controller
+with that vocabulary recognizes them.
 
 - :func:`calibration_trial`: the paper's calibration motion (a flat hand moved and turned
   slowly for ``seconds``) seen by both sensors (:func:`.two_sensors.calibration_views`:
@@ -27,10 +29,12 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from gesture_bridge.frames import FINGER_NAMES, HandFrame
+from gesture_bridge.recognizers.hand_pose import palm_class
 from gesture_bridge.sources.performer.hand import FingerAngles
 from gesture_bridge.sources.performer.paper_poses import PAPER_POSES, PaperPose, pose_state
 from gesture_bridge.tracking.fusion import HandFusion
@@ -131,19 +135,19 @@ locating and grasping gestures and near misses, each given joint by joint
 (:mod:`gesture_bridge.sources.performer.paper_poses`)."""
 GESTURES = tuple(PAPER_TABLE_2)
 FINGER_TOL_DEG = 30.0
-"""A pose is recognized only when every finger's θ_s is within this (degrees) of the pose's:
-the paper counts a gesture with one finger misread as misrecognized (Fig. 8a: the side grasp
-seen with its thumb extended). 30° is half the smallest difference between two poses' fingers
-that tells them apart (the side and half grasps' fingers, ~60°)."""
+"""The half width of each finger's range in vocabularies/paper_grasps.yaml (degrees): a
+pose is recognized only when every finger's θ_s is within this of the pose's. The paper
+counts a gesture with one finger misread as misrecognized (Fig. 8a: the side grasp seen with
+its thumb extended); 30° is half the smallest difference between two poses' fingers that
+tells them apart (the side and half grasps' ring fingers, 63°)."""
+
+GRASPS_VOCABULARY = Path(__file__).resolve().parents[2] / "vocabularies" / "paper_grasps.yaml"
+"""The vocabulary of the paper's poses (a file of the repository, as every vocabulary)."""
 
 
-def palm_class(normal: np.ndarray) -> str:
-    """``top``, ``side`` or ``up`` from a right hand's palm normal in G (−z: palm down)."""
-    angle = math.degrees(math.acos(max(-1.0, min(1.0, -float(normal[2])))))
-    return "top" if angle < 45.0 else ("side" if angle <= 135.0 else "up")
-
-
-def _templates() -> dict[str, np.ndarray]:
+def pose_templates() -> dict[str, np.ndarray]:
+    """(5,) θ_s (rad) of each pose of :data:`POSES` as the performer forms it: the middles
+    of :data:`GRASPS_VOCABULARY`'s ranges."""
     from gesture_bridge.tracking.fusion import finger_features
 
     out = {}
@@ -153,24 +157,33 @@ def _templates() -> dict[str, np.ndarray]:
     return out
 
 
-_TEMPLATES: dict[str, np.ndarray] = {}
+_SPECS: list = []
+
+
+def grasp_poses() -> list:
+    """The hand poses of :data:`GRASPS_VOCABULARY` that constrain flexion
+    (:class:`gesture_bridge.recognizers.HandPoseSpec`), read once."""
+    if not _SPECS:
+        from gesture_bridge.vocabulary import load_vocabulary
+
+        vocab = load_vocabulary(GRASPS_VOCABULARY)
+        _SPECS.extend(g.spec for g in vocab.gestures.values()
+                      if g.kind == "hand_pose" and g.spec.flexion)
+    return _SPECS
 
 
 def classify(theta_s: np.ndarray, palm: str) -> str | None:
-    """The pose of :data:`POSES` of that palm class whose every finger is within
-    :data:`FINGER_TOL_DEG` of ``theta_s`` (the nearest by RMS distance over θ_s if several
-    are), or None (a reject: a finger no pose explains)."""
-    if not _TEMPLATES:
-        _TEMPLATES.update(_templates())
+    """The pose of :data:`GRASPS_VOCABULARY` for a palm facing ``palm`` whose every finger's
+    range holds ``theta_s`` (rad; the nearest to its ranges' middles if several do), or None
+    (a reject: a finger no pose explains, or one not tracked)."""
+    x = np.asarray(theta_s, dtype=float).tolist()
     best, dist = None, math.inf
-    tol = math.radians(FINGER_TOL_DEG)
-    x = np.nan_to_num(np.asarray(theta_s, dtype=float), nan=0.0)
-    for name, th in _TEMPLATES.items():
-        if POSES[name].palm != palm or not np.all(np.abs(x - th) <= tol):
+    for spec in grasp_poses():
+        if spec.palm not in (None, palm) or not spec.flexion_fits(x):
             continue
-        d = float(np.sqrt(np.mean((x - th) ** 2)))
+        d = spec.flexion_distance(x)
         if d < dist:
-            best, dist = name, d
+            best, dist = spec.name, d
     return best
 
 

@@ -8,6 +8,11 @@ A pose matches one tracked hand when all of its constraints hold:
   within ``pinch`` (inclusive ranges);
 - ``|palm_velocity| <= max_speed`` (m/s) when given, so a moving hand does not
   hold a pose;
+- each finger of ``flexion`` has its flexion θ_s (MCP + PIP + DIP, from the joint
+  positions as the fusion computes it: :func:`gesture_bridge.tracking.fusion.finger_features`,
+  never the SDK's flags) within its range, and the palm faces the ``palm`` class: ``top``
+  (the palm normal within 45° of down), ``side`` (45–135°) or ``up`` (beyond 135°); the
+  multi-Leap paper's grasps are told apart this way (vocabularies/paper_grasps.yaml);
 - held *still* (``still``, m/s, when given): the palm's drift over the last
   :data:`STILL_WINDOW` s, ``‖p̄₂ − p̄₁‖ / (W/2)`` with p̄₁, p̄₂ the mean palm positions of
   the window's first and second halves, is at most ``still``. Unlike the sensor's
@@ -117,10 +122,45 @@ class HandPoseSpec:
     travel: float | None = None
     """With ``after``: the fingers that differ between the two gestures must move their tips
     at least this far (m, relative to the palm) as the pose forms."""
+    flexion: tuple[tuple[int, float, float], ...] = ()
+    """(finger index, low, high): that finger's θ_s within [low, high], rad."""
+    palm: str | None = None
+    """``top``, ``side`` or ``up`` (:func:`palm_class`), or any."""
 
     def matches(self, hand: Hand) -> bool:
         """Raw match of this pose on one hand (no debouncing, no stillness window)."""
-        return _matcher(self)(hand, hand_mask(hand))
+        return _matcher(self)(hand, hand_mask(hand),
+                              flexion(hand) if self.flexion else None)
+
+    def flexion_fits(self, theta_s: Sequence[float]) -> bool:
+        """Every finger of :attr:`flexion` within its range (a NaN finger is not)."""
+        return all(lo <= theta_s[i] <= hi for i, lo, hi in self.flexion)
+
+    def flexion_distance(self, theta_s: Sequence[float]) -> float:
+        """RMS distance (rad) of ``theta_s`` from the middle of each :attr:`flexion` range,
+        over the fingers it constrains: how well this pose explains a hand among several
+        that fit."""
+        if not self.flexion:
+            return 0.0
+        return math.sqrt(sum((theta_s[i] - 0.5 * (lo + hi)) ** 2 for i, lo, hi in self.flexion)
+                         / len(self.flexion))
+
+
+PALM_CLASSES = ("top", "side", "up")
+
+
+def palm_class(normal: Sequence[float]) -> str:
+    """``top``, ``side`` or ``up`` from a palm normal in G: its angle from straight down
+    (−z) below 45°, up to 135°, beyond."""
+    angle = math.degrees(math.acos(max(-1.0, min(1.0, -float(normal[2])))))
+    return "top" if angle < 45.0 else ("side" if angle <= 135.0 else "up")
+
+
+def flexion(hand: Hand) -> list[float]:
+    """θ_s of the hand's five fingers (rad, thumb to pinky; NaN: not tracked)."""
+    from gesture_bridge.tracking.fusion import finger_features  # numba: only when asked
+
+    return finger_features(hand)[0].tolist()
 
 
 def _matcher(spec: HandPoseSpec):
@@ -129,8 +169,10 @@ def _matcher(spec: HandPoseSpec):
     glo, ghi = spec.grab if spec.grab is not None else (-math.inf, math.inf)
     plo, phi = spec.pinch if spec.pinch is not None else (-math.inf, math.inf)
     vmax2 = spec.max_speed ** 2 if spec.max_speed is not None else None
+    palm = spec.palm
+    fits = spec.flexion_fits if spec.flexion else None
 
-    def match(hand: Hand, mask: int) -> bool:
+    def match(hand: Hand, mask: int, theta_s: list[float] | None) -> bool:
         if (mask & ext) != ext or (mask & curl):
             return False
         if not clo <= mask.bit_count() <= chi:
@@ -141,7 +183,9 @@ def _matcher(spec: HandPoseSpec):
             vx, vy, vz = hand.palm_velocity.tolist()
             if vx * vx + vy * vy + vz * vz > vmax2:
                 return False
-        return True
+        if palm is not None and palm_class(hand.palm_normal) != palm:
+            return False
+        return fits is None or (theta_s is not None and fits(theta_s))
     return match
 
 
@@ -164,6 +208,7 @@ class HandPoseRecognizer:
         self._palms: dict[str, deque[tuple[float, float, float, float]]] = {
             side: deque() for side in SIDES}
         self._palm_id: dict[str, tuple[int, float]] = {}
+        self._flexion = any(s.flexion for s in self.specs)
 
     def reset(self) -> None:
         for _, _, group in self._side.values():
@@ -205,7 +250,8 @@ class HandPoseRecognizer:
                 conf = 0.0
             else:
                 mask = hand_mask(hand)
-                raws = [m(hand, mask) for m in matchers]
+                theta = flexion(hand) if self._flexion else None
+                raws = [m(hand, mask, theta) for m in matchers]
                 if self._still:
                     drift = self._drift(side, hand, t)
                     for k, i in enumerate(ids):

@@ -139,14 +139,23 @@ def hands_meet(a: HandProfile, b: HandProfile) -> bool:
 
     The same hand is possible; the extended/curled sets are compatible and the
     extended-finger counts intersect; grab, pinch and speed ranges intersect; two
-    direction cones intersect (angle between the directions < sum of half-angles).
+    direction cones intersect (angle between the directions < sum of half-angles); the
+    palm faces one way for both; every finger both constrain has flexion ranges that
+    intersect.
     """
     return (_sides_meet(a.hand, b.hand)
+            and (a.palm is None or b.palm is None or a.palm == b.palm)
+            and _flexions_meet(a, b)
             and _fingers_compatible(a, b)
             and _ranges_meet(a.grab, b.grab)
             and _ranges_meet(a.pinch, b.pinch)
             and _speeds_meet(a, b)
             and _cones_meet(a, b))
+
+
+def _flexions_meet(a: HandProfile, b: HandProfile) -> bool:
+    ranges = {i: (lo, hi) for i, lo, hi in a.flexion}
+    return all(_ranges_meet(ranges.get(i), (lo, hi)) for i, lo, hi in b.flexion)
 
 
 def _sides_meet(a: str, b: str) -> bool:

@@ -117,6 +117,10 @@ class HandProfile:
     """A stroke's direction cone (unit vector in G, half-angle rad); None: any direction."""
     stroke: bool = False
     """A discrete stroke (a swipe) rather than a pose held."""
+    flexion: tuple[tuple[int, float, float], ...] = ()
+    """(finger index, low, high) ranges of θ_s (rad) the gesture asks of those fingers."""
+    palm: str | None = None
+    """Where the palm faces (``top``, ``side``, ``up``), or anywhere."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,19 +1,24 @@
-"""The ``hand_pose`` kind: a static hand shape held (fingers, count, grab, pinch, speed).
+"""The ``hand_pose`` kind: a static hand shape held (fingers, count, grab, pinch, speed,
+flexion, palm).
 
 Keys: ``hand``, ``extended``, ``curled``, ``count``, ``grab``, ``pinch``, ``max_speed``,
-``still`` (the palm's drift over 0.2 s, a speed), and ``after`` (only right after that
-gesture of the same hand) with ``within`` (a duration) and ``travel`` (a length: the
-fingers that differ between the two must move; see
+``still`` (the palm's drift over 0.2 s, a speed), ``flexion`` (per finger, a range of its
+flexion θ_s = MCP + PIP + DIP from the joints, angles with units: ``{index: [110deg,
+170deg]}``), ``palm`` (``top``, ``side`` or ``up``: where the palm faces), and ``after``
+(only right after that gesture of the same hand) with ``within`` (a duration) and
+``travel`` (a length: the fingers that differ between the two must move; see
 :mod:`gesture_bridge.recognizers.sequence`). Overlap rule: a held :class:`HandProfile`.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
 from ...frames import FINGER_NAMES
 from ...recognizers import HandPoseRecognizer, HandPoseSpec
+from ...recognizers.hand_pose import PALM_CLASSES
 from ..reader import Node, Reader
 from ..units import did_you_mean
 from .base import (
@@ -59,6 +64,38 @@ def _range01(r: Reader, node: Node, what: str) -> tuple[float, float] | None:
     return lo, hi
 
 
+def _flexion(r: Reader, node: Node) -> tuple[tuple[int, float, float], ...] | None:
+    """``flexion: {finger: [low, high]}``, angles (θ_s: 0 straight, ~245° a full curl)."""
+    m = r.mapping(node, "flexion")
+    if m is None:
+        return None
+    n_err = len(r.errors)
+    out = []
+    for finger, (knode, vnode) in m.items():
+        if finger not in FINGER_NAMES:
+            r.error(knode, f"flexion: unknown finger {finger!r} (one of "
+                           f"{', '.join(FINGER_NAMES)}){did_you_mean(finger, FINGER_NAMES)}")
+            continue
+        what = f"flexion of the {finger}"
+        items = r.sequence(vnode, what)
+        if items is None:
+            continue
+        if len(items) != 2:
+            r.error(vnode, f"{what} needs a range [low, high], got {len(items)} values")
+            continue
+        lo, hi = (r.quantity(n, "angle", what, -1.0, 5.5) for n in items)
+        if lo is None or hi is None:
+            continue
+        if lo > hi:
+            r.error(vnode, f"{what} range [{math.degrees(lo):g}deg, {math.degrees(hi):g}deg] "
+                           "is empty (low > high)")
+            continue
+        out.append((FINGER_NAMES.index(finger), lo, hi))
+    if not out and len(r.errors) == n_err:
+        r.error(node, "flexion constrains no finger")
+    return tuple(sorted(out))
+
+
 def _count(r: Reader, node: Node, what: str) -> tuple[int, int] | None:
     v = r.scalar(node)
     if r.failed(node, v):
@@ -97,6 +134,11 @@ def parse(ctx: ParseContext, d: Definition) -> HandPoseSpec | None:
     if "still" in m:
         still = r.quantity(m["still"][1], "speed", "still", 0.0, 5.0, lo_open=True)
     after = r.string(m["after"][1], "after") if "after" in m else None
+    flexion = _flexion(r, m["flexion"][1]) if "flexion" in m else ()
+    palm = r.string(m["palm"][1], "palm") if "palm" in m else None
+    if palm is not None and palm not in PALM_CLASSES:
+        r.error(m["palm"][1], f"palm must be one of {', '.join(PALM_CLASSES)}, got {palm!r}"
+                + did_you_mean(palm, PALM_CLASSES))
     within, travel = 0.2, None
     for key in ("within", "travel"):
         if key in m and "after" not in m:
@@ -109,9 +151,9 @@ def parse(ctx: ParseContext, d: Definition) -> HandPoseSpec | None:
         travel = r.quantity(m["travel"][1], "length", "travel", 0.0, 0.3, lo_open=True)
     if len(r.errors) > n_err or ext is None or curl is None or d.timing is None:
         return None
-    if not (ext or curl or count or grab or pinch):
+    if not (ext or curl or count or grab or pinch or flexion):
         r.error(d.node, f"hand pose {name!r} constrains nothing (give extended, curled, count, "
-                        "grab or pinch)")
+                        "grab, pinch or flexion)")
         return None
     both = ext & curl
     if both:
@@ -124,7 +166,8 @@ def parse(ctx: ParseContext, d: Definition) -> HandPoseSpec | None:
         return None
     return HandPoseSpec(name=name, hand=hand, extended=ext, curled=curl, count=count, grab=grab,
                         pinch=pinch, max_speed=vmax, timing=d.timing, stop=d.stop, still=still,
-                        after=after, within=within, travel=travel)
+                        after=after, within=within, travel=travel, flexion=flexion or (),
+                        palm=palm)
 
 
 def check_after(r: Reader, gestures: Mapping[str, Gesture],
@@ -155,11 +198,11 @@ def check_after(r: Reader, gestures: Mapping[str, Gesture],
 def profile(s: HandPoseSpec) -> HandProfile:
     return HandProfile(hand=s.hand, extended=s.extended, curled=s.curled,
                        count=s.count or (0, 5), grab=s.grab, pinch=s.pinch,
-                       max_speed=s.max_speed)
+                       max_speed=s.max_speed, flexion=s.flexion, palm=s.palm)
 
 
 KIND: GestureKind[HandPoseSpec] = GestureKind(
     name="hand_pose", modality="hand",
     keys=("hand", "extended", "curled", "count", "grab", "pinch", "max_speed", "still", "after",
-          "within", "travel"),
+          "within", "travel", "flexion", "palm"),
     parse=parse, recognizer=HandPoseRecognizer, overlap=HandOverlap(profile), check=check_after)
