@@ -622,6 +622,11 @@ def test_the_linter_sees_flexion_ranges_and_palms_apart_and_overlapping(tmp_path
     assert not any("can match the same frames" in w for w in warnings), warnings
 
 
+def test_the_paper_grasps_vocabulary_lints_clean_alone():
+    errors, warnings = check_vocabularies([VOCABS / "paper_grasps.yaml"])
+    assert errors == [] and warnings == []
+
+
 def test_the_paper_grasps_vocabulary_recognizes_each_pose_the_performer_forms():
     # the paper's poses joint by joint, held before one sensor without noise: each is its
     # own vocabulary entry and no other, through the ordinary recognizer

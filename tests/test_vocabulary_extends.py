@@ -103,8 +103,9 @@ def test_every_shipped_vocabulary_checks_together_with_its_bases(capsys):
 
     # teleop.yaml is used alone (its L clutch is a shape hand_jog's OPEN_PALM and pointing's
     # PISTOL also make), and so is teleop_recording.yaml (its clutch is any hand in view);
-    # test_teleop_kind.py checks them on their own
-    alone = ("teleop.yaml", "teleop_recording.yaml")
+    # test_teleop_kind.py checks them on their own; so is paper_grasps.yaml (its open hands
+    # and fists are hand_jog's OPEN_PALM and FIST), checked alone in test_vocabulary.py
+    alone = ("teleop.yaml", "teleop_recording.yaml", "paper_grasps.yaml")
     paths = sorted(p for p in VOCAB.glob("*.yaml") if p.name not in alone)
     assert VOCAB / "body_jog.yaml" in paths and VOCAB / "dashboard_assembly.yaml" in paths
     errors, warnings = check_vocabularies(paths)
