@@ -127,11 +127,14 @@ class TickRecorder:
     """
 
     def __init__(self, capacity: int = 1 << 16) -> None:
-        self.starts = np.zeros(capacity)
+        # np.full, not np.zeros: written now, so the ring's pages are resident from the start
+        # and a soak measuring the decoder's memory does not see them filled in as growth
+        # (65 536 ticks take 2 min at 500 Hz)
+        self.starts = np.full(capacity, 0.0)
         """Tick start times, ``clock`` seconds, ring-indexed by tick count."""
-        self.costs = np.zeros(capacity)
-        self.woken = np.zeros(capacity, dtype=bool)
-        self.started_moving = np.zeros(capacity, dtype=bool)
+        self.costs = np.full(capacity, 0.0)
+        self.woken = np.full(capacity, False)
+        self.started_moving = np.full(capacity, False)
         self.count = 0
         self.first_move_ns: int | None = None
         """monotonic_ns of the last tick whose setpoint left rest."""
