@@ -105,8 +105,10 @@ class DecoderLink:
         self._seq = itertools.count(1)
         self._pending: dict[int, tuple[asyncio.Future, str, int, float]] = {}
         """seq → (future, verb, sent (monotonic ns), due (loop time))."""
-        self._horizon = 0.0
-        """The latest due time of a request sent so far (loop time)."""
+        self._last: tuple[int, float] = (0, 0.0)
+        """(seq, due) of the last request sent that is answered in order: a later one is not
+        given up on before it while it is pending (its due is the latest of those pending,
+        since each is at least its predecessor's)."""
         self._stop_due = 0.0
         """The due time of the last STOP sent: nothing pending is given up on before it."""
         self._writer: asyncio.StreamWriter | None = None
@@ -163,9 +165,11 @@ class DecoderLink:
         sent = time.monotonic_ns()
         urgent = isinstance(req, (p.Stop, p.Halt))
         due = loop.time() + self.timeout + self._held_by_design(req)
-        if not urgent:  # its reply comes after those of the requests ahead of it
-            due = max(due, self._horizon)
-        self._horizon = max(self._horizon, due)
+        if not urgent:  # its reply comes after those of the requests still ahead of it
+            last_seq, last_due = self._last
+            if last_seq in self._pending:
+                due = max(due, last_due)
+            self._last = (seq, due)
         if isinstance(req, p.Stop):
             self._stop_due = max(self._stop_due, due)
         self._pending[seq] = (fut, req.VERB, sent, due)
@@ -279,7 +283,7 @@ class DecoderLink:
     def _drop_connection(self, why: str) -> None:
         was_connected = self.connected.is_set()
         self.connected.clear()
-        self._horizon = self._stop_due = 0.0  # nothing of the old connection is awaited
+        self._last, self._stop_due = (0, 0.0), 0.0  # nothing of the old connection is awaited
         self._outbox.clear()  # stale: nothing is sent on a new connection unasked
         if self._writer is not None:
             self._writer.transport.abort()

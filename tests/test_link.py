@@ -98,6 +98,35 @@ async def test_replies_the_decoder_holds_by_design_are_awaited_not_taken_for_a_d
     await server.wait_closed()
 
 
+async def test_a_request_sent_after_a_held_one_was_answered_gets_only_its_own_timeout():
+    """The allowance of a request pipelined behind a held one (ENABLE's enable_s) ends with
+    that request: once ENABLE is answered, a PING that gets no reply is given up on after the
+    link's own timeout, not the ENABLE's."""
+    hold = {"PING": 5.0}
+
+    async def serve(reader, writer):
+        while line := await reader.readline():
+            req = p.parse_request(line)
+            if isinstance(req, p.Hello):
+                writer.write(f"{req.seq} OK session=1 robot=fake arms=a enable_s=2\n".encode())
+                continue
+            await asyncio.sleep(hold.get(req.VERB, 0.0))
+            writer.write(f"{req.seq} OK\n".encode())
+
+    server = await asyncio.start_server(serve, "127.0.0.1", 0)
+    port = server.sockets[0].getsockname()[1]
+    link = DecoderLink("127.0.0.1", port, timeout=0.3, heartbeat=10, backoff=(0.01, 0.05))
+    await link.start()
+    assert isinstance(await link.request("ENABLE"), p.Ok)   # answered at once, due 2.3 s out
+    t0 = asyncio.get_running_loop().time()
+    with pytest.raises(LinkTimeout, match=r"PING seq=\d+: no reply within 0.3 s"):
+        await link.request("PING")
+    assert asyncio.get_running_loop().time() - t0 < 1.5
+    await link.close()
+    server.close()
+    await server.wait_closed()
+
+
 async def test_unreachable_decoder_is_a_clear_error():
     link = DecoderLink("127.0.0.1", 1, backoff=(0.01, 0.02))
     with pytest.raises(LinkError, match="not reachable within 0.2 s"):
