@@ -248,12 +248,6 @@ def _kernels():  # noqa: ANN202 (the module)
     return _KERNELS
 
 
-def _unit3(x: float, y: float, z: float) -> np.ndarray:
-    n = math.sqrt(x * x + y * y + z * z)
-    n = n if n > 0.0 else 1.0
-    return np.array((x / n, y / n, z / n))
-
-
 class _Geometry:
     """A hand's joints, palm axes, bones, features (θ_s, θ_l) and, for the sensor that saw
     it, palm angle θ_p, in one flat array (module docstring, steps 1 and 2;
@@ -261,11 +255,9 @@ class _Geometry:
 
     __slots__ = ("geo",)
 
-    def __init__(self, hand: Hand | None, axis: _SensorAxis | None = None) -> None:
+    def __init__(self, hand: Hand, axis: _SensorAxis | None = None) -> None:
         k = _kernels()
         self.geo = np.empty(k.GEO)
-        if hand is None:   # filled by the caller (HandFusion.update)
-            return
         f0, f1, f2, f3, f4 = hand.fingers
         k.geometry(self.geo, f0.joints, f1.joints, f2.joints, f3.joints, f4.joints,
                    np.asarray(hand.direction, dtype=float),
@@ -308,11 +300,6 @@ class _Geometry:
     @property
     def t(self) -> np.ndarray:
         return self.axes[2]
-
-    @property
-    def palm_angle(self) -> float:
-        """θ_p for the sensor given (rad); against −Y of G when none was."""
-        return float(self.geo[_kernels().PALM_ANGLE])
 
 
 _MINUS_Y = np.array([0.0, -1.0, 0.0])
